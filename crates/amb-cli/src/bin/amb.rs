@@ -1,0 +1,293 @@
+//! `amb`: the rig's front door.
+//!
+//! - `amb hil`: plant and controller as two OS processes over iceoryx2 or
+//!   SocketCAN (or two threads over the in-process link), one JSON summary.
+//! - `amb sim`: the same loop in one process, as fast as it goes; writes the
+//!   trace as CSV.
+//!
+//! Exit codes: 0 success, 1 run failed (message on stderr), 2 usage error.
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use serde_json::{json, Value};
+
+use amb_cli::{levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, LinkKind};
+use amb_hil::trace::{Recorder, TraceSink};
+use amb_hil::{ctrl_loop, sim, summary, Mode};
+
+/// AMB hardware-in-the-loop rig.
+#[derive(Parser, Debug)]
+#[command(version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Close the loop: plant and controller as two processes over a link.
+    Hil(HilArgs),
+    /// Run plant and controller in one thread as fast as possible; write the trace.
+    Sim(SimArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct HilArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// lockstep (deterministic) or realtime (absolute-deadline clock).
+    #[arg(long, default_value = "lockstep")]
+    mode: Mode,
+    /// Plant time to run, s.
+    #[arg(long, default_value_t = 2.0)]
+    duration: f64,
+    /// Write the plant trace as CSV to this file.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Kill the pair if it has not finished this long after the expected end, s.
+    #[arg(long, default_value_t = 120.0)]
+    grace: f64,
+}
+
+#[derive(clap::Args, Debug)]
+struct SimArgs {
+    /// Rig file (TOML).
+    #[arg(long, default_value = "configs/rigs/zhang2023-rigid.toml")]
+    rig: PathBuf,
+    /// Controller file (TOML).
+    #[arg(long = "ctrl", default_value = "configs/controllers/zhang2023-rigid.toml")]
+    ctrl: PathBuf,
+    /// Plant time to run, s.
+    #[arg(long, default_value_t = 2.0)]
+    duration: f64,
+    /// Exchange rate in Hz; overrides the rig file.
+    #[arg(long = "rate")]
+    rate_hz: Option<f64>,
+    /// Trace CSV to write.
+    #[arg(long, default_value = "trace.csv")]
+    out: PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Hil(a) => hil(a),
+        Cmd::Sim(a) => sim_cmd(a),
+    };
+    match r {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("amb: error: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+fn human(v: &Value) {
+    println!(
+        "link {} mode {}: {} steps, levitated {}, late commands {}, rejected frames {}, digest {}",
+        v["link"], v["mode"], v["steps"], v["levitated"], v["late_commands"], v["rejected_frames"], v["trace_digest"]
+    );
+    println!("max |displacement| after 0.2 s, um: {}", v["max_abs_displacement_um"]);
+    if v["mode"] == "realtime" {
+        println!("wake-up latency us: {}", v["wakeup_latency_us"]);
+        println!("sensor-to-command latency us: {}", v["loop_latency_us"]);
+    }
+}
+
+fn sim_cmd(a: SimArgs) -> Result<()> {
+    let common = CommonArgs {
+        rig: a.rig,
+        ctrl: a.ctrl,
+        can_config: "configs/links/can.toml".into(),
+        link: LinkKind::Inproc,
+        iface: String::new(),
+        can_fd: false,
+        instance: String::new(),
+        rate_hz: a.rate_hz,
+        rt_priority: 0,
+        cpu: None,
+    };
+    let rig = load_rig(&common)?;
+    let mut ctrl = load_ctrl(&common, &rig)?;
+    let mut plant = amb_plant::RigidPlant::new(&rig)?;
+    let steps = plant_loop_config(Mode::Lockstep, &rig, a.duration)?.steps;
+    let mut sink = TraceSink::new(levitation_check(&rig), Some(&a.out))?;
+    let t0 = Instant::now();
+    sim::run_direct(&mut plant, &mut ctrl, steps, &mut sink)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let t = sink.finish()?;
+    let v = json!({
+        "steps": t.rows,
+        "trace": a.out,
+        "trace_digest": t.digest,
+        "levitated": t.levitated,
+        "max_abs_displacement_um": summary::per_axis(&t.max_abs_displacement_um),
+        "wall_s": wall,
+        "realtime_factor": steps as f64 / rig.exchange_rate_hz / wall,
+    });
+    if a.json {
+        print_json(&v, false);
+    } else {
+        println!(
+            "{} steps in {wall:.3} s ({:.1}x real time), levitated {}, digest {}, trace {}",
+            t.rows, v["realtime_factor"].as_f64().unwrap_or(0.0), t.levitated, t.digest, a.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn hil(a: HilArgs) -> Result<()> {
+    let v = match a.common.link {
+        LinkKind::Inproc => hil_inproc(&a)?,
+        _ => hil_two_processes(&a)?,
+    };
+    if a.json {
+        print_json(&v, false);
+    } else {
+        human(&v);
+    }
+    Ok(())
+}
+
+fn hil_inproc(a: &HilArgs) -> Result<Value> {
+    amb_hil::signal::install();
+    let rig = load_rig(&a.common)?;
+    let ctrl = load_ctrl(&a.common, &rig)?;
+    let mut plant = amb_plant::RigidPlant::new(&rig)?;
+    let pcfg = plant_loop_config(a.mode, &rig, a.duration)?;
+    let sink = TraceSink::new(levitation_check(&rig), a.trace.as_deref())?;
+    let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
+    let rt = amb_cli::rt_setup(a.mode, &a.common);
+    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &ctrl_loop::CtrlLoopConfig::default(), &tx);
+    let t = rec.finish()?;
+    let (prep, crep) = r.map_err(anyhow::Error::msg)?;
+    let p = summary::plant(&prep, &t, &rt);
+    let c = summary::ctrl(&crep, &rt);
+    Ok(summary::merge("inproc", a.mode.as_str(), &p, &c))
+}
+
+/// Finds a sibling binary of this executable.
+fn sibling(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the amb executable")?;
+    let p = exe.with_file_name(name);
+    if !p.exists() {
+        bail!("{} not found next to {}: build the workspace (cargo build --release)", name, exe.display());
+    }
+    Ok(p)
+}
+
+fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
+    let mut v = vec![
+        "--rig".into(),
+        c.rig.display().to_string(),
+        "--ctrl".into(),
+        c.ctrl.display().to_string(),
+        "--can-config".into(),
+        c.can_config.display().to_string(),
+        "--link".into(),
+        c.link.as_str().into(),
+        "--iface".into(),
+        c.iface.clone(),
+        "--instance".into(),
+        instance.into(),
+        "--mode".into(),
+        mode.as_str().into(),
+        "--rt-priority".into(),
+        c.rt_priority.to_string(),
+    ];
+    if c.can_fd {
+        v.push("--can-fd".into());
+    }
+    if let Some(r) = c.rate_hz {
+        v.push("--rate".into());
+        v.push(r.to_string());
+    }
+    v
+}
+
+fn hil_two_processes(a: &HilArgs) -> Result<Value> {
+    // A fresh instance per run unless one was asked for: two runs never collide.
+    let instance =
+        if a.common.instance == "default" { format!("hil-{}", std::process::id()) } else { a.common.instance.clone() };
+    let mut cargs = common_args(&a.common, a.mode, &instance);
+    let mut pargs = cargs.clone();
+    if let Some(cpu) = a.common.cpu {
+        // --cpu pins the plant; the controller goes to the next CPU.
+        pargs.extend(["--cpu".into(), cpu.to_string()]);
+        let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        cargs.extend(["--cpu".into(), ((cpu + 1) % n).to_string()]);
+    }
+    pargs.extend(["--duration".into(), a.duration.to_string()]);
+    if let Some(t) = &a.trace {
+        pargs.extend(["--trace".into(), t.display().to_string()]);
+    }
+    let mut ctrl = Command::new(sibling("amb-ctrl")?)
+        .args(&cargs)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting amb-ctrl")?;
+    let mut plant = match Command::new(sibling("amb-plant")?)
+        .args(&pargs)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = ctrl.kill();
+            return Err(e).context("starting amb-plant");
+        }
+    };
+    let limit = Duration::from_secs_f64(a.duration * 20.0 + a.grace);
+    let start = Instant::now();
+    let mut pdone = None;
+    let mut cdone = None;
+    while pdone.is_none() || cdone.is_none() {
+        if pdone.is_none() {
+            pdone = plant.try_wait()?;
+        }
+        if cdone.is_none() {
+            cdone = ctrl.try_wait()?;
+        }
+        if start.elapsed() > limit {
+            let _ = plant.kill();
+            let _ = ctrl.kill();
+            bail!("the plant/controller pair did not finish within {:.0} s: killed", limit.as_secs_f64());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let read = |c: &mut std::process::Child| -> String {
+        let mut s = String::new();
+        if let Some(mut o) = c.stdout.take() {
+            let _ = o.read_to_string(&mut s);
+        }
+        s
+    };
+    let (pout, cout) = (read(&mut plant), read(&mut ctrl));
+    let (ps, cs) = (pdone.unwrap(), cdone.unwrap());
+    if !ps.success() || !cs.success() {
+        bail!("plant exited with {ps}, controller with {cs} (their messages are above)");
+    }
+    let last_json = |s: &str, who: &str| -> Result<Value> {
+        let line = s.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
+        serde_json::from_str(line).with_context(|| format!("{who} printed no JSON summary: {s:?}"))
+    };
+    let p = last_json(&pout, "amb-plant")?;
+    let c = last_json(&cout, "amb-ctrl")?;
+    let link = if a.common.link == LinkKind::Can && a.common.can_fd { "canfd" } else { a.common.link.as_str() };
+    let mut v = summary::merge(link, a.mode.as_str(), &p, &c);
+    v["instance"] = json!(instance);
+    Ok(v)
+}

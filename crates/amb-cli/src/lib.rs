@@ -1,0 +1,217 @@
+//! Shared pieces of the binaries `amb`, `amb-plant` and `amb-ctrl`: config
+//! lookup, link opening, the plant and controller process bodies.
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use serde_json::Value;
+
+use amb_hil::plant_loop::{self, PlantLoopConfig};
+use amb_hil::trace::{LevitationCheck, Recorder, TraceSink};
+use amb_hil::{ctrl_loop, summary, Mode};
+use amb_link::Endpoint;
+use amb_plant::RigParams;
+use amb_signals::{CurrentCommand, SensorSample};
+
+/// Which transport.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LinkKind {
+    /// crossbeam channels, both ends in one process.
+    Inproc,
+    /// iceoryx2 shared memory.
+    Iceoryx2,
+    /// SocketCAN (classic, or FD with --can-fd).
+    Can,
+}
+
+impl LinkKind {
+    /// Name used in reports.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            LinkKind::Inproc => "inproc",
+            LinkKind::Iceoryx2 => "iceoryx2",
+            LinkKind::Can => "can",
+        }
+    }
+}
+
+/// Options common to the plant and the controller processes.
+#[derive(Args, Clone, Debug)]
+pub struct CommonArgs {
+    /// Rig file (TOML).
+    #[arg(long, default_value = "configs/rigs/zhang2023-rigid.toml")]
+    pub rig: PathBuf,
+    /// Controller file (TOML).
+    #[arg(long = "ctrl", default_value = "configs/controllers/zhang2023-rigid.toml")]
+    pub ctrl: PathBuf,
+    /// Link configuration file for CAN (ids, E2E options).
+    #[arg(long = "can-config", default_value = "configs/links/can.toml")]
+    pub can_config: PathBuf,
+    /// Transport.
+    #[arg(long, value_enum, default_value_t = LinkKind::Iceoryx2)]
+    pub link: LinkKind,
+    /// CAN interface.
+    #[arg(long, default_value = "vcan0")]
+    pub iface: String,
+    /// Use CAN FD frames instead of classic CAN.
+    #[arg(long = "can-fd")]
+    pub can_fd: bool,
+    /// iceoryx2 instance: services live under amb/<instance>/.
+    #[arg(long, default_value = "default")]
+    pub instance: String,
+    /// Exchange rate in Hz; overrides the rig file's `exchange_rate_hz`.
+    #[arg(long = "rate")]
+    pub rate_hz: Option<f64>,
+    /// SCHED_FIFO priority (1-99) in real-time mode; 0 keeps the normal
+    /// scheduler.
+    #[arg(long = "rt-priority", default_value_t = 80)]
+    pub rt_priority: u8,
+    /// Pin the loop thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+/// Resolves a config path: as given if it exists, else relative to the
+/// repository the executable was built in (`target/<profile>/../../`), else
+/// `$AMB_CONFIG_ROOT`.
+pub fn resolve(path: &Path) -> PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_path_buf();
+    }
+    let mut candidates = Vec::new();
+    if let Ok(root) = std::env::var("AMB_CONFIG_ROOT") {
+        candidates.push(PathBuf::from(root).join(path));
+    }
+    if let Ok(exe) = std::env::current_exe() {
+        if let Some(dir) = exe.parent() {
+            candidates.push(dir.join("../..").join(path));
+            candidates.push(dir.join("../../..").join(path));
+        }
+    }
+    candidates.into_iter().find(|c| c.exists()).unwrap_or_else(|| path.to_path_buf())
+}
+
+/// Loads the rig, applying a rate override.
+pub fn load_rig(args: &CommonArgs) -> Result<RigParams> {
+    let mut rig = amb_config::load_rig(&resolve(&args.rig))?;
+    if let Some(r) = args.rate_hz {
+        if !(10.0..=1e6).contains(&r) || !r.is_finite() {
+            bail!("--rate {r} is out of range (allowed 10 ..= 1000000 Hz)");
+        }
+        rig.exchange_rate_hz = r;
+    }
+    Ok(rig)
+}
+
+/// Loads the controller for `rig`.
+pub fn load_ctrl(args: &CommonArgs, rig: &RigParams) -> Result<amb_control::Controller> {
+    let p = amb_config::load_controller(&resolve(&args.ctrl), rig)?;
+    amb_control::Controller::new(&p).map_err(|e| anyhow::anyhow!("{}: {e}", args.ctrl.display()))
+}
+
+/// The levitation band of each sensor axis: 10 % of its air gap.
+pub fn levitation_check(rig: &RigParams) -> LevitationCheck {
+    let g = [rig.radial_amb[0].air_gap_m, rig.radial_amb[1].air_gap_m, rig.axial_amb.air_gap_m];
+    LevitationCheck { settle_s: 0.2, band_m: [g[0], g[0], g[1], g[1], g[2]].map(|x| 0.1 * x) }
+}
+
+/// The plant end of the chosen link.
+pub type PlantLink = Box<dyn Endpoint<Tx = SensorSample, Rx = CurrentCommand>>;
+/// The controller end of the chosen link.
+pub type CtrlLink = Box<dyn Endpoint<Tx = CurrentCommand, Rx = SensorSample>>;
+
+fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
+    amb_link::iox::IoxSettings { instance: args.instance.clone(), ..Default::default() }
+}
+
+/// Opens the plant end.
+pub fn open_plant_link(args: &CommonArgs) -> Result<PlantLink> {
+    Ok(match args.link {
+        LinkKind::Inproc => bail!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
+        LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxPlantEnd::plant(&iox_settings(args))?),
+        LinkKind::Can => Box::new(crate::can::open_plant(args)?),
+    })
+}
+
+/// Opens the controller end.
+pub fn open_ctrl_link(args: &CommonArgs) -> Result<CtrlLink> {
+    Ok(match args.link {
+        LinkKind::Inproc => bail!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
+        LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxCtrlEnd::ctrl(&iox_settings(args))?),
+        LinkKind::Can => Box::new(crate::can::open_ctrl(args)?),
+    })
+}
+
+pub mod can;
+
+/// Real-time setup for a loop thread in `mode`.
+pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
+    if mode == Mode::Lockstep {
+        return "lockstep: normal scheduling".into();
+    }
+    amb_rt::RtSetup {
+        lock_memory: true,
+        fifo_priority: (args.rt_priority > 0).then_some(args.rt_priority.min(99)),
+        cpu: args.cpu,
+        timer_slack_ns: Some(1),
+    }
+    .apply()
+    .to_string()
+}
+
+/// Plant loop settings for a run of `duration_s` at the rig's rate.
+pub fn plant_loop_config(mode: Mode, rig: &RigParams, duration_s: f64) -> Result<PlantLoopConfig> {
+    if !(duration_s > 0.0 && duration_s <= 86_400.0) {
+        bail!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
+    }
+    let period_ns = (rig.period_s() * 1e9).round() as u64;
+    Ok(PlantLoopConfig {
+        mode,
+        steps: (duration_s * rig.exchange_rate_hz).round().max(1.0) as u64,
+        command_timeout: Duration::from_secs(5),
+        handshake_timeout: Duration::from_secs(60),
+        busy_tail_ns: 0,
+        answer_poll_ns: period_ns / 2,
+        overrun: amb_rt::OverrunPolicy::CatchUp,
+    })
+}
+
+/// The body of the plant process: opens the link, waits for the controller,
+/// runs, records, returns the plant summary.
+pub fn run_plant_process(args: &CommonArgs, mode: Mode, duration_s: f64, trace: Option<&Path>) -> Result<Value> {
+    amb_hil::signal::install();
+    let rig = load_rig(args)?;
+    let mut plant = amb_plant::RigidPlant::new(&rig).map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
+    let cfg = plant_loop_config(mode, &rig, duration_s)?;
+    let mut link = open_plant_link(args)?;
+    let sink = TraceSink::new(levitation_check(&rig), trace)?;
+    // The recorder starts before the RT setup so it keeps normal scheduling.
+    let (tx, rec) = Recorder::start(sink, (cfg.steps as usize).clamp(1024, 1 << 17));
+    let rt = rt_setup(mode, args);
+    plant_loop::handshake(&mut link, cfg.handshake_timeout)?;
+    let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
+    let trace = rec.finish().context("writing the trace")?;
+    let rep = rep?;
+    Ok(summary::plant(&rep, &trace, &rt))
+}
+
+/// The body of the controller process.
+pub fn run_ctrl_process(args: &CommonArgs, mode: Mode) -> Result<Value> {
+    amb_hil::signal::install();
+    let rig = load_rig(args)?;
+    let mut ctrl = load_ctrl(args, &rig)?;
+    let mut link = open_ctrl_link(args)?;
+    let rt = rt_setup(mode, args);
+    let rep = ctrl_loop::run(&mut ctrl, &mut link, &ctrl_loop::CtrlLoopConfig::default())?;
+    Ok(summary::ctrl(&rep, &rt))
+}
+
+/// Prints a JSON value on one line (the last line of stdout is the summary).
+pub fn print_json(v: &Value, pretty: bool) {
+    if pretty {
+        println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+    } else {
+        println!("{v}");
+    }
+}

@@ -1,0 +1,642 @@
+//! TOML configuration: rig and controller files, validated at load with
+//! errors naming file, key, value and allowed range.
+//!
+//! # Conventions
+//!
+//! - **Units: SI throughout** (m, kg, s, A, V, ohm, H, Hz, N), angles in
+//!   degrees; every physical key carries its unit in its name
+//!   (`air_gap_m`, `bias_current_a`, `cutoff_hz`, `pole_angle_deg`). Lengths
+//!   are metres, never millimetres: `air_gap_m = 0.3e-3`.
+//! - Every table is `deny_unknown_fields`: a misspelt key is an error that
+//!   names it, never a silently ignored value.
+//! - Each file is read into a raw serde form, then validated into the
+//!   checked parameters ([`amb_plant::RigParams`],
+//!   [`amb_control::ControllerParams`]); the ranges are the ones the plant
+//!   and the controller enforce themselves (documented on their fields), so
+//!   the file and the code cannot disagree about what is allowed.
+//! - Errors ([`ConfigError`]) name the file, the dotted key
+//!   (`amb1.air_gap_m`, `axis.x1.setpoint_m`), the value and the allowed
+//!   range, e.g. `configs/rigs/x.toml: amb1.air_gap_m = -0.0003 is out of
+//!   range (allowed 1e-5 ..= 0.01)`.
+//!
+//! # Rig file (`configs/rigs/*.toml`)
+//!
+//! Tables `[interface]` (exchange rate, sub-steps, resolutions), `[rotor]`,
+//! `[amb1]`, `[amb2]`, `[axial_amb]`, `[sensors]`, `[amplifier]`,
+//! `[touchdown]`, optional `[environment]`; top-level optional `name`. See
+//! `configs/rigs/zhang2023-rigid.toml` for every key with comments.
+//!
+//! # Controller file (`configs/controllers/*.toml`)
+//!
+//! `[radial]` (applies to x1, y1, x2, y2) and `[axial]` (z) with the full
+//! set of [`amb_control::AxisParams`] keys (`setpoint_m` optional, default
+//! 0); optional `[axis.x1]` ... `[axis.z]` tables override single keys for
+//! one axis; top-level optional `start_enabled` (default true) and
+//! `rig_name` (if given, must equal the rig's `name`). The exchange period
+//! and the scaling come from the rig. The controller's coil current limit
+//! must not exceed the rig amplifier's.
+#![forbid(unsafe_code)]
+
+use amb_control::{AxisParams, ControlError, ControllerParams};
+use amb_plant::{
+    AmplifierParams, AxialAmbParams, PlantError, RadialAmbParams, RigParams, RotorParams,
+    SensorParams, TouchdownParams,
+};
+use amb_signals::{Scaling, AXES, AXIS_NAMES};
+use serde::Deserialize;
+use std::fmt;
+use std::path::Path;
+
+/// A configuration file that could not be loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file (as given, or the `origin` passed to the parse functions).
+    pub file: String,
+    /// Dotted key path, e.g. `amb1.air_gap_m`; empty when the error is not
+    /// about one key (unreadable file, TOML syntax).
+    pub key: String,
+    /// What is wrong, a complete sentence naming key, value and allowed
+    /// range where there is one.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.file, self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Format a number as an operator would write it: plain decimals in the
+/// usual range, exponent notation for very small or large magnitudes.
+fn num(v: f64) -> String {
+    // 12 significant digits: hides binary noise such as 0.6799999999999999.
+    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+    let a = v.abs();
+    if v == 0.0 || (1e-4..1e7).contains(&a) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+fn range_error(file: &str, key: String, value: f64, min: f64, max: f64) -> ConfigError {
+    let message = format!(
+        "{key} = {} is out of range (allowed {} ..= {})",
+        num(value),
+        num(min),
+        num(max)
+    );
+    ConfigError {
+        file: file.to_string(),
+        key,
+        message,
+    }
+}
+
+// ---------------------------------------------------------------- TOML errors
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// The dotted key at a byte offset: the enclosing `[table]` header plus the
+/// key of that line (when the line is a `key = value` line).
+fn key_at(text: &str, offset: usize) -> String {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
+    let line = &text[line_start..line_end];
+    let header_of = |l: &str| -> Option<String> {
+        let t = l.trim();
+        if t.starts_with('[') {
+            let inner = t.trim_start_matches('[');
+            let end = inner.find(']')?;
+            Some(inner[..end].trim().replace(' ', ""))
+        } else {
+            None
+        }
+    };
+    if let Some(h) = header_of(line) {
+        return h;
+    }
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .find_map(header_of)
+        .unwrap_or_default();
+    let key = line
+        .split('=')
+        .next()
+        .map(str::trim)
+        .filter(|k| !k.is_empty() && line.contains('='))
+        .unwrap_or("");
+    match (table.is_empty(), key.is_empty()) {
+        (_, true) => table,
+        (true, false) => key.to_string(),
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+/// The first backquoted name in a serde message (`unknown field `x``).
+fn quoted(msg: &str) -> Option<&str> {
+    let a = msg.find('`')? + 1;
+    let b = msg[a..].find('`')? + a;
+    Some(&msg[a..b])
+}
+
+fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+    let msg = e.message().trim().replace('\n', "; ");
+    let Some(span) = e.span() else {
+        return ConfigError {
+            file: file.to_string(),
+            key: String::new(),
+            message: format!("invalid TOML: {msg}"),
+        };
+    };
+    let (line, col) = line_col(text, span.start);
+    let mut key = key_at(text, span.start);
+    let message = if msg.starts_with("unknown field") {
+        format!("line {line}: unknown key `{key}` ({msg})")
+    } else if msg.starts_with("missing field") {
+        // The span covers the table that lacks the field: a `[header]`
+        // section, an inline `{ ... }` table, or (otherwise) the root.
+        let field = quoted(&msg).unwrap_or("?");
+        let spanned = text.get(span.clone()).unwrap_or("").trim_start();
+        key = if spanned.starts_with('[') || spanned.starts_with('{') {
+            format!("{key}.{field}")
+        } else {
+            field.to_string()
+        };
+        format!("missing key `{key}`")
+    } else if key.is_empty() {
+        format!("TOML syntax error at line {line}, column {col}: {msg}")
+    } else {
+        format!("line {line}: {key}: {msg}")
+    };
+    ConfigError {
+        file: file.to_string(),
+        key,
+        message,
+    }
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.display().to_string(),
+        key: String::new(),
+        message: format!("cannot read the file: {e}"),
+    })
+}
+
+fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| toml_error(origin, text, &e))
+}
+
+// ------------------------------------------------------------------ rig file
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRig {
+    name: Option<String>,
+    interface: RawInterface,
+    rotor: RawRotor,
+    amb1: RawRadialAmb,
+    amb2: RawRadialAmb,
+    axial_amb: RawAxialAmb,
+    sensors: RawSensors,
+    amplifier: RawAmplifier,
+    touchdown: RawTouchdown,
+    #[serde(default)]
+    environment: RawEnvironment,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInterface {
+    exchange_rate_hz: f64,
+    substeps: u32,
+    sensor_resolution_m_per_count: f64,
+    current_resolution_a_per_count: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRotor {
+    mass_kg: f64,
+    length_m: f64,
+    left_end_z_m: f64,
+    center_of_mass_z_m: f64,
+    transverse_inertia_kg_m2: f64,
+    polar_inertia_kg_m2: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRadialAmb {
+    z_m: f64,
+    air_gap_m: f64,
+    pole_area_m2: f64,
+    turns_per_coil: u32,
+    pole_angle_deg: f64,
+    #[serde(default)]
+    axis_angle_deg: f64,
+    coil_resistance_ohm: f64,
+    coil_inductance_h: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAxialAmb {
+    air_gap_m: f64,
+    pole_area_m2: f64,
+    turns_per_coil: u32,
+    coil_resistance_ohm: f64,
+    coil_inductance_h: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSensors {
+    plane1_z_m: f64,
+    plane2_z_m: f64,
+    #[serde(default)]
+    axis_angle_deg: f64,
+    cutoff_hz: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAmplifier {
+    cutoff_hz: f64,
+    supply_voltage_v: f64,
+    max_current_a: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTouchdown {
+    tdb1_z_m: f64,
+    tdb2_z_m: f64,
+    radial_clearance_m: f64,
+    axial_clearance_m: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEnvironment {
+    #[serde(default = "default_gravity")]
+    gravity_b_m_s2: [f64; 3],
+}
+
+impl Default for RawEnvironment {
+    fn default() -> Self {
+        Self {
+            gravity_b_m_s2: default_gravity(),
+        }
+    }
+}
+
+fn default_gravity() -> [f64; 3] {
+    [-9.81, 0.0, 0.0]
+}
+
+impl RawRadialAmb {
+    fn into_params(self) -> RadialAmbParams {
+        RadialAmbParams {
+            z_m: self.z_m,
+            air_gap_m: self.air_gap_m,
+            pole_area_m2: self.pole_area_m2,
+            turns_per_coil: self.turns_per_coil,
+            pole_angle_deg: self.pole_angle_deg,
+            axis_angle_deg: self.axis_angle_deg,
+            coil_resistance_ohm: self.coil_resistance_ohm,
+            coil_inductance_h: self.coil_inductance_h,
+        }
+    }
+}
+
+impl RawRig {
+    fn into_params(self, origin: &str) -> RigParams {
+        let stem = Path::new(origin)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        RigParams {
+            name: self.name.unwrap_or(stem),
+            scaling: Scaling {
+                sensor_m_per_count: self.interface.sensor_resolution_m_per_count,
+                current_a_per_count: self.interface.current_resolution_a_per_count,
+            },
+            exchange_rate_hz: self.interface.exchange_rate_hz,
+            substeps: self.interface.substeps,
+            rotor: RotorParams {
+                mass_kg: self.rotor.mass_kg,
+                length_m: self.rotor.length_m,
+                left_end_z_m: self.rotor.left_end_z_m,
+                center_of_mass_z_m: self.rotor.center_of_mass_z_m,
+                transverse_inertia_kg_m2: self.rotor.transverse_inertia_kg_m2,
+                polar_inertia_kg_m2: self.rotor.polar_inertia_kg_m2,
+            },
+            radial_amb: [self.amb1.into_params(), self.amb2.into_params()],
+            axial_amb: AxialAmbParams {
+                air_gap_m: self.axial_amb.air_gap_m,
+                pole_area_m2: self.axial_amb.pole_area_m2,
+                turns_per_coil: self.axial_amb.turns_per_coil,
+                coil_resistance_ohm: self.axial_amb.coil_resistance_ohm,
+                coil_inductance_h: self.axial_amb.coil_inductance_h,
+            },
+            sensors: SensorParams {
+                plane_z_m: [self.sensors.plane1_z_m, self.sensors.plane2_z_m],
+                axis_angle_deg: self.sensors.axis_angle_deg,
+                cutoff_hz: self.sensors.cutoff_hz,
+            },
+            amplifier: AmplifierParams {
+                cutoff_hz: self.amplifier.cutoff_hz,
+                supply_voltage_v: self.amplifier.supply_voltage_v,
+                max_current_a: self.amplifier.max_current_a,
+            },
+            touchdown: TouchdownParams {
+                z_m: [self.touchdown.tdb1_z_m, self.touchdown.tdb2_z_m],
+                radial_clearance_m: self.touchdown.radial_clearance_m,
+                axial_clearance_m: self.touchdown.axial_clearance_m,
+            },
+            gravity_b_m_s2: self.environment.gravity_b_m_s2,
+        }
+    }
+}
+
+/// The rig-file key of a [`RigParams`] field path used by the plant's
+/// validation.
+fn rig_key(field: &str) -> String {
+    let direct = [
+        (
+            "scaling.sensor_m_per_count",
+            "interface.sensor_resolution_m_per_count",
+        ),
+        (
+            "scaling.current_a_per_count",
+            "interface.current_resolution_a_per_count",
+        ),
+        ("exchange_rate_hz", "interface.exchange_rate_hz"),
+        ("substeps", "interface.substeps"),
+        ("sensors.plane_z_m[0]", "sensors.plane1_z_m"),
+        ("sensors.plane_z_m[1]", "sensors.plane2_z_m"),
+        ("touchdown.z_m[0]", "touchdown.tdb1_z_m"),
+        ("touchdown.z_m[1]", "touchdown.tdb2_z_m"),
+    ];
+    if let Some((_, k)) = direct.iter().find(|(f, _)| *f == field) {
+        return k.to_string();
+    }
+    if let Some(rest) = field.strip_prefix("radial_amb[0].") {
+        return format!("amb1.{rest}");
+    }
+    if let Some(rest) = field.strip_prefix("radial_amb[1].") {
+        return format!("amb2.{rest}");
+    }
+    if field.starts_with("gravity_b_m_s2") {
+        return format!("environment.{field}");
+    }
+    field.to_string()
+}
+
+/// Parse and validate a rig file's text. `origin` names the file in errors
+/// (and gives the default rig name: its stem).
+pub fn parse_rig(text: &str, origin: &str) -> Result<RigParams, ConfigError> {
+    let raw: RawRig = parse_toml(text, origin)?;
+    let rig = raw.into_params(origin);
+    amb_plant::validate_rig(&rig).map_err(|e| match e {
+        PlantError::OutOfRange {
+            field,
+            value,
+            min,
+            max,
+        } => range_error(origin, rig_key(&field), value, min, max),
+        PlantError::Inconsistent { field, reason } => {
+            let key = rig_key(&field);
+            ConfigError {
+                file: origin.to_string(),
+                message: format!("{key}: {reason}"),
+                key,
+            }
+        }
+    })?;
+    Ok(rig)
+}
+
+/// Read, parse and validate a rig file.
+pub fn load_rig(path: &Path) -> Result<RigParams, ConfigError> {
+    let text = read(path)?;
+    parse_rig(&text, &path.display().to_string())
+}
+
+// ----------------------------------------------------------- controller file
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawController {
+    rig_name: Option<String>,
+    #[serde(default = "yes")]
+    start_enabled: bool,
+    radial: RawAxis,
+    axial: RawAxis,
+    #[serde(default)]
+    axis: RawOverrides,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct RawAxis {
+    kp_a_per_m: f64,
+    ki_a_per_m_s: f64,
+    kd_a_s_per_m: f64,
+    d_filter_hz: f64,
+    bias_current_a: f64,
+    max_control_current_a: f64,
+    max_coil_current_a: f64,
+    #[serde(default)]
+    setpoint_m: f64,
+    trip_displacement_m: f64,
+}
+
+#[derive(Deserialize, Default, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct RawAxisOverride {
+    kp_a_per_m: Option<f64>,
+    ki_a_per_m_s: Option<f64>,
+    kd_a_s_per_m: Option<f64>,
+    d_filter_hz: Option<f64>,
+    bias_current_a: Option<f64>,
+    max_control_current_a: Option<f64>,
+    max_coil_current_a: Option<f64>,
+    setpoint_m: Option<f64>,
+    trip_displacement_m: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawOverrides {
+    x1: Option<RawAxisOverride>,
+    y1: Option<RawAxisOverride>,
+    x2: Option<RawAxisOverride>,
+    y2: Option<RawAxisOverride>,
+    z: Option<RawAxisOverride>,
+}
+
+impl RawAxisOverride {
+    /// Whether this override sets the given field.
+    fn sets(&self, field: &str) -> bool {
+        match field {
+            "kp_a_per_m" => self.kp_a_per_m.is_some(),
+            "ki_a_per_m_s" => self.ki_a_per_m_s.is_some(),
+            "kd_a_s_per_m" => self.kd_a_s_per_m.is_some(),
+            "d_filter_hz" => self.d_filter_hz.is_some(),
+            "bias_current_a" => self.bias_current_a.is_some(),
+            "max_control_current_a" => self.max_control_current_a.is_some(),
+            "max_coil_current_a" => self.max_coil_current_a.is_some(),
+            "setpoint_m" => self.setpoint_m.is_some(),
+            "trip_displacement_m" => self.trip_displacement_m.is_some(),
+            _ => false,
+        }
+    }
+
+    fn apply(&self, b: &RawAxis) -> AxisParams {
+        AxisParams {
+            kp_a_per_m: self.kp_a_per_m.unwrap_or(b.kp_a_per_m),
+            ki_a_per_m_s: self.ki_a_per_m_s.unwrap_or(b.ki_a_per_m_s),
+            kd_a_s_per_m: self.kd_a_s_per_m.unwrap_or(b.kd_a_s_per_m),
+            d_filter_hz: self.d_filter_hz.unwrap_or(b.d_filter_hz),
+            bias_current_a: self.bias_current_a.unwrap_or(b.bias_current_a),
+            max_control_current_a: self
+                .max_control_current_a
+                .unwrap_or(b.max_control_current_a),
+            max_coil_current_a: self.max_coil_current_a.unwrap_or(b.max_coil_current_a),
+            setpoint_m: self.setpoint_m.unwrap_or(b.setpoint_m),
+            trip_displacement_m: self.trip_displacement_m.unwrap_or(b.trip_displacement_m),
+        }
+    }
+}
+
+/// Parse and validate a controller file's text for `rig` (which gives the
+/// exchange period and the scaling). `origin` names the file in errors.
+pub fn parse_controller(
+    text: &str,
+    origin: &str,
+    rig: &RigParams,
+) -> Result<ControllerParams, ConfigError> {
+    let raw: RawController = parse_toml(text, origin)?;
+    if let Some(name) = &raw.rig_name {
+        if *name != rig.name {
+            return Err(ConfigError {
+                file: origin.to_string(),
+                key: "rig_name".into(),
+                message: format!("rig_name = \"{name}\" but the rig loaded with it is \"{}\"; pair the files right or fix the name", rig.name),
+            });
+        }
+    }
+    let ov = [
+        raw.axis.x1,
+        raw.axis.y1,
+        raw.axis.x2,
+        raw.axis.y2,
+        raw.axis.z,
+    ];
+    let mut axes = [AxisParams {
+        kp_a_per_m: 0.0,
+        ki_a_per_m_s: 0.0,
+        kd_a_s_per_m: 0.0,
+        d_filter_hz: 0.0,
+        bias_current_a: 0.0,
+        max_control_current_a: 0.0,
+        max_coil_current_a: 0.0,
+        setpoint_m: 0.0,
+        trip_displacement_m: 0.0,
+    }; AXES];
+    for k in 0..AXES {
+        let base = if k < 4 { &raw.radial } else { &raw.axial };
+        axes[k] = ov[k].unwrap_or_default().apply(base);
+    }
+    // Which file key holds the value of an axis' field.
+    let key_of = |axis: usize, field: &str| -> String {
+        if ov[axis].is_some_and(|o| o.sets(field)) {
+            format!("axis.{}.{field}", AXIS_NAMES[axis])
+        } else if axis < 4 {
+            format!("radial.{field}")
+        } else {
+            format!("axial.{field}")
+        }
+    };
+    let amp_max = rig.amplifier.max_current_a;
+    for (k, a) in axes.iter().enumerate() {
+        let v = a.max_coil_current_a;
+        if !(v.is_finite() && v > 0.0 && v <= amp_max) {
+            return Err(range_error(
+                origin,
+                key_of(k, "max_coil_current_a"),
+                v,
+                1e-6,
+                amp_max,
+            ));
+        }
+    }
+    let params = ControllerParams {
+        period_s: rig.period_s(),
+        scaling: rig.scaling,
+        axes,
+        start_enabled: raw.start_enabled,
+    };
+    amb_control::validate(&params).map_err(|e| match e {
+        ControlError::OutOfRange { axis: Some(k), field, value, min, max } => range_error(origin, key_of(k, field), value, min, max),
+        ControlError::OutOfRange { axis: None, field, value, min, max } => ConfigError {
+            file: origin.to_string(),
+            key: field.to_string(),
+            message: format!(
+                "the rig gives the controller {field} = {} which is out of range (allowed {} ..= {}); check the rig's [interface]",
+                num(value),
+                num(min),
+                num(max)
+            ),
+        },
+    })?;
+    Ok(params)
+}
+
+/// Read, parse and validate a controller file for `rig`.
+pub fn load_controller(path: &Path, rig: &RigParams) -> Result<ControllerParams, ConfigError> {
+    let text = read(path)?;
+    parse_controller(&text, &path.display().to_string(), rig)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_print_like_an_operator_writes_them() {
+        assert_eq!(num(-0.0003), "-0.0003");
+        assert_eq!(num(1e-5), "1e-5");
+        assert_eq!(num(0.01), "0.01");
+        assert_eq!(num(10000.0), "10000");
+        assert_eq!(num(0.0), "0");
+        assert_eq!(num(1e7), "1e7");
+    }
+
+    #[test]
+    fn key_at_finds_table_and_key() {
+        let t = "name = \"x\"\n[amb1]\nz_m = 0.0\n  air_gap_m = 1\n[axis.x1]\nkp = 3\n";
+        assert_eq!(key_at(t, t.find("air_gap").unwrap()), "amb1.air_gap_m");
+        assert_eq!(key_at(t, t.find("\"x\"").unwrap()), "name");
+        assert_eq!(key_at(t, t.find("kp").unwrap()), "axis.x1.kp");
+        assert_eq!(key_at(t, t.find("[amb1]").unwrap()), "amb1");
+    }
+}

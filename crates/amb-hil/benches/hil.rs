@@ -1,0 +1,186 @@
+//! Benchmarks of the loop's parts and of the loop over each link.
+//!
+//! `cargo bench -p amb-hil --bench hil` prints, for each case, the median
+//! over repeated batches (and the spread as min..max of the batch medians),
+//! and the ratios the README reports. Every figure is measured in this same
+//! run, so ratios hold on a noisy shared machine where absolute numbers do not.
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use amb_control::{seed_controller, Controller};
+use amb_hil::ctrl_loop::{self, CtrlLoopConfig};
+use amb_hil::plant_loop::{self, PlantLoopConfig};
+use amb_hil::trace::{LevitationCheck, Recorder, TraceSink};
+use amb_hil::Mode;
+use amb_link::iox::{IoxCtrlEnd, IoxPlantEnd, IoxSettings};
+use amb_link::Endpoint;
+use amb_plant::{seed_rig, PlantModel, RigidPlant};
+use amb_signals::{CurrentCommand, SensorSample};
+
+const REPS: usize = 15;
+
+fn median(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+/// Runs `f(n)` REPS times; returns (median, min, max) of ns per iteration.
+fn measure(n: u64, mut f: impl FnMut(u64)) -> (f64, f64, f64) {
+    f(n / 10 + 1); // warm-up
+    median((0..REPS).map(|_| {
+        let t = Instant::now();
+        f(n);
+        t.elapsed().as_nanos() as f64 / n as f64
+    }).collect())
+}
+
+fn report(name: &str, m: (f64, f64, f64)) -> f64 {
+    println!("{name:<44} median {:>10.1} ns   (batch medians {:.1} .. {:.1})", m.0, m.1, m.2);
+    m.0
+}
+
+fn controller() -> Controller {
+    let rig = seed_rig();
+    Controller::new(&seed_controller(rig.period_s(), rig.scaling)).unwrap()
+}
+
+fn check() -> LevitationCheck {
+    LevitationCheck { settle_s: 0.2, band_m: [30e-6; 5] }
+}
+
+fn cfg(steps: u64) -> PlantLoopConfig {
+    PlantLoopConfig {
+        mode: Mode::Lockstep,
+        steps,
+        command_timeout: Duration::from_secs(10),
+        handshake_timeout: Duration::from_secs(10),
+        busy_tail_ns: 0,
+        answer_poll_ns: 0,
+        overrun: amb_rt::OverrunPolicy::CatchUp,
+    }
+}
+
+/// Lockstep plant loop on this thread, controller loop on another, over `mk()`.
+fn lockstep_over<P, C>(steps: u64, mk: impl Fn() -> (P, C)) -> f64
+where
+    P: amb_link::PlantEnd,
+    C: amb_link::CtrlEnd + Send + 'static,
+{
+    let (mut pe, mut ce) = mk();
+    let mut plant = RigidPlant::new(&seed_rig()).unwrap();
+    let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
+    let h = std::thread::spawn(move || {
+        let mut c = controller();
+        ctrl_loop::run(&mut c, &mut ce, &CtrlLoopConfig::default()).unwrap().samples
+    });
+    plant_loop::handshake(&mut pe, Duration::from_secs(10)).unwrap();
+    let t = Instant::now();
+    let rep = plant_loop::run(&mut plant, &mut pe, &cfg(steps), &tx).unwrap();
+    let ns = t.elapsed().as_nanos() as f64 / steps as f64;
+    assert_eq!(h.join().unwrap(), steps);
+    assert_eq!(rep.steps, steps);
+    rec.finish().unwrap();
+    ns
+}
+
+fn iox_pair(tag: &str) -> (IoxPlantEnd, IoxCtrlEnd) {
+    let s = IoxSettings { instance: format!("bench-{tag}-{}", std::process::id()), buffer_size: 16 };
+    let p = IoxPlantEnd::plant(&s).unwrap();
+    let c = IoxCtrlEnd::ctrl(&s).unwrap();
+    (p, c)
+}
+
+/// Bare iceoryx2 ping-pong of the same payloads: the floor for the loop.
+fn iox_ping_pong(n: u64, tag: &str) -> f64 {
+    let (mut p, mut c) = iox_pair(tag);
+    let h = std::thread::spawn(move || {
+        let mut cmd = CurrentCommand::default();
+        for _ in 0..n {
+            loop {
+                if let Some(s) = c.try_recv().unwrap() {
+                    cmd.answers_tick = s.tick;
+                    break;
+                }
+                std::hint::spin_loop();
+            }
+            c.send(&cmd).unwrap();
+        }
+    });
+    let t = Instant::now();
+    for k in 0..n {
+        p.send(&SensorSample { tick: k as u32, ..Default::default() }).unwrap();
+        loop {
+            if p.try_recv().unwrap().is_some() {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+    }
+    let ns = t.elapsed().as_nanos() as f64 / n as f64;
+    h.join().unwrap();
+    ns
+}
+
+fn main() {
+    // `cargo bench` passes --bench; a filter argument is accepted and ignored.
+    println!("amb-hil benchmarks: {REPS} batches per case, figures are medians");
+    let rig = seed_rig();
+    let mut plant = RigidPlant::new(&rig).unwrap();
+    let mut ctrl = controller();
+    // A representative operating point: levitated, currents flowing.
+    let mut cmd = CurrentCommand::default();
+    for k in 0..2000u32 {
+        let s = SensorSample { tick: k, flags: 0, adc_counts: plant.read_sensors() };
+        let next = ctrl.step(&s);
+        plant.step(&cmd);
+        cmd = next;
+    }
+    let plant_ns = report(
+        &format!("plant step ({} RK4 sub-steps)", rig.substeps),
+        measure(20_000, |n| {
+            for _ in 0..n {
+                plant.step(black_box(&cmd));
+            }
+        }),
+    );
+    let sample = SensorSample { tick: 1, flags: 0, adc_counts: plant.read_sensors() };
+    let ctrl_ns = report(
+        "controller step (5 PID axes)",
+        measure(200_000, |n| {
+            for _ in 0..n {
+                black_box(ctrl.step(black_box(&sample)));
+            }
+        }),
+    );
+    let steps = 20_000;
+    let lock_inproc = median((0..REPS).map(|_| lockstep_over(steps, || amb_link::inproc::pair(64))).collect());
+    let inproc_ns = report("lockstep step over inproc (2 threads)", lock_inproc);
+    let mut r = 0;
+    let lock_iox = median(
+        (0..REPS)
+            .map(|_| {
+                r += 1;
+                lockstep_over(steps, || iox_pair(&format!("loop{r}")))
+            })
+            .collect(),
+    );
+    let iox_ns = report("lockstep step over iceoryx2 (2 threads)", lock_iox);
+    let mut r = 0;
+    let pp = median(
+        (0..REPS)
+            .map(|_| {
+                r += 1;
+                iox_ping_pong(steps, &format!("pp{r}"))
+            })
+            .collect(),
+    );
+    let pp_ns = report("bare iceoryx2 ping-pong round trip", pp);
+    let in_loop_rt = iox_ns - plant_ns - ctrl_ns;
+    println!();
+    println!("lockstep steps/s over inproc:    {:>10.0}", 1e9 / inproc_ns);
+    println!("lockstep steps/s over iceoryx2:  {:>10.0}", 1e9 / iox_ns);
+    println!("real-time factor at 10 kHz over iceoryx2: {:.2}", 1e9 / iox_ns / 10_000.0);
+    println!("iceoryx2 round trip in the loop (step - plant - ctrl): {in_loop_rt:.0} ns");
+    println!("ratio in-loop round trip / bare ping-pong: {:.2}", in_loop_rt / pp_ns);
+    println!("ratio lockstep step over iceoryx2 / bare ping-pong: {:.2}", iox_ns / pp_ns);
+}

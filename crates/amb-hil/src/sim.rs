@@ -1,0 +1,70 @@
+//! One-process runners.
+//!
+//! - [`run_direct`]: plant and controller interleaved in one thread with the
+//!   same one-period command delay as the loops; no link. The fastest way to
+//!   produce a trace (`amb sim`) and an independent check of the loops: its
+//!   digest must equal theirs.
+//! - [`run_inproc`]: the real plant loop and controller loop on two threads
+//!   over the crossbeam link (`amb hil --link inproc`).
+use amb_control::Controller;
+use amb_plant::PlantModel;
+use amb_signals::{sample_flags, CurrentCommand, SensorSample};
+
+use crate::ctrl_loop::{self, CtrlLoopConfig, CtrlLoopReport};
+use crate::plant_loop::{self, PlantLoopConfig, PlantLoopError, PlantLoopReport};
+use crate::trace::{RecordTx, TraceRow, TraceSink};
+
+/// Runs `steps` ticks of plant and controller in one thread, feeding every
+/// row to `sink` (not real-time: nothing is ever dropped).
+pub fn run_direct<P: PlantModel>(
+    plant: &mut P,
+    ctrl: &mut Controller,
+    steps: u64,
+    sink: &mut TraceSink,
+) -> std::io::Result<()> {
+    let mut applied = CurrentCommand { answers_tick: u32::MAX, ..Default::default() };
+    for k in 0..steps {
+        let sample = SensorSample {
+            tick: k as u32,
+            flags: if k + 1 == steps { sample_flags::END } else { 0 },
+            adc_counts: plant.read_sensors(),
+        };
+        let row = TraceRow {
+            tick: sample.tick,
+            time_s: plant.time_s(),
+            sensor_counts: sample.adc_counts,
+            applied_answers_tick: applied.answers_tick,
+            applied_flags: applied.flags,
+            applied_coil_counts: applied.coil_counts,
+            obs: plant.observe(),
+            ..Default::default()
+        };
+        // The answer to sample k is applied from tick k+1 on.
+        let answer = ctrl.step(&sample);
+        plant.step(&applied);
+        applied = answer;
+        sink.push(&row)?;
+    }
+    Ok(())
+}
+
+/// Runs the plant loop and the controller loop on two threads over the
+/// in-process link.
+pub fn run_inproc<P: PlantModel>(
+    plant: &mut P,
+    mut ctrl: Controller,
+    pcfg: &PlantLoopConfig,
+    ccfg: &CtrlLoopConfig,
+    rec: &RecordTx,
+) -> Result<(PlantLoopReport, CtrlLoopReport), String> {
+    let (mut pe, mut ce) = amb_link::inproc::pair(64);
+    std::thread::scope(|s| {
+        let ctrl_thread = s.spawn(move || ctrl_loop::run(&mut ctrl, &mut ce, ccfg));
+        let prep = plant_loop::handshake(&mut pe, pcfg.handshake_timeout)
+            .and_then(|_| plant_loop::run(plant, &mut pe, pcfg, rec));
+        let crep = ctrl_thread.join().map_err(|_| "controller thread panicked".to_string())?;
+        let prep = prep.map_err(|e: PlantLoopError| e.to_string())?;
+        let crep = crep.map_err(|e| e.to_string())?;
+        Ok((prep, crep))
+    })
+}

@@ -1,0 +1,324 @@
+//! iceoryx2 link: two publish-subscribe services in shared memory, one per
+//! direction, under `amb/<instance>/...` so two rigs or two test runs on one
+//! machine never collide.
+//!
+//! - Payloads are the fixed-size `#[repr(C)]` messages of `amb-signals`,
+//!   wrapped in [`IoxSample`] / [`IoxCommand`] with a versioned type name, so a
+//!   peer built from an incompatible layout cannot open the service.
+//! - Safe overflow is off and the publisher's back-pressure strategy is
+//!   `DiscardData`: a sample that finds the subscriber's buffer full is not
+//!   delivered and is counted in `overflow_dropped` (iceoryx2's default would
+//!   silently overwrite the oldest sample).
+//! - Both ends remove the resources of dead nodes (a crashed earlier run)
+//!   before opening the services.
+//! - iceoryx2's own signal handling is disabled: the binaries handle SIGINT
+//!   and SIGTERM themselves and flush their records.
+use core::fmt::Debug;
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+
+use amb_signals::{CurrentCommand, SensorSample};
+
+use crate::{Endpoint, LinkError, LinkStats};
+
+/// Settings of the iceoryx2 link (`configs/links/iceoryx2.toml`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct IoxSettings {
+    /// Instance name: services are `amb/<instance>/sensors` and
+    /// `amb/<instance>/commands`. Letters, digits, `-`, `_`; 1..=64 chars.
+    pub instance: String,
+    /// Subscriber buffer, samples per direction; 1..=1024. The loop has at
+    /// most two messages in flight per direction; the default 16 leaves room
+    /// for a controller that stalls for a while without loss.
+    pub buffer_size: usize,
+}
+
+impl Default for IoxSettings {
+    fn default() -> Self {
+        Self { instance: "default".into(), buffer_size: 16 }
+    }
+}
+
+impl IoxSettings {
+    /// Checks the instance name and buffer size.
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = !self.instance.is_empty()
+            && self.instance.len() <= 64
+            && self.instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            return Err(format!(
+                "iceoryx2 instance name {:?} is invalid (allowed: 1..=64 of [A-Za-z0-9_-])",
+                self.instance
+            ));
+        }
+        if !(1..=1024).contains(&self.buffer_size) {
+            return Err(format!(
+                "iceoryx2 buffer_size = {} is out of range (allowed 1 ..= 1024)",
+                self.buffer_size
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Shared-memory payload of the sensor direction.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct IoxSample(pub SensorSample);
+/// Shared-memory payload of the command direction.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct IoxCommand(pub CurrentCommand);
+
+// SAFETY: both are `#[repr(C)]`, `Copy`, made of integers only (no pointers,
+// no references, no heap); the type names carry a layout version.
+unsafe impl ZeroCopySend for IoxSample {
+    unsafe fn type_name() -> &'static str {
+        "amb::SensorSample/v1"
+    }
+}
+// SAFETY: as above.
+unsafe impl ZeroCopySend for IoxCommand {
+    unsafe fn type_name() -> &'static str {
+        "amb::CurrentCommand/v1"
+    }
+}
+
+/// Wraps a message into its shared-memory payload and back.
+pub trait Wire: Copy + Debug + 'static {
+    /// The shared-memory payload type.
+    type Payload: ZeroCopySend + Copy + Debug + Default + 'static;
+    /// Message to payload.
+    fn wrap(self) -> Self::Payload;
+    /// Payload to message.
+    fn unwrap(p: Self::Payload) -> Self;
+}
+impl Wire for SensorSample {
+    type Payload = IoxSample;
+    fn wrap(self) -> IoxSample {
+        IoxSample(self)
+    }
+    fn unwrap(p: IoxSample) -> Self {
+        p.0
+    }
+}
+impl Wire for CurrentCommand {
+    type Payload = IoxCommand;
+    fn wrap(self) -> IoxCommand {
+        IoxCommand(self)
+    }
+    fn unwrap(p: IoxCommand) -> Self {
+        p.0
+    }
+}
+
+/// One end of the iceoryx2 link.
+pub struct IoxEnd<Tx: Wire, Rx: Wire> {
+    // Field order matters for drop: ports before the node.
+    publisher: Publisher<ipc::Service, Tx::Payload, ()>,
+    subscriber: Subscriber<ipc::Service, Rx::Payload, ()>,
+    _node: Node<ipc::Service>,
+    stats: LinkStats,
+    /// Set once a send reached a subscriber; undelivered sends before that
+    /// are the peer not being up yet, not losses.
+    peer_seen: bool,
+    /// Dead nodes whose resources were removed at start.
+    pub cleaned_dead_nodes: u64,
+}
+
+/// The plant's end: publishes samples, subscribes to commands.
+pub type IoxPlantEnd = IoxEnd<SensorSample, CurrentCommand>;
+/// The controller's end: publishes commands, subscribes to samples.
+pub type IoxCtrlEnd = IoxEnd<CurrentCommand, SensorSample>;
+
+fn open_err(what: impl Into<String>, e: impl Debug) -> LinkError {
+    LinkError::Open { what: what.into(), reason: format!("{e:?}") }
+}
+
+fn service<P: ZeroCopySend + Debug + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    settings: &IoxSettings,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, P, ()>, LinkError>
+{
+    let sname: ServiceName =
+        name.try_into().map_err(|e| open_err(format!("iceoryx2 service name {name}"), e))?;
+    node.service_builder(&sname)
+        .publish_subscribe::<P>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(settings.buffer_size)
+        .history_size(0)
+        .max_publishers(2)
+        .max_subscribers(2)
+        .max_nodes(4)
+        .open_or_create()
+        .map_err(|e| {
+            open_err(
+                format!("iceoryx2 service {name}"),
+                format!(
+                    "{e:?} (a peer with other settings or an incompatible build may hold it; \
+                     stop it or use another --instance)"
+                ),
+            )
+        })
+}
+
+impl<Tx: Wire, Rx: Wire> IoxEnd<Tx, Rx> {
+    fn open(settings: &IoxSettings, role: &str, tx_dir: &str, rx_dir: &str) -> Result<Self, LinkError> {
+        settings.validate().map_err(|e| LinkError::Open { what: "iceoryx2 link".into(), reason: e })?;
+        let node_name = format!("amb-{role}-{}", settings.instance);
+        let node_name_v: NodeName =
+            node_name.as_str().try_into().map_err(|e| open_err(format!("node name {node_name}"), e))?;
+        // iceoryx2 runs on its built-in defaults (no config file); its log
+        // goes to stderr from warnings up only when AMB_IOX_LOG is set.
+        if std::env::var_os("AMB_IOX_LOG").is_none() {
+            iceoryx2::prelude::set_log_level(LogLevel::Error);
+        }
+        let node = NodeBuilder::new()
+            .name(&node_name_v)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| open_err("iceoryx2 node", e))?;
+        let cleaned = node.try_cleanup_dead_nodes().cleanups;
+        let base = format!("amb/{}", settings.instance);
+        let tx_service = service::<Tx::Payload>(&node, &format!("{base}/{tx_dir}"), settings)?;
+        let rx_service = service::<Rx::Payload>(&node, &format!("{base}/{rx_dir}"), settings)?;
+        let publisher = tx_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| open_err(format!("iceoryx2 publisher on {base}/{tx_dir}"), e))?;
+        let subscriber = rx_service
+            .subscriber_builder()
+            .buffer_size(settings.buffer_size)
+            .create()
+            .map_err(|e| open_err(format!("iceoryx2 subscriber on {base}/{rx_dir}"), e))?;
+        Ok(Self {
+            publisher,
+            subscriber,
+            _node: node,
+            stats: LinkStats::default(),
+            peer_seen: false,
+            cleaned_dead_nodes: cleaned,
+        })
+    }
+}
+
+impl IoxPlantEnd {
+    /// Opens the plant's end of instance `settings.instance`.
+    pub fn plant(settings: &IoxSettings) -> Result<Self, LinkError> {
+        Self::open(settings, "plant", "sensors", "commands")
+    }
+}
+
+impl IoxCtrlEnd {
+    /// Opens the controller's end of instance `settings.instance`.
+    pub fn ctrl(settings: &IoxSettings) -> Result<Self, LinkError> {
+        Self::open(settings, "ctrl", "commands", "sensors")
+    }
+}
+
+impl<Tx: Wire, Rx: Wire> Endpoint for IoxEnd<Tx, Rx> {
+    type Tx = Tx;
+    type Rx = Rx;
+
+    fn send(&mut self, msg: &Tx) -> Result<(), LinkError> {
+        let delivered = self
+            .publisher
+            .send_copy(msg.wrap())
+            .map_err(|e| LinkError::Send(format!("iceoryx2: {e:?}")))?;
+        self.stats.sent += 1;
+        if delivered > 0 {
+            self.peer_seen = true;
+        } else if self.peer_seen {
+            self.stats.overflow_dropped += 1;
+        }
+        Ok(())
+    }
+
+    fn try_recv(&mut self) -> Result<Option<Rx>, LinkError> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => {
+                self.stats.received += 1;
+                Ok(Some(Rx::unwrap(*s.payload())))
+            }
+            Ok(None) => Ok(None),
+            Err(e) => Err(LinkError::Recv(format!("iceoryx2: {e:?}"))),
+        }
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    fn name(&self) -> &'static str {
+        "iceoryx2"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    fn unique(tag: &str) -> IoxSettings {
+        IoxSettings { instance: format!("t-{tag}-{}", std::process::id()), buffer_size: 4 }
+    }
+
+    #[test]
+    fn round_trip_in_one_process() {
+        let s = unique("rt");
+        let mut plant = IoxPlantEnd::plant(&s).unwrap();
+        let mut ctrl = IoxCtrlEnd::ctrl(&s).unwrap();
+        let sample = SensorSample { tick: 7, flags: 1, adc_counts: [1, -2, 3, -4, 5] };
+        plant.send(&sample).unwrap();
+        let got = ctrl.recv_until(Instant::now() + Duration::from_secs(2)).unwrap();
+        assert_eq!(got, Some(sample));
+        let mut cmd = CurrentCommand::default();
+        cmd.answers_tick = 7;
+        cmd.coil_counts[3] = 1300;
+        ctrl.send(&cmd).unwrap();
+        assert_eq!(plant.recv_until(Instant::now() + Duration::from_secs(2)).unwrap(), Some(cmd));
+    }
+
+    #[test]
+    fn overflow_is_counted_not_silent() {
+        let s = unique("ovf");
+        let mut plant = IoxPlantEnd::plant(&s).unwrap();
+        let mut ctrl = IoxCtrlEnd::ctrl(&s).unwrap();
+        for t in 0..10u32 {
+            plant.send(&SensorSample { tick: t, ..Default::default() }).unwrap();
+        }
+        // Buffer of 4: 4 delivered, 6 counted as dropped.
+        assert_eq!(plant.stats().overflow_dropped, 6);
+        let mut n = 0;
+        while let Some(m) = ctrl.try_recv().unwrap() {
+            assert_eq!(m.tick, n);
+            n += 1;
+        }
+        assert_eq!(n, 4);
+    }
+
+    #[test]
+    fn instances_do_not_collide() {
+        let a = unique("a");
+        let b = unique("b");
+        let mut pa = IoxPlantEnd::plant(&a).unwrap();
+        let mut _pb = IoxPlantEnd::plant(&b).unwrap();
+        let mut cb = IoxCtrlEnd::ctrl(&b).unwrap();
+        pa.send(&SensorSample { tick: 1, ..Default::default() }).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+        assert_eq!(cb.try_recv().unwrap(), None);
+    }
+
+    #[test]
+    fn bad_instance_name_is_a_clear_error() {
+        let s = IoxSettings { instance: "a/b".into(), buffer_size: 4 };
+        let err = IoxPlantEnd::plant(&s).err().unwrap().to_string();
+        assert!(err.contains("instance name"), "{err}");
+    }
+}

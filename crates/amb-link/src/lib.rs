@@ -1,0 +1,155 @@
+//! One transport interface between the plant (or a real amplifier board) and
+//! the controller, and its implementations.
+//!
+//! # The contract every implementation keeps
+//! - Messages are delivered unchanged (the same bits: every payload is integer
+//!   counts) and in the order they were sent, or not at all.
+//! - A message that fails an integrity check (CRC, alive counter, length) is
+//!   never returned: it is rejected and counted in [`LinkStats`].
+//! - Traffic the link does not own (foreign CAN ids, other services) is
+//!   ignored and counted apart ([`LinkStats::foreign_ignored`]).
+//! - Nothing is dropped silently: a message lost to a full buffer is counted
+//!   ([`LinkStats::overflow_dropped`]) where the transport can tell.
+//! - `send` and `try_recv` never block, never allocate after construction and
+//!   take no lock shared with another real-time thread.
+//!
+//! Implementations: [`inproc`] (crossbeam channels, one process),
+//! [`iox`] (iceoryx2 publish-subscribe, shared memory), [`can`] (SocketCAN,
+//! classic CAN or CAN FD, E2E-protected frames).
+use std::time::{Duration, Instant};
+
+use amb_signals::{CurrentCommand, SensorSample};
+
+#[cfg(feature = "can")]
+pub mod can;
+pub mod inproc;
+#[cfg(feature = "iceoryx2")]
+pub mod iox;
+
+/// Counters every link keeps. All counts since the link was opened.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Messages handed to the transport.
+    pub sent: u64,
+    /// Messages accepted and returned by `try_recv`.
+    pub received: u64,
+    /// Frames rejected for a wrong CRC.
+    pub rejected_crc: u64,
+    /// Frames rejected for a repeated alive counter (stale data).
+    pub rejected_repeated: u64,
+    /// Frames rejected for a counter that skipped more than allowed.
+    pub rejected_sequence: u64,
+    /// Frames rejected for a wrong length / DLC or wrong frame kind.
+    pub rejected_length: u64,
+    /// Frames or messages the link does not own (foreign ids), ignored.
+    pub foreign_ignored: u64,
+    /// Messages lost because a buffer was full, where the transport reports it.
+    pub overflow_dropped: u64,
+}
+
+impl LinkStats {
+    /// All rejected frames, whatever the reason.
+    pub fn rejected(&self) -> u64 {
+        self.rejected_crc + self.rejected_repeated + self.rejected_sequence + self.rejected_length
+    }
+}
+
+/// Transport failure. Integrity failures are not errors (they are counted);
+/// these are failures of the transport itself.
+#[derive(Debug)]
+pub enum LinkError {
+    /// The transport could not be opened; `what` says which resource and why.
+    Open { what: String, reason: String },
+    /// Sending failed at the OS / middleware level.
+    Send(String),
+    /// Receiving failed at the OS / middleware level.
+    Recv(String),
+}
+
+impl std::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkError::Open { what, reason } => write!(f, "cannot open {what}: {reason}"),
+            LinkError::Send(e) => write!(f, "link send failed: {e}"),
+            LinkError::Recv(e) => write!(f, "link receive failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+/// One end of a link: sends `Tx`, receives `Rx`.
+///
+/// The plant end is `Endpoint<Tx = SensorSample, Rx = CurrentCommand>`
+/// ([`PlantEnd`]); the controller end is the reverse ([`CtrlEnd`]).
+pub trait Endpoint {
+    /// What this end sends.
+    type Tx: Copy;
+    /// What this end receives.
+    type Rx: Copy;
+
+    /// Sends one message without blocking.
+    fn send(&mut self, msg: &Self::Tx) -> Result<(), LinkError>;
+
+    /// Returns the next valid received message, if any, without blocking.
+    /// Invalid or foreign frames met on the way are consumed and counted.
+    fn try_recv(&mut self) -> Result<Option<Self::Rx>, LinkError>;
+
+    /// Waits for the next valid message until `deadline`. The default polls
+    /// [`try_recv`](Self::try_recv), spinning briefly and then yielding, so
+    /// that two lockstep processes can share two cores. Transports with a
+    /// blocking receive (CAN) override it.
+    fn recv_until(&mut self, deadline: Instant) -> Result<Option<Self::Rx>, LinkError> {
+        let mut spins = 0u32;
+        loop {
+            if let Some(m) = self.try_recv()? {
+                return Ok(Some(m));
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            spins = spins.saturating_add(1);
+            if spins < 2_000 {
+                std::hint::spin_loop();
+            } else if spins < 20_000 {
+                std::thread::yield_now();
+            } else {
+                std::thread::sleep(Duration::from_micros(20));
+            }
+        }
+    }
+
+    /// Counters of this end.
+    fn stats(&self) -> LinkStats;
+
+    /// Short name for reports: `inproc`, `iceoryx2`, `can`, `canfd`.
+    fn name(&self) -> &'static str;
+}
+
+/// The plant's (or board's) end of a link.
+pub trait PlantEnd: Endpoint<Tx = SensorSample, Rx = CurrentCommand> {}
+impl<T: Endpoint<Tx = SensorSample, Rx = CurrentCommand>> PlantEnd for T {}
+
+/// The controller's end of a link.
+pub trait CtrlEnd: Endpoint<Tx = CurrentCommand, Rx = SensorSample> {}
+impl<T: Endpoint<Tx = CurrentCommand, Rx = SensorSample>> CtrlEnd for T {}
+
+impl<E: Endpoint + ?Sized> Endpoint for Box<E> {
+    type Tx = E::Tx;
+    type Rx = E::Rx;
+    fn send(&mut self, msg: &Self::Tx) -> Result<(), LinkError> {
+        (**self).send(msg)
+    }
+    fn try_recv(&mut self) -> Result<Option<Self::Rx>, LinkError> {
+        (**self).try_recv()
+    }
+    fn recv_until(&mut self, deadline: Instant) -> Result<Option<Self::Rx>, LinkError> {
+        (**self).recv_until(deadline)
+    }
+    fn stats(&self) -> LinkStats {
+        (**self).stats()
+    }
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+}

@@ -1,0 +1,88 @@
+//! The nonlinear AMB force law of one actuator axis (seed 000, eq. 2).
+//!
+//! ```text
+//! f = 1/4 mu0 A N^2 cos(a0) [ (i+ / (C0 - s cos a0))^2 - (i- / (C0 + s cos a0))^2 ]
+//! ```
+//!
+//! with the actual coil currents `i+` (the coil pulling towards `+s`) and
+//! `i-`, the rotor displacement `s` along the axis at the actuator plane,
+//! nominal gap `C0`, pole area `A`, turns `N`, pole angle `a0` (22.5 deg for
+//! an 8-pole radial AMB, 0 for a thrust magnet). In the differential driving
+//! mode `i+- = i0 +- ic`, which is the seed's form.
+//!
+//! Linearised at `s = 0, ic = 0` (physics.md section 4):
+//! `ki = mu0 A N^2 i0 cos(a0) / C0^2`, `ks = mu0 A N^2 i0^2 cos^2(a0) / C0^3`,
+//! and `f ~ ki ic + ks s`: the magnet is destabilising (`ks > 0` pushes away
+//! from the centre).
+//!
+//! Gap guard: each gap `C0 -+ s cos a0` is clamped at
+//! `MIN_GAP_FRACTION * C0` (see [`crate::MIN_GAP_FRACTION`]); the caller is
+//! told how many were clamped. The force stays finite for any finite input.
+
+use crate::{MIN_GAP_FRACTION, MU0_H_PER_M};
+
+/// Constants of one magnet axis (a pair of opposing coils).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MagnetAxis {
+    /// `1/4 mu0 A N^2 cos(a0)`, N m^2 / A^2.
+    pub k_n_m2_per_a2: f64,
+    /// Nominal gap `C0`, m.
+    pub air_gap_m: f64,
+    /// `cos(a0)`.
+    pub cos_alpha0: f64,
+    /// Gap floor, m.
+    pub min_gap_m: f64,
+}
+
+impl MagnetAxis {
+    /// From the geometry: nominal gap (m), pole area (m^2), turns per coil,
+    /// pole angle (deg).
+    pub fn new(
+        air_gap_m: f64,
+        pole_area_m2: f64,
+        turns_per_coil: u32,
+        pole_angle_deg: f64,
+    ) -> Self {
+        let n = turns_per_coil as f64;
+        let cos_alpha0 = pole_angle_deg.to_radians().cos();
+        Self {
+            k_n_m2_per_a2: 0.25 * MU0_H_PER_M * pole_area_m2 * n * n * cos_alpha0,
+            air_gap_m,
+            cos_alpha0,
+            min_gap_m: MIN_GAP_FRACTION * air_gap_m,
+        }
+    }
+
+    /// Net force along the axis, N, and the number of gaps (0..=2) that hit
+    /// the floor.
+    #[inline]
+    pub fn force_n(&self, s_m: f64, i_plus_a: f64, i_minus_a: f64) -> (f64, u32) {
+        let d = s_m * self.cos_alpha0;
+        let mut clamped = 0;
+        let mut g_plus = self.air_gap_m - d;
+        if g_plus.is_nan() || g_plus < self.min_gap_m {
+            g_plus = self.min_gap_m;
+            clamped += 1;
+        }
+        let mut g_minus = self.air_gap_m + d;
+        if g_minus.is_nan() || g_minus < self.min_gap_m {
+            g_minus = self.min_gap_m;
+            clamped += 1;
+        }
+        let a = i_plus_a / g_plus;
+        let b = i_minus_a / g_minus;
+        (self.k_n_m2_per_a2 * (a * a - b * b), clamped)
+    }
+
+    /// Force/current factor `ki` at bias `i0` (closed form), N/A.
+    pub fn ki_n_per_a(&self, bias_a: f64) -> f64 {
+        4.0 * self.k_n_m2_per_a2 * bias_a / (self.air_gap_m * self.air_gap_m)
+    }
+
+    /// Negative stiffness `ks` at bias `i0` (closed form, positive number =
+    /// destabilising), N/m.
+    pub fn ks_n_per_m(&self, bias_a: f64) -> f64 {
+        4.0 * self.k_n_m2_per_a2 * bias_a * bias_a * self.cos_alpha0
+            / (self.air_gap_m * self.air_gap_m * self.air_gap_m)
+    }
+}

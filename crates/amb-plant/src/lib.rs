@@ -1,0 +1,302 @@
+//! AMB plant: rotor, nonlinear AMB force law, amplifiers, sensors,
+//! fixed-step integrator; one deterministic step per exchange period.
+//!
+//! The plant stands in for "amplifier board + coils + sensors + rotor" (and,
+//! later, the moving base). It owns time: [`PlantModel::step`] advances it by
+//! exactly one exchange period `T` applying one [`CurrentCommand`]; nothing
+//! else changes the state. Everything is plain `f64` arithmetic in a fixed
+//! order, with no wall clock, no randomness and no allocation inside `step`,
+//! so the same rig and the same command sequence give the same trace, bit
+//! for bit.
+//!
+//! First model: [`RigidPlant`], a rigid rotor (see its docs for the
+//! equations, the frames and the integrator).
+#![forbid(unsafe_code)]
+
+use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
+use std::fmt;
+
+pub mod force;
+mod rigid;
+
+pub use rigid::{validate_rig, RigidPlant, RigidState};
+
+/// Vacuum permeability used by the force law, H/m (the classical
+/// `4 pi 1e-7`; the 2019 SI value differs by 1e-10, irrelevant here).
+pub const MU0_H_PER_M: f64 = 4.0e-7 * std::f64::consts::PI;
+
+/// The smallest magnetic gap the force law evaluates, as a fraction of the
+/// nominal air gap. A gap below it is clamped to it and counted
+/// ([`Observation::gap_clamped`]); the force stays finite.
+pub const MIN_GAP_FRACTION: f64 = 0.01;
+
+/// The rotor as a rigid body. Axial positions `z` are in the base frame B
+/// (origin at the centre of AMB1, `z` from AMB1 to AMB2).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RotorParams {
+    /// Rotor mass, kg; 0.01..=1e4.
+    pub mass_kg: f64,
+    /// Overall rotor length, m; 0.01..=20.
+    pub length_m: f64,
+    /// Axial position of the rotor end nearer AMB1, m (the other end is at
+    /// `left_end_z_m + length_m`); -20..=20.
+    pub left_end_z_m: f64,
+    /// Axial position of the centre of mass, m; within the rotor.
+    pub center_of_mass_z_m: f64,
+    /// Transverse (diametral) moment of inertia about the centre of mass,
+    /// kg m^2; 1e-6..=1e4.
+    pub transverse_inertia_kg_m2: f64,
+    /// Polar moment of inertia, kg m^2; 0..=1e4 (used by the gyroscopic
+    /// terms, i.e. only when a spin speed is set).
+    pub polar_inertia_kg_m2: f64,
+}
+
+/// One radial AMB (8-pole C-type heteropolar, two perpendicular axes).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RadialAmbParams {
+    /// Axial position of the actuator plane, m; within the rotor.
+    pub z_m: f64,
+    /// Nominal air gap `C0` between rotor and poles, m; 1e-5..=0.01.
+    pub air_gap_m: f64,
+    /// Area of one pole `A`, m^2; 1e-7..=0.1.
+    pub pole_area_m2: f64,
+    /// Turns per coil `N`; 1..=100000.
+    pub turns_per_coil: u32,
+    /// Pole angle `alpha0` between a pole's axis and the force axis, deg;
+    /// 0..=60 (22.5 for 8 poles).
+    pub pole_angle_deg: f64,
+    /// Rotation of the actuator's "x" axis from the base x axis about z,
+    /// deg; -180..=180 (its "y" axis is 90 deg further). 0 = aligned.
+    pub axis_angle_deg: f64,
+    /// Resistance of one coil, ohm; 1e-3..=1e3.
+    pub coil_resistance_ohm: f64,
+    /// Inductance of one coil at the nominal gap, H; 1e-6..=10.
+    pub coil_inductance_h: f64,
+}
+
+/// The axial AMB pair (two thrust magnets, one each side of a collar; pole
+/// angle 0).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxialAmbParams {
+    /// Nominal axial air gap of each magnet, m; 1e-5..=0.01.
+    pub air_gap_m: f64,
+    /// Effective pole area `A` of the law `f = mu0 A N^2 / 4 (i/g)^2`, m^2;
+    /// 1e-7..=0.1.
+    pub pole_area_m2: f64,
+    /// Turns per coil `N`; 1..=100000.
+    pub turns_per_coil: u32,
+    /// Resistance of one coil, ohm; 1e-3..=1e3.
+    pub coil_resistance_ohm: f64,
+    /// Inductance of one coil at the nominal gap, H; 1e-6..=10.
+    pub coil_inductance_h: f64,
+}
+
+/// Displacement sensors: radial pairs at two planes plus one axial sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorParams {
+    /// Axial positions of sensor planes 1 (near AMB1) and 2, m; within the
+    /// rotor.
+    pub plane_z_m: [f64; 2],
+    /// Rotation of the sensors' "x" axis from the base x axis, deg;
+    /// -180..=180.
+    pub axis_angle_deg: f64,
+    /// First-order low-pass cut-off of every sensor channel, Hz;
+    /// 1..=1e6 (and the integrator must resolve it, see [`RigidPlant`]).
+    pub cutoff_hz: f64,
+}
+
+/// Power amplifiers (one per coil, identical).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AmplifierParams {
+    /// Current-loop bandwidth: first-order cut-off, Hz; 1..=1e6.
+    pub cutoff_hz: f64,
+    /// Supply voltage `V_max` limiting the current slew, V; 0.1..=1e4.
+    pub supply_voltage_v: f64,
+    /// Largest coil current the amplifier delivers, A; 0.01..=1e3.
+    pub max_current_a: f64,
+}
+
+/// Touchdown (auxiliary) bearings. There is no contact model yet: positions
+/// and clearances are carried for reports and the later contact model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TouchdownParams {
+    /// Axial positions of TDB1 (AMB1 side) and TDB2, m; within the rotor.
+    pub z_m: [f64; 2],
+    /// Radial clearance `C_TDB`, m; 1e-6..=0.01, below the AMB air gaps.
+    pub radial_clearance_m: f64,
+    /// Axial clearance, m; 1e-6..=0.01, below the axial AMB air gap.
+    pub axial_clearance_m: f64,
+}
+
+/// Everything the plant needs about the rig. Built from a rig file by
+/// `amb-config`, or [`seed_rig`]. Units in every name.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigParams {
+    /// Rig name, for reports.
+    pub name: String,
+    /// Interface quantisation: sensor m/count, amplifier A/count.
+    pub scaling: Scaling,
+    /// Sensor/command exchange rate `1/T`, Hz; 10..=1e6.
+    pub exchange_rate_hz: f64,
+    /// Integrator sub-steps per exchange period; 1..=10000.
+    pub substeps: u32,
+    /// Rotor.
+    pub rotor: RotorParams,
+    /// Radial AMBs: AMB1 (sensor plane 1 side), AMB2.
+    pub radial_amb: [RadialAmbParams; 2],
+    /// Axial AMB pair.
+    pub axial_amb: AxialAmbParams,
+    /// Displacement sensors.
+    pub sensors: SensorParams,
+    /// Power amplifiers.
+    pub amplifier: AmplifierParams,
+    /// Touchdown bearings.
+    pub touchdown: TouchdownParams,
+    /// Initial gravity in the base frame B, m/s^2, each component
+    /// -1000..=1000; `(-9.81, 0, 0)` for a base at rest (x is up). The plant
+    /// keeps its own copy, changeable per step ([`RigidPlant::set_gravity_b_m_s2`]).
+    pub gravity_b_m_s2: [f64; 3],
+}
+
+impl RigParams {
+    /// Exchange period `T = 1 / exchange_rate_hz`, s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.exchange_rate_hz
+    }
+}
+
+/// The seed 000 rig (Zhang et al.) as a rigid rotor: the same values as
+/// `configs/rigs/zhang2023-rigid.toml` (see that file for which are from the
+/// paper and which are assumptions, with their rationale).
+pub fn seed_rig() -> RigParams {
+    let amb = |z_m: f64| RadialAmbParams {
+        z_m,
+        air_gap_m: 0.3e-3,
+        pole_area_m2: 200e-6,
+        turns_per_coil: 120,
+        pole_angle_deg: 22.5,
+        axis_angle_deg: 0.0,
+        coil_resistance_ohm: 1.0,
+        coil_inductance_h: 6.0e-3,
+    };
+    RigParams {
+        name: "zhang2023-rigid".to_string(),
+        scaling: Scaling {
+            sensor_m_per_count: 1e-7,
+            current_a_per_count: 1e-3,
+        },
+        exchange_rate_hz: 10_000.0,
+        substeps: 10,
+        rotor: RotorParams {
+            mass_kg: 5.25,
+            length_m: 0.84,
+            left_end_z_m: -0.16,
+            center_of_mass_z_m: 0.26,
+            transverse_inertia_kg_m2: 0.309,
+            polar_inertia_kg_m2: 6.7e-4,
+        },
+        radial_amb: [amb(0.0), amb(0.52)],
+        axial_amb: AxialAmbParams {
+            air_gap_m: 0.4e-3,
+            pole_area_m2: 400e-6,
+            turns_per_coil: 100,
+            coil_resistance_ohm: 1.0,
+            coil_inductance_h: 6.3e-3,
+        },
+        sensors: SensorParams {
+            plane_z_m: [-0.04, 0.56],
+            axis_angle_deg: 0.0,
+            cutoff_hz: 5000.0,
+        },
+        amplifier: AmplifierParams {
+            cutoff_hz: 1500.0,
+            supply_voltage_v: 48.0,
+            max_current_a: 3.0,
+        },
+        touchdown: TouchdownParams {
+            z_m: [-0.07, 0.59],
+            radial_clearance_m: 0.125e-3,
+            axial_clearance_m: 0.2e-3,
+        },
+        gravity_b_m_s2: [-9.81, 0.0, 0.0],
+    }
+}
+
+/// What a plant is, to the loop that drives it.
+///
+/// Contract: `step` is the only state change; `read_sensors` and `observe`
+/// are pure reads at the current time `time_s() = tick * period_s()`. The
+/// loop reads sample k, then calls `step` with the command answering k-1
+/// (one period of computation delay).
+pub trait PlantModel {
+    /// Exchange period T, s.
+    fn period_s(&self) -> f64;
+    /// Plant time, s (= tick * T).
+    fn time_s(&self) -> f64;
+    /// Sensor ADC counts at the current time, order `x1, y1, x2, y2, z`.
+    fn read_sensors(&self) -> [i16; AXES];
+    /// Advance one period T applying `cmd` (coil references, ENABLE flag).
+    /// Without ENABLE every coil reference is zero.
+    fn step(&mut self, cmd: &CurrentCommand);
+    /// Physical state for the trace.
+    fn observe(&self) -> Observation;
+}
+
+/// Physical quantities at the current time, for the trace.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Observation {
+    /// True rotor displacement at the sensor planes along the sensor axes
+    /// (x1, y1, x2, y2, z), m.
+    pub sensor_displacement_m: [f64; AXES],
+    /// Actual coil currents, A, order `[+, -]` per axis.
+    pub coil_current_a: [f64; COILS],
+    /// Net magnetic force per actuator axis (x at AMB1, y at AMB1, x at
+    /// AMB2, y at AMB2, z), along the actuator's own axes, N.
+    pub amb_force_n: [f64; AXES],
+    /// How often a gap hit its floor so far (counted once per gap per
+    /// integrator sub-step, at the sub-step's start state).
+    pub gap_clamped: u64,
+}
+
+/// Why a plant could not be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantError {
+    /// A parameter is not finite or outside its allowed range.
+    OutOfRange {
+        /// Field path in [`RigParams`], e.g. `radial_amb[1].air_gap_m`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// Smallest allowed value.
+        min: f64,
+        /// Largest allowed value.
+        max: f64,
+    },
+    /// Parameters are individually fine but inconsistent.
+    Inconsistent {
+        /// Field path of the offending parameter.
+        field: String,
+        /// What is wrong and what to change.
+        reason: String,
+    },
+}
+
+impl fmt::Display for PlantError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PlantError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            } => {
+                write!(f, "rig parameter {field} = {value:e} is out of range (allowed {min:e} ..= {max:e})")
+            }
+            PlantError::Inconsistent { field, reason } => {
+                write!(f, "rig parameter {field}: {reason}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for PlantError {}

@@ -1,0 +1,654 @@
+//! Rigid rotor on two radial AMBs and an axial AMB pair, static base.
+//!
+//! # Coordinates (base frame B, physics.md section 1)
+//!
+//! Origin at the centre of AMB1, `x` up (at rest), `z` along the rotor axis
+//! from AMB1 to AMB2. Generalised coordinates of the rigid rotor, at its
+//! centre of mass `z_c`: lateral `x, y`, tilts `a` (about x) and `b` (about
+//! y) with `b = dx/dz`, `a = -dy/dz`, and axial `z`. A point of the rotor
+//! axis at `z_p` is displaced by
+//!
+//! ```text
+//! x(z_p) = x + b (z_p - z_c),     y(z_p) = y - a (z_p - z_c)
+//! ```
+//!
+//! (small tilts; the axial displacement does not move the planes: `z` is
+//! micrometres against lever arms of decimetres).
+//!
+//! # Equations of motion
+//!
+//! Forces `Fx_j, Fy_j` at the actuator planes `z_j` (lever `l_j = z_j - z_c`),
+//! axial force `Fz`, gravity `g_b` (a field: a base-motion module may set it
+//! every step), spin speed `W` (0 unless set; gyroscopic disk terms of
+//! physics.md section 3 with `w = 0`):
+//!
+//! ```text
+//! m x''  = sum Fx_j + m g_bx          Id a'' = -sum l_j Fy_j - Ip W b'
+//! m y''  = sum Fy_j + m g_by          Id b'' =  sum l_j Fx_j + Ip W a'
+//! m z''  = Fz + m g_bz
+//! ```
+//!
+//! Each radial actuator has an "x" axis at angle `theta` from the base x
+//! axis and a "y" axis 90 deg further. A magnet axis with unit vector
+//! `u = (cos p, sin p)` sees `s = x(z_j) cos p + y(z_j) sin p` and its force
+//! `f(s, i+, i-)` ([`crate::force`]) is projected back: `Fx += f cos p`,
+//! `Fy += f sin p`.
+//!
+//! # Amplifiers and sensors
+//!
+//! Per coil, with reference `r` (zero without ENABLE), current `i`:
+//! `di/dt = clamp(wa (r - i), (-V - R i)/L, (V - R i)/L)`, `wa = 2 pi fa`,
+//! and `di/dt = 0` where it would leave `[0, i_max]` (the state is also
+//! clamped to that range after each sub-step). Per sensor channel:
+//! `y' = ws (x_true - y)`, then [`amb_signals::Scaling`] quantises `y` to
+//! ADC counts when read.
+//!
+//! # Integrator
+//!
+//! Classical fixed-step RK4 on the whole state (rotor, coil currents,
+//! sensor filters), `substeps` steps of `h = T / substeps` per exchange
+//! period; the coil references are held over the period (zero-order hold,
+//! as a DAC does). RK4 because the stiffest parts are the first-order lags,
+//! and at the seed's 10 sub-steps (`h` = 10 us) `wa h` = 0.09 and `ws h` =
+//! 0.31 are far inside RK4's stability limit (2.78) with a local relative
+//! error of `(w h)^5 / 120`: 6e-8 for the amplifier, 2.5e-5 for the 5 kHz
+//! sensor lag (the least exact part; more sub-steps tighten it as `h^4`).
+//! RK4 is 4th order for the smooth rotor dynamics (its energy error,
+//! `(w h)^6 / 72` per step, is ~1e-14 for a 150 Hz mode), and explicit with a fixed cost per step
+//! (no iteration, no allocation). [`RigidPlant::new`] rejects a rig where
+//! `max(wa, ws) h > 1`. The `min`/`max` of the slew limit make the
+//! right-hand side only piecewise smooth; RK4 then loses order locally at
+//! the switching instants, which the amplifier test bounds.
+//!
+//! `step` uses only `+ - * /`, `min` and `max`, in a fixed order: results
+//! are bit-identical between runs, and across IEEE-754 machines up to the
+//! platform `cos`/`sin` used once in `new` for the axis and pole angles.
+
+use crate::force::MagnetAxis;
+use crate::{Observation, PlantError, PlantModel, RigParams};
+use amb_signals::{command_flags, CurrentCommand, Scaling, AXES, COILS};
+use std::f64::consts::PI;
+
+const NQ: usize = 5; // x, y, a, b, z
+const I_V: usize = NQ; // start of rates
+const I_COIL: usize = 2 * NQ; // start of coil currents
+const I_SENS: usize = I_COIL + COILS; // start of sensor filter outputs
+const N: usize = I_SENS + AXES;
+
+type State = [f64; N];
+
+/// Mechanical state of the rigid rotor (at its centre of mass, frame B).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RigidState {
+    /// Lateral displacement x of the centre of mass, m.
+    pub x_m: f64,
+    /// Lateral displacement y of the centre of mass, m.
+    pub y_m: f64,
+    /// Tilt about x (`a = -dy/dz`), rad.
+    pub a_rad: f64,
+    /// Tilt about y (`b = dx/dz`), rad.
+    pub b_rad: f64,
+    /// Axial displacement, m.
+    pub z_m: f64,
+    /// Rate of x, m/s.
+    pub vx_m_s: f64,
+    /// Rate of y, m/s.
+    pub vy_m_s: f64,
+    /// Rate of a, rad/s.
+    pub va_rad_s: f64,
+    /// Rate of b, rad/s.
+    pub vb_rad_s: f64,
+    /// Rate of z, m/s.
+    pub vz_m_s: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Bearings {
+    Magnetic,
+    /// Test configuration: linear springs along each actuator axis.
+    LinearSprings {
+        radial_n_per_m: f64,
+        axial_n_per_m: f64,
+    },
+}
+
+/// Rigid-rotor plant (see the module docs for the model). Build with
+/// [`RigidPlant::new`]; drive through [`PlantModel`].
+#[derive(Clone, Debug)]
+pub struct RigidPlant {
+    rig: RigParams,
+    period_s: f64,
+    h_s: f64,
+    substeps: u32,
+    tick: u64,
+    x: State,
+    refs_a: [f64; COILS],
+    gap_clamped: u64,
+    gravity_b_m_s2: [f64; 3],
+    spin_rad_s: f64,
+    bearings: Bearings,
+    // Precomputed constants.
+    mass_kg: f64,
+    id_kg_m2: f64,
+    ip_kg_m2: f64,
+    amb_lever_m: [f64; 2],
+    sensor_lever_m: [f64; 2],
+    magnets: [MagnetAxis; AXES],
+    /// Unit vector (cos, sin) of each radial magnet axis, order x1 y1 x2 y2.
+    amb_dir: [(f64, f64); 4],
+    /// Unit vectors of the sensor axes "x" and "y".
+    sensor_dir: [(f64, f64); 2],
+    amp_w_rad_s: f64,
+    supply_v: f64,
+    max_current_a: f64,
+    coil_r_ohm: [f64; COILS],
+    coil_inv_l_per_h: [f64; COILS],
+    sensor_w_rad_s: f64,
+    scaling: Scaling,
+}
+
+struct Check<'a> {
+    r: &'a RigParams,
+}
+
+impl Check<'_> {
+    fn range(&self, field: &str, value: f64, min: f64, max: f64) -> Result<(), PlantError> {
+        if value.is_finite() && value >= min && value <= max {
+            Ok(())
+        } else {
+            Err(PlantError::OutOfRange {
+                field: field.to_string(),
+                value,
+                min,
+                max,
+            })
+        }
+    }
+    fn on_rotor(&self, field: &str, z: f64) -> Result<(), PlantError> {
+        let lo = self.r.rotor.left_end_z_m;
+        self.range(field, z, lo, lo + self.r.rotor.length_m)
+    }
+}
+
+/// Check every rig parameter (ranges as documented on the fields, plus
+/// consistency: positions on the rotor, AMB1 before AMB2, clearances below
+/// the gaps, integrator resolving the lags).
+pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
+    let c = Check { r };
+    c.range(
+        "scaling.sensor_m_per_count",
+        r.scaling.sensor_m_per_count,
+        1e-12,
+        1e-2,
+    )?;
+    c.range(
+        "scaling.current_a_per_count",
+        r.scaling.current_a_per_count,
+        1e-7,
+        1.0,
+    )?;
+    c.range("exchange_rate_hz", r.exchange_rate_hz, 10.0, 1e6)?;
+    c.range("substeps", r.substeps as f64, 1.0, 10_000.0)?;
+    let ro = &r.rotor;
+    c.range("rotor.mass_kg", ro.mass_kg, 0.01, 1e4)?;
+    c.range("rotor.length_m", ro.length_m, 0.01, 20.0)?;
+    c.range("rotor.left_end_z_m", ro.left_end_z_m, -20.0, 20.0)?;
+    c.on_rotor("rotor.center_of_mass_z_m", ro.center_of_mass_z_m)?;
+    c.range(
+        "rotor.transverse_inertia_kg_m2",
+        ro.transverse_inertia_kg_m2,
+        1e-6,
+        1e4,
+    )?;
+    c.range(
+        "rotor.polar_inertia_kg_m2",
+        ro.polar_inertia_kg_m2,
+        0.0,
+        1e4,
+    )?;
+    for (j, a) in r.radial_amb.iter().enumerate() {
+        let f = |k: &str| format!("radial_amb[{j}].{k}");
+        c.on_rotor(&f("z_m"), a.z_m)?;
+        c.range(&f("air_gap_m"), a.air_gap_m, 1e-5, 0.01)?;
+        c.range(&f("pole_area_m2"), a.pole_area_m2, 1e-7, 0.1)?;
+        c.range(&f("turns_per_coil"), a.turns_per_coil as f64, 1.0, 1e5)?;
+        c.range(&f("pole_angle_deg"), a.pole_angle_deg, 0.0, 60.0)?;
+        c.range(&f("axis_angle_deg"), a.axis_angle_deg, -180.0, 180.0)?;
+        c.range(&f("coil_resistance_ohm"), a.coil_resistance_ohm, 1e-3, 1e3)?;
+        c.range(&f("coil_inductance_h"), a.coil_inductance_h, 1e-6, 10.0)?;
+    }
+    // Both positions are finite here (checked above).
+    if r.radial_amb[1].z_m <= r.radial_amb[0].z_m {
+        return Err(PlantError::Inconsistent {
+            field: "radial_amb[1].z_m".into(),
+            reason: format!(
+                "AMB2 must lie beyond AMB1 along +z (AMB1 at {} m, AMB2 at {} m)",
+                r.radial_amb[0].z_m, r.radial_amb[1].z_m
+            ),
+        });
+    }
+    let ax = &r.axial_amb;
+    c.range("axial_amb.air_gap_m", ax.air_gap_m, 1e-5, 0.01)?;
+    c.range("axial_amb.pole_area_m2", ax.pole_area_m2, 1e-7, 0.1)?;
+    c.range(
+        "axial_amb.turns_per_coil",
+        ax.turns_per_coil as f64,
+        1.0,
+        1e5,
+    )?;
+    c.range(
+        "axial_amb.coil_resistance_ohm",
+        ax.coil_resistance_ohm,
+        1e-3,
+        1e3,
+    )?;
+    c.range(
+        "axial_amb.coil_inductance_h",
+        ax.coil_inductance_h,
+        1e-6,
+        10.0,
+    )?;
+    c.on_rotor("sensors.plane_z_m[0]", r.sensors.plane_z_m[0])?;
+    c.on_rotor("sensors.plane_z_m[1]", r.sensors.plane_z_m[1])?;
+    c.range(
+        "sensors.axis_angle_deg",
+        r.sensors.axis_angle_deg,
+        -180.0,
+        180.0,
+    )?;
+    c.range("sensors.cutoff_hz", r.sensors.cutoff_hz, 1.0, 1e6)?;
+    c.range("amplifier.cutoff_hz", r.amplifier.cutoff_hz, 1.0, 1e6)?;
+    c.range(
+        "amplifier.supply_voltage_v",
+        r.amplifier.supply_voltage_v,
+        0.1,
+        1e4,
+    )?;
+    c.range(
+        "amplifier.max_current_a",
+        r.amplifier.max_current_a,
+        0.01,
+        1e3,
+    )?;
+    c.on_rotor("touchdown.z_m[0]", r.touchdown.z_m[0])?;
+    c.on_rotor("touchdown.z_m[1]", r.touchdown.z_m[1])?;
+    let min_gap = r.radial_amb[0].air_gap_m.min(r.radial_amb[1].air_gap_m);
+    c.range(
+        "touchdown.radial_clearance_m",
+        r.touchdown.radial_clearance_m,
+        1e-6,
+        min_gap,
+    )?;
+    c.range(
+        "touchdown.axial_clearance_m",
+        r.touchdown.axial_clearance_m,
+        1e-6,
+        ax.air_gap_m,
+    )?;
+    for (k, g) in r.gravity_b_m_s2.iter().enumerate() {
+        c.range(&format!("gravity_b_m_s2[{k}]"), *g, -1000.0, 1000.0)?;
+    }
+    let h = 1.0 / (r.exchange_rate_hz * r.substeps as f64);
+    let w = 2.0 * PI * r.amplifier.cutoff_hz.max(r.sensors.cutoff_hz);
+    if w * h > 1.0 {
+        return Err(PlantError::Inconsistent {
+            field: "substeps".into(),
+            reason: format!(
+                "{} integrator sub-steps per period (h = {:.3e} s) do not resolve the fastest lag ({:.0} Hz): 2 pi f h = {:.2} > 1; use at least {}",
+                r.substeps,
+                h,
+                w / (2.0 * PI),
+                w * h,
+                (w / r.exchange_rate_hz).ceil() as u64
+            ),
+        });
+    }
+    Ok(())
+}
+
+impl RigidPlant {
+    /// Validate the rig and build the plant at rest: rotor centred, zero
+    /// velocity, zero coil currents, sensor filters at zero, tick 0.
+    pub fn new(rig: &RigParams) -> Result<Self, PlantError> {
+        validate_rig(rig)?;
+        let ro = &rig.rotor;
+        let zc = ro.center_of_mass_z_m;
+        let m = |a: &crate::RadialAmbParams| {
+            MagnetAxis::new(
+                a.air_gap_m,
+                a.pole_area_m2,
+                a.turns_per_coil,
+                a.pole_angle_deg,
+            )
+        };
+        let (m1, m2) = (m(&rig.radial_amb[0]), m(&rig.radial_amb[1]));
+        let ax = &rig.axial_amb;
+        let mz = MagnetAxis::new(ax.air_gap_m, ax.pole_area_m2, ax.turns_per_coil, 0.0);
+        let dir = |deg: f64| {
+            let t = deg.to_radians();
+            [(t.cos(), t.sin()), (-t.sin(), t.cos())]
+        };
+        let d1 = dir(rig.radial_amb[0].axis_angle_deg);
+        let d2 = dir(rig.radial_amb[1].axis_angle_deg);
+        let mut coil_r_ohm = [0.0; COILS];
+        let mut coil_inv_l_per_h = [0.0; COILS];
+        for k in 0..COILS {
+            let (r, l) = match k / 4 {
+                0 => (
+                    rig.radial_amb[0].coil_resistance_ohm,
+                    rig.radial_amb[0].coil_inductance_h,
+                ),
+                1 => (
+                    rig.radial_amb[1].coil_resistance_ohm,
+                    rig.radial_amb[1].coil_inductance_h,
+                ),
+                _ => (ax.coil_resistance_ohm, ax.coil_inductance_h),
+            };
+            coil_r_ohm[k] = r;
+            coil_inv_l_per_h[k] = 1.0 / l;
+        }
+        let period_s = rig.period_s();
+        Ok(Self {
+            rig: rig.clone(),
+            period_s,
+            h_s: period_s / rig.substeps as f64,
+            substeps: rig.substeps,
+            tick: 0,
+            x: [0.0; N],
+            refs_a: [0.0; COILS],
+            gap_clamped: 0,
+            gravity_b_m_s2: rig.gravity_b_m_s2,
+            spin_rad_s: 0.0,
+            bearings: Bearings::Magnetic,
+            mass_kg: ro.mass_kg,
+            id_kg_m2: ro.transverse_inertia_kg_m2,
+            ip_kg_m2: ro.polar_inertia_kg_m2,
+            amb_lever_m: [rig.radial_amb[0].z_m - zc, rig.radial_amb[1].z_m - zc],
+            sensor_lever_m: [rig.sensors.plane_z_m[0] - zc, rig.sensors.plane_z_m[1] - zc],
+            magnets: [m1, m1, m2, m2, mz],
+            amb_dir: [d1[0], d1[1], d2[0], d2[1]],
+            sensor_dir: dir(rig.sensors.axis_angle_deg),
+            amp_w_rad_s: 2.0 * PI * rig.amplifier.cutoff_hz,
+            supply_v: rig.amplifier.supply_voltage_v,
+            max_current_a: rig.amplifier.max_current_a,
+            coil_r_ohm,
+            coil_inv_l_per_h,
+            sensor_w_rad_s: 2.0 * PI * rig.sensors.cutoff_hz,
+            scaling: rig.scaling,
+        })
+    }
+
+    /// TEST CONFIGURATION: the same rotor, amplifiers and sensors, but every
+    /// actuator axis is a linear spring `f = -k s` (radial springs of
+    /// `radial_n_per_m` along the actuator axes at the AMB planes, an axial
+    /// spring of `axial_n_per_m`); coil currents have no effect. For energy
+    /// and modal checks, not for simulation of the rig.
+    pub fn new_with_linear_springs(
+        rig: &RigParams,
+        radial_n_per_m: f64,
+        axial_n_per_m: f64,
+    ) -> Result<Self, PlantError> {
+        let mut p = Self::new(rig)?;
+        p.bearings = Bearings::LinearSprings {
+            radial_n_per_m,
+            axial_n_per_m,
+        };
+        Ok(p)
+    }
+
+    /// The rig this plant was built from.
+    pub fn rig(&self) -> &RigParams {
+        &self.rig
+    }
+
+    /// Exchange periods done so far.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Gravity in the base frame B, m/s^2.
+    pub fn gravity_b_m_s2(&self) -> [f64; 3] {
+        self.gravity_b_m_s2
+    }
+
+    /// Set gravity in B for the following steps (base motion turns it).
+    pub fn set_gravity_b_m_s2(&mut self, g: [f64; 3]) {
+        self.gravity_b_m_s2 = g;
+    }
+
+    /// Rotor spin speed relative to B, rad/s (gyroscopic coupling).
+    pub fn spin_speed_rad_s(&self) -> f64 {
+        self.spin_rad_s
+    }
+
+    /// Set the spin speed for the following steps (0 at construction).
+    pub fn set_spin_speed_rad_s(&mut self, w: f64) {
+        self.spin_rad_s = w;
+    }
+
+    /// Mechanical state.
+    pub fn state(&self) -> RigidState {
+        let x = &self.x;
+        RigidState {
+            x_m: x[0],
+            y_m: x[1],
+            a_rad: x[2],
+            b_rad: x[3],
+            z_m: x[4],
+            vx_m_s: x[I_V],
+            vy_m_s: x[I_V + 1],
+            va_rad_s: x[I_V + 2],
+            vb_rad_s: x[I_V + 3],
+            vz_m_s: x[I_V + 4],
+        }
+    }
+
+    /// Set the mechanical state (initial conditions). Coil currents, sensor
+    /// filters, time and counters are left as they are.
+    pub fn set_rotor_state(&mut self, s: &RigidState) {
+        let v = [
+            s.x_m, s.y_m, s.a_rad, s.b_rad, s.z_m, s.vx_m_s, s.vy_m_s, s.va_rad_s, s.vb_rad_s,
+            s.vz_m_s,
+        ];
+        self.x[..2 * NQ].copy_from_slice(&v);
+    }
+
+    /// Sensor filter outputs before quantisation, m (x1, y1, x2, y2, z).
+    pub fn sensor_filtered_m(&self) -> [f64; AXES] {
+        let mut y = [0.0; AXES];
+        y.copy_from_slice(&self.x[I_SENS..]);
+        y
+    }
+
+    /// Rotor displacement at the touchdown-bearing planes in base axes,
+    /// m: `[x at TDB1, y at TDB1, x at TDB2, y at TDB2, z]`.
+    pub fn tdb_displacement_m(&self) -> [f64; AXES] {
+        let zc = self.rig.rotor.center_of_mass_z_m;
+        let l = [
+            self.rig.touchdown.z_m[0] - zc,
+            self.rig.touchdown.z_m[1] - zc,
+        ];
+        let q = &self.x;
+        [
+            q[0] + q[3] * l[0],
+            q[1] - q[2] * l[0],
+            q[0] + q[3] * l[1],
+            q[1] - q[2] * l[1],
+            q[4],
+        ]
+    }
+
+    /// True displacement at the sensor planes along the sensor axes.
+    #[inline]
+    fn sensor_truth(&self, q: &[f64]) -> [f64; AXES] {
+        let mut out = [0.0; AXES];
+        let (c0, c1) = (self.sensor_dir[0], self.sensor_dir[1]);
+        for j in 0..2 {
+            let l = self.sensor_lever_m[j];
+            let xs = q[0] + q[3] * l;
+            let ys = q[1] - q[2] * l;
+            out[2 * j] = xs * c0.0 + ys * c0.1;
+            out[2 * j + 1] = xs * c1.0 + ys * c1.1;
+        }
+        out[4] = q[4];
+        out
+    }
+
+    /// Forces along the actuator axes and the number of clamped gaps.
+    #[inline]
+    fn actuator_forces(&self, q: &[f64], currents: &[f64]) -> ([f64; AXES], u32) {
+        let mut f = [0.0; AXES];
+        let mut clamped = 0;
+        for j in 0..2 {
+            let l = self.amb_lever_m[j];
+            let xa = q[0] + q[3] * l;
+            let ya = q[1] - q[2] * l;
+            for k in 0..2 {
+                let m = 2 * j + k;
+                let (c, s) = self.amb_dir[m];
+                let disp = xa * c + ya * s;
+                f[m] = match self.bearings {
+                    Bearings::Magnetic => {
+                        let (fm, n) =
+                            self.magnets[m].force_n(disp, currents[2 * m], currents[2 * m + 1]);
+                        clamped += n;
+                        fm
+                    }
+                    Bearings::LinearSprings { radial_n_per_m, .. } => -radial_n_per_m * disp,
+                };
+            }
+        }
+        f[4] = match self.bearings {
+            Bearings::Magnetic => {
+                let (fm, n) = self.magnets[4].force_n(q[4], currents[8], currents[9]);
+                clamped += n;
+                fm
+            }
+            Bearings::LinearSprings { axial_n_per_m, .. } => -axial_n_per_m * q[4],
+        };
+        (f, clamped)
+    }
+
+    /// Right-hand side; returns the number of clamped gaps at `x`.
+    #[inline]
+    fn deriv(&self, x: &State, dx: &mut State) -> u32 {
+        let q = &x[..NQ];
+        let v = &x[I_V..I_COIL];
+        let cur = &x[I_COIL..I_SENS];
+        let (f, clamped) = self.actuator_forces(q, cur);
+        let mut fx = [0.0; 2];
+        let mut fy = [0.0; 2];
+        for j in 0..2 {
+            for k in 0..2 {
+                let m = 2 * j + k;
+                let (c, s) = self.amb_dir[m];
+                fx[j] += f[m] * c;
+                fy[j] += f[m] * s;
+            }
+        }
+        let g = &self.gravity_b_m_s2;
+        let (l1, l2) = (self.amb_lever_m[0], self.amb_lever_m[1]);
+        let ipw = self.ip_kg_m2 * self.spin_rad_s;
+        dx[..NQ].copy_from_slice(v);
+        dx[I_V] = (fx[0] + fx[1]) / self.mass_kg + g[0];
+        dx[I_V + 1] = (fy[0] + fy[1]) / self.mass_kg + g[1];
+        dx[I_V + 2] = (-(l1 * fy[0] + l2 * fy[1]) - ipw * v[3]) / self.id_kg_m2;
+        dx[I_V + 3] = ((l1 * fx[0] + l2 * fx[1]) + ipw * v[2]) / self.id_kg_m2;
+        dx[I_V + 4] = f[4] / self.mass_kg + g[2];
+        for k in 0..COILS {
+            let i = cur[k];
+            let r = self.coil_r_ohm[k] * i;
+            let lo = (-self.supply_v - r) * self.coil_inv_l_per_h[k];
+            let hi = (self.supply_v - r) * self.coil_inv_l_per_h[k];
+            let mut di = (self.amp_w_rad_s * (self.refs_a[k] - i)).max(lo).min(hi);
+            if (i <= 0.0 && di < 0.0) || (i >= self.max_current_a && di > 0.0) {
+                di = 0.0;
+            }
+            dx[I_COIL + k] = di;
+        }
+        let truth = self.sensor_truth(q);
+        for k in 0..AXES {
+            dx[I_SENS + k] = self.sensor_w_rad_s * (truth[k] - x[I_SENS + k]);
+        }
+        clamped
+    }
+
+    fn rk4_substep(&mut self) {
+        let h = self.h_s;
+        let x0 = self.x;
+        let mut k1 = [0.0; N];
+        let mut k2 = [0.0; N];
+        let mut k3 = [0.0; N];
+        let mut k4 = [0.0; N];
+        let mut xt = [0.0; N];
+        let clamped = self.deriv(&x0, &mut k1);
+        self.gap_clamped += clamped as u64;
+        for i in 0..N {
+            xt[i] = x0[i] + 0.5 * h * k1[i];
+        }
+        self.deriv(&xt, &mut k2);
+        for i in 0..N {
+            xt[i] = x0[i] + 0.5 * h * k2[i];
+        }
+        self.deriv(&xt, &mut k3);
+        for i in 0..N {
+            xt[i] = x0[i] + h * k3[i];
+        }
+        self.deriv(&xt, &mut k4);
+        for i in 0..N {
+            self.x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        for i in I_COIL..I_SENS {
+            self.x[i] = self.x[i].max(0.0).min(self.max_current_a);
+        }
+    }
+}
+
+impl PlantModel for RigidPlant {
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    fn time_s(&self) -> f64 {
+        self.tick as f64 * self.period_s
+    }
+
+    fn read_sensors(&self) -> [i16; AXES] {
+        let mut c = [0i16; AXES];
+        for (k, ck) in c.iter_mut().enumerate() {
+            *ck = self.scaling.displacement_to_counts(self.x[I_SENS + k]);
+        }
+        c
+    }
+
+    fn step(&mut self, cmd: &CurrentCommand) {
+        let enabled = cmd.flags & command_flags::ENABLE != 0;
+        for k in 0..COILS {
+            self.refs_a[k] = if enabled {
+                self.scaling
+                    .counts_to_current_a(cmd.coil_counts[k])
+                    .min(self.max_current_a)
+            } else {
+                0.0
+            };
+        }
+        for _ in 0..self.substeps {
+            self.rk4_substep();
+        }
+        self.tick += 1;
+    }
+
+    fn observe(&self) -> Observation {
+        let q = &self.x[..NQ];
+        let cur = &self.x[I_COIL..I_SENS];
+        let mut coil_current_a = [0.0; COILS];
+        coil_current_a.copy_from_slice(cur);
+        let (amb_force_n, _) = self.actuator_forces(q, cur);
+        Observation {
+            sensor_displacement_m: self.sensor_truth(q),
+            coil_current_a,
+            amb_force_n,
+            gap_clamped: self.gap_clamped,
+        }
+    }
+}

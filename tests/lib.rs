@@ -1,0 +1,53 @@
+//! Helpers for the cross-process integration tests in this folder: locate the
+//! release binaries, run them, parse their JSON.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// The directory of the release binaries (`$CARGO_TARGET_DIR/release` or
+/// `target/release`); panics with the command to run if `amb` is missing.
+pub fn bin_dir() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root().join("target"));
+    let dir = target.join("release");
+    assert!(
+        dir.join("amb").exists() && dir.join("amb-plant").exists() && dir.join("amb-ctrl").exists(),
+        "release binaries missing in {}: run `cargo build --release -p amb-cli` first (hil/test does)",
+        dir.display()
+    );
+    dir
+}
+
+/// Runs `amb ARGS...` from the workspace root and parses the last JSON line.
+pub fn amb_json(args: &[&str]) -> Value {
+    run_json(Command::new(bin_dir().join("amb")).args(args))
+}
+
+/// Runs a command, asserts success, parses the last JSON line of stdout.
+pub fn run_json(cmd: &mut Command) -> Value {
+    let out = cmd.current_dir(root()).output().expect("spawn");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{cmd:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{stderr}", out.status);
+    let line = stdout.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or_else(|| {
+        panic!("{cmd:?} printed no JSON\nstdout:\n{stdout}\nstderr:\n{stderr}")
+    });
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("bad JSON from {cmd:?}: {e}: {line}"))
+}
+
+/// `hil/vcan-guest`, or `None` (with the reason printed) when the guest is
+/// explicitly skipped with `AMB_SKIP_GUEST=1`.
+pub fn guest() -> Option<PathBuf> {
+    if std::env::var("AMB_SKIP_GUEST").as_deref() == Ok("1") {
+        eprintln!("AMB_SKIP_GUEST=1: vcan guest tests skipped");
+        return None;
+    }
+    let g = root().join("hil/vcan-guest");
+    assert!(g.exists(), "{} missing", g.display());
+    Some(g)
+}
