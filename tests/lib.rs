@@ -5,6 +5,14 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// Serialises the tests of this crate: each boots processes or a guest that
+/// want the machine's two cores to themselves (a real-time run beside a
+/// booting guest would measure the guest).
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static M: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    M.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The workspace root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()

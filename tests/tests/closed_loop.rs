@@ -3,7 +3,7 @@
 //! must be bit-identical across every link.
 use std::sync::OnceLock;
 
-use amb_integration_tests::{amb_json, bin_dir, guest, run_json};
+use amb_integration_tests::{serial, amb_json, bin_dir, guest, run_json};
 use serde_json::Value;
 
 const DURATION: &str = "0.5";
@@ -23,6 +23,7 @@ fn assert_levitated(v: &Value) {
 
 #[test]
 fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
+    let _serial = serial();
     let ipc = amb_json(&["hil", "--link", "iceoryx2", "--mode", "lockstep", "--duration", DURATION, "--json"]);
     let inp = inproc_lockstep();
     assert_ne!(ipc["plant_pid"], ipc["ctrl_pid"], "{ipc}");
@@ -37,6 +38,7 @@ fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
 
 #[test]
 fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
+    let _serial = serial();
     let rt = amb_json(&["hil", "--link", "iceoryx2", "--mode", "realtime", "--rate", "10000", "--duration", "1", "--json"]);
     assert_eq!(rt["steps"], 10_000, "the full duration runs: {rt}");
     let late = rt["late_commands"].as_u64().expect("late_commands counted");
@@ -58,10 +60,11 @@ fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
 
 #[test]
 fn standalone_processes_with_an_explicit_instance_close_the_loop() {
+    let _serial = serial();
     // The two binaries started by hand, as a user (or systemd) would.
     let dir = bin_dir();
     let inst = format!("itest-{}", std::process::id());
-    let mut ctrl = std::process::Command::new(dir.join("amb-ctrl"))
+    let ctrl = std::process::Command::new(dir.join("amb-ctrl"))
         .args(["--link", "iceoryx2", "--instance", &inst])
         .current_dir(amb_integration_tests::root())
         .stdout(std::process::Stdio::piped())
@@ -92,6 +95,7 @@ fn guest_hil(fd: bool) -> Option<Value> {
 
 #[test]
 fn classic_can_in_the_guest_matches_inproc_bit_for_bit() {
+    let _serial = serial();
     let Some(v) = guest_hil(false) else { return };
     assert_eq!(v["link"], "can");
     assert_ne!(v["plant_pid"], v["ctrl_pid"]);
@@ -102,6 +106,7 @@ fn classic_can_in_the_guest_matches_inproc_bit_for_bit() {
 
 #[test]
 fn can_fd_in_the_guest_matches_inproc_bit_for_bit() {
+    let _serial = serial();
     let Some(v) = guest_hil(true) else { return };
     assert_eq!(v["link"], "canfd");
     assert_eq!(v["rejected_frames"], 0, "{v}");

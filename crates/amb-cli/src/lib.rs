@@ -196,6 +196,15 @@ pub fn run_plant_process(args: &CommonArgs, mode: Mode, duration_s: f64, trace: 
     Ok(summary::plant(&rep, &trace, &rt))
 }
 
+/// Controller loop settings: in real-time mode it sleeps until just before
+/// each sample is due.
+pub fn ctrl_loop_config(mode: Mode, rig: &RigParams) -> ctrl_loop::CtrlLoopConfig {
+    ctrl_loop::CtrlLoopConfig {
+        expected_period: (mode == Mode::Realtime).then(|| Duration::from_secs_f64(rig.period_s())),
+        ..Default::default()
+    }
+}
+
 /// The body of the controller process.
 pub fn run_ctrl_process(args: &CommonArgs, mode: Mode) -> Result<Value> {
     amb_hil::signal::install();
@@ -203,7 +212,7 @@ pub fn run_ctrl_process(args: &CommonArgs, mode: Mode) -> Result<Value> {
     let mut ctrl = load_ctrl(args, &rig)?;
     let mut link = open_ctrl_link(args)?;
     let rt = rt_setup(mode, args);
-    let rep = ctrl_loop::run(&mut ctrl, &mut link, &ctrl_loop::CtrlLoopConfig::default())?;
+    let rep = ctrl_loop::run(&mut ctrl, &mut link, &ctrl_loop_config(mode, &rig))?;
     Ok(summary::ctrl(&rep, &rt))
 }
 

@@ -17,6 +17,14 @@ pub struct CtrlLoopConfig {
     pub start_timeout: Duration,
     /// READY is repeated at this interval until the first sample arrives.
     pub ready_interval: Duration,
+    /// Real-time: the plant's period. After answering a sample the loop
+    /// sleeps until `wake_margin` before the next one is due and only then
+    /// polls, so a SCHED_FIFO controller does not spin a core at 100 %
+    /// (which the kernel's RT throttling would punish with 50 ms stalls).
+    /// `None` (lockstep): poll at once.
+    pub expected_period: Option<Duration>,
+    /// How long before the predicted arrival polling starts.
+    pub wake_margin: Duration,
 }
 
 impl Default for CtrlLoopConfig {
@@ -25,6 +33,8 @@ impl Default for CtrlLoopConfig {
             sample_timeout: Duration::from_secs(5),
             start_timeout: Duration::from_secs(30),
             ready_interval: Duration::from_millis(10),
+            expected_period: None,
+            wake_margin: Duration::from_micros(30),
         }
     }
 }
@@ -96,6 +106,7 @@ pub fn run<L: CtrlEnd>(
     };
     let mut sample = first;
     let mut last_tick: Option<u32> = None;
+    let mut rx_ns = monotonic_ns();
     loop {
         if let Some(t) = last_tick {
             if sample.tick <= t {
@@ -123,8 +134,17 @@ pub fn run<L: CtrlEnd>(
         if crate::signal::stop_requested() {
             break;
         }
+        if let Some(t) = cfg.expected_period {
+            let wake = rx_ns + (t.saturating_sub(cfg.wake_margin)).as_nanos() as u64;
+            if wake > monotonic_ns() {
+                amb_rt::sleep_until_ns(wake);
+            }
+        }
         match next(link, cfg, rep.samples)? {
-            Some(s) => sample = s,
+            Some(s) => {
+                sample = s;
+                rx_ns = monotonic_ns();
+            }
             None => break,
         }
     }

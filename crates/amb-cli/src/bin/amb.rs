@@ -17,7 +17,7 @@ use serde_json::{json, Value};
 
 use amb_cli::{levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, LinkKind};
 use amb_hil::trace::{Recorder, TraceSink};
-use amb_hil::{ctrl_loop, sim, summary, Mode};
+use amb_hil::{sim, summary, Mode};
 
 /// AMB hardware-in-the-loop rig.
 #[derive(Parser, Debug)]
@@ -33,6 +33,34 @@ enum Cmd {
     Hil(HilArgs),
     /// Run plant and controller in one thread as fast as possible; write the trace.
     Sim(SimArgs),
+    /// The plant process (what `amb-plant` runs).
+    Plant(PlantArgs),
+    /// The controller process (what `amb-ctrl` runs).
+    Ctrl(CtrlArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct PlantArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// lockstep (deterministic) or realtime (absolute-deadline clock).
+    #[arg(long, default_value = "lockstep")]
+    mode: Mode,
+    /// Plant time to run, s.
+    #[arg(long, default_value_t = 2.0)]
+    duration: f64,
+    /// Write the trace as CSV to this file.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+struct CtrlArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// realtime applies the RT setup and paces polling by the plant's period.
+    #[arg(long, default_value = "lockstep")]
+    mode: Mode,
 }
 
 #[derive(clap::Args, Debug)]
@@ -83,6 +111,9 @@ fn main() -> std::process::ExitCode {
     let r = match cli.cmd {
         Cmd::Hil(a) => hil(a),
         Cmd::Sim(a) => sim_cmd(a),
+        Cmd::Plant(a) => amb_cli::run_plant_process(&a.common, a.mode, a.duration, a.trace.as_deref())
+            .map(|v| print_json(&v, false)),
+        Cmd::Ctrl(a) => amb_cli::run_ctrl_process(&a.common, a.mode).map(|v| print_json(&v, false)),
     };
     match r {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -169,7 +200,7 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let sink = TraceSink::new(levitation_check(&rig), a.trace.as_deref())?;
     let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
     let rt = amb_cli::rt_setup(a.mode, &a.common);
-    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &ctrl_loop::CtrlLoopConfig::default(), &tx);
+    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &amb_cli::ctrl_loop_config(a.mode, &rig), &tx);
     let t = rec.finish()?;
     let (prep, crep) = r.map_err(anyhow::Error::msg)?;
     let p = summary::plant(&prep, &t, &rt);
@@ -177,14 +208,19 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     Ok(summary::merge("inproc", a.mode.as_str(), &p, &c))
 }
 
-/// Finds a sibling binary of this executable.
-fn sibling(name: &str) -> Result<PathBuf> {
+/// The command that starts process `role` (`plant` or `ctrl`): the
+/// `amb-<role>` binary next to this one, or else this binary's own `<role>`
+/// subcommand (the same code), so `cargo run --bin amb -- hil` works too.
+fn process_command(role: &str) -> Result<Command> {
     let exe = std::env::current_exe().context("locating the amb executable")?;
-    let p = exe.with_file_name(name);
-    if !p.exists() {
-        bail!("{} not found next to {}: build the workspace (cargo build --release)", name, exe.display());
-    }
-    Ok(p)
+    let sibling = exe.with_file_name(format!("amb-{role}"));
+    Ok(if sibling.exists() {
+        Command::new(sibling)
+    } else {
+        let mut c = Command::new(exe);
+        c.arg(role);
+        c
+    })
 }
 
 fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
@@ -232,13 +268,13 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     if let Some(t) = &a.trace {
         pargs.extend(["--trace".into(), t.display().to_string()]);
     }
-    let mut ctrl = Command::new(sibling("amb-ctrl")?)
+    let mut ctrl = process_command("ctrl")?
         .args(&cargs)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
         .context("starting amb-ctrl")?;
-    let mut plant = match Command::new(sibling("amb-plant")?)
+    let mut plant = match process_command("plant")?
         .args(&pargs)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
