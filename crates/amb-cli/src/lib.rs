@@ -70,6 +70,53 @@ pub struct CommonArgs {
     /// Pin the loop thread to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Real-time plant: sleep until this long before each deadline, then
+    /// spin (lower wake-up latency; keeps one core busy), us.
+    #[arg(long = "busy-tail-us", default_value_t = 0)]
+    pub busy_tail_us: u64,
+}
+
+/// Options of the plant process (`amb-plant`, `amb plant`, and the core of
+/// `amb hil`).
+#[derive(Args, Clone, Debug)]
+pub struct PlantArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// lockstep (deterministic) or realtime (absolute-deadline clock).
+    #[arg(long, default_value = "lockstep")]
+    pub mode: Mode,
+    /// Plant time to run, s.
+    #[arg(long, default_value_t = 2.0)]
+    pub duration: f64,
+    /// Write the plant trace as CSV to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
+
+/// Options of the controller process (`amb-ctrl`, `amb ctrl`).
+#[derive(Args, Clone, Debug)]
+pub struct CtrlArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// realtime applies the RT setup and paces polling by the plant's
+    /// period; the controller is always driven by the plant's samples.
+    #[arg(long, default_value = "lockstep")]
+    pub mode: Mode,
+}
+
+/// Runs a process body and maps it to an exit code: 0 success, 1 failure
+/// (message on stderr as `<who>: error: ...` with its whole chain).
+pub fn exit_with(who: &str, r: Result<Value>, pretty: bool) -> std::process::ExitCode {
+    match r {
+        Ok(v) => {
+            print_json(&v, pretty);
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{who}: error: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
 }
 
 /// Resolves a config path: as given if it exists, else relative to the
@@ -145,23 +192,40 @@ pub fn open_ctrl_link(args: &CommonArgs) -> Result<CtrlLink> {
 
 pub mod can;
 
-/// Real-time setup for a loop thread in `mode`.
-pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
-    if mode == Mode::Lockstep {
-        return "lockstep: normal scheduling".into();
-    }
-    amb_rt::RtSetup {
+/// The real-time setup a loop thread asks for in `mode` (`None` in
+/// lockstep: normal scheduling), pinned to `cpu`.
+pub fn rt_request(mode: Mode, args: &CommonArgs, cpu: Option<usize>) -> Option<amb_rt::RtSetup> {
+    (mode == Mode::Realtime).then(|| amb_rt::RtSetup {
         lock_memory: true,
         fifo_priority: (args.rt_priority > 0).then_some(args.rt_priority.min(99)),
-        cpu: args.cpu,
+        cpu,
         timer_slack_ns: Some(1),
+    })
+}
+
+/// Applies [`rt_request`] to the calling thread; the report as text.
+pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
+    match rt_request(mode, args, args.cpu) {
+        Some(r) => r.apply().to_string(),
+        None => "lockstep: normal scheduling".into(),
     }
-    .apply()
-    .to_string()
+}
+
+/// Default CPUs of a real-time pair on this machine: the plant on the last
+/// CPU, the controller on the one before. On one CPU: no pinning. Two
+/// SCHED_FIFO loops of equal priority on one CPU would wait for each other
+/// (measured here: 30-40 % late commands unpinned, under 1 % pinned).
+pub fn default_cpus() -> (Option<usize>, Option<usize>) {
+    let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    if n >= 2 {
+        (Some(n - 1), Some(n - 2))
+    } else {
+        (None, None)
+    }
 }
 
 /// Plant loop settings for a run of `duration_s` at the rig's rate.
-pub fn plant_loop_config(mode: Mode, rig: &RigParams, duration_s: f64) -> Result<PlantLoopConfig> {
+pub fn plant_loop_config(mode: Mode, rig: &RigParams, duration_s: f64, busy_tail_us: u64) -> Result<PlantLoopConfig> {
     if !(duration_s > 0.0 && duration_s <= 86_400.0) {
         bail!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
     }
@@ -171,19 +235,21 @@ pub fn plant_loop_config(mode: Mode, rig: &RigParams, duration_s: f64) -> Result
         steps: (duration_s * rig.exchange_rate_hz).round().max(1.0) as u64,
         command_timeout: Duration::from_secs(5),
         handshake_timeout: Duration::from_secs(60),
-        busy_tail_ns: 0,
+        busy_tail_ns: busy_tail_us * 1000,
         answer_poll_ns: period_ns / 2,
+        min_answer_wait_ns: (period_ns / 5).min(period_ns / 2),
         overrun: amb_rt::OverrunPolicy::CatchUp,
     })
 }
 
 /// The body of the plant process: opens the link, waits for the controller,
 /// runs, records, returns the plant summary.
-pub fn run_plant_process(args: &CommonArgs, mode: Mode, duration_s: f64, trace: Option<&Path>) -> Result<Value> {
+pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
+    let (args, mode, duration_s, trace) = (&a.common, a.mode, a.duration, a.trace.as_deref());
     amb_hil::signal::install();
     let rig = load_rig(args)?;
     let mut plant = amb_plant::RigidPlant::new(&rig).map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
-    let cfg = plant_loop_config(mode, &rig, duration_s)?;
+    let cfg = plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
     let mut link = open_plant_link(args)?;
     let sink = TraceSink::new(levitation_check(&rig), trace)?;
     // The recorder starts before the RT setup so it keeps normal scheduling.
@@ -206,7 +272,8 @@ pub fn ctrl_loop_config(mode: Mode, rig: &RigParams) -> ctrl_loop::CtrlLoopConfi
 }
 
 /// The body of the controller process.
-pub fn run_ctrl_process(args: &CommonArgs, mode: Mode) -> Result<Value> {
+pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
+    let (args, mode) = (&a.common, a.mode);
     amb_hil::signal::install();
     let rig = load_rig(args)?;
     let mut ctrl = load_ctrl(args, &rig)?;

@@ -48,52 +48,69 @@ fn check() -> LevitationCheck {
     LevitationCheck { settle_s: 0.2, band_m: [30e-6; 5] }
 }
 
-fn cfg(steps: u64) -> PlantLoopConfig {
+fn cfg(mode: Mode, steps: u64) -> PlantLoopConfig {
     PlantLoopConfig {
-        mode: Mode::Lockstep,
+        mode,
         steps,
         command_timeout: Duration::from_secs(10),
         handshake_timeout: Duration::from_secs(10),
         busy_tail_ns: 0,
-        answer_poll_ns: 0,
+        answer_poll_ns: 50_000,
+        min_answer_wait_ns: 20_000,
         overrun: amb_rt::OverrunPolicy::CatchUp,
     }
 }
 
-/// Lockstep plant loop on this thread, controller loop on another, over `mk()`.
-fn lockstep_over<P, C>(steps: u64, mk: impl Fn() -> (P, C)) -> f64
+/// Lockstep plant loop on this thread over `pe`, controller loop on another
+/// over the end `mk_ctrl` opens there (iceoryx2 ports are not `Send`).
+fn lockstep_over<P, C>(steps: u64, pe: P, mk_ctrl: impl FnOnce() -> C + Send + 'static) -> f64
 where
     P: amb_link::PlantEnd,
-    C: amb_link::CtrlEnd + Send + 'static,
+    C: amb_link::CtrlEnd,
 {
-    let (mut pe, mut ce) = mk();
+    loop_over(Mode::Lockstep, steps, pe, mk_ctrl).0
+}
+
+/// As [`lockstep_over`] in `mode`; returns (wall ns per step, median
+/// sensor-to-command latency in ns as the plant loop measures it).
+fn loop_over<P, C>(mode: Mode, steps: u64, mut pe: P, mk_ctrl: impl FnOnce() -> C + Send + 'static) -> (f64, f64)
+where
+    P: amb_link::PlantEnd,
+    C: amb_link::CtrlEnd,
+{
     let mut plant = RigidPlant::new(&seed_rig()).unwrap();
     let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
     let h = std::thread::spawn(move || {
+        let mut ce = mk_ctrl();
         let mut c = controller();
-        ctrl_loop::run(&mut c, &mut ce, &CtrlLoopConfig::default()).unwrap().samples
+        let ccfg = CtrlLoopConfig {
+            expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)),
+            ..Default::default()
+        };
+        ctrl_loop::run(&mut c, &mut ce, &ccfg).unwrap().samples
     });
     plant_loop::handshake(&mut pe, Duration::from_secs(10)).unwrap();
     let t = Instant::now();
-    let rep = plant_loop::run(&mut plant, &mut pe, &cfg(steps), &tx).unwrap();
+    let rep = plant_loop::run(&mut plant, &mut pe, &cfg(mode, steps), &tx).unwrap();
     let ns = t.elapsed().as_nanos() as f64 / steps as f64;
     assert_eq!(h.join().unwrap(), steps);
     assert_eq!(rep.steps, steps);
     rec.finish().unwrap();
-    ns
+    (ns, rep.loop_latency.percentiles_us().p50 * 1000.0)
 }
 
-fn iox_pair(tag: &str) -> (IoxPlantEnd, IoxCtrlEnd) {
-    let s = IoxSettings { instance: format!("bench-{tag}-{}", std::process::id()), buffer_size: 16 };
-    let p = IoxPlantEnd::plant(&s).unwrap();
-    let c = IoxCtrlEnd::ctrl(&s).unwrap();
-    (p, c)
+fn iox_settings(tag: &str) -> IoxSettings {
+    IoxSettings { instance: format!("bench-{tag}-{}", std::process::id()), buffer_size: 16 }
 }
 
 /// Bare iceoryx2 ping-pong of the same payloads: the floor for the loop.
 fn iox_ping_pong(n: u64, tag: &str) -> f64 {
-    let (mut p, mut c) = iox_pair(tag);
+    let s = iox_settings(tag);
+    let mut p = IoxPlantEnd::plant(&s).unwrap();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let h = std::thread::spawn(move || {
+        let mut c = IoxCtrlEnd::ctrl(&s).unwrap();
+        ready_tx.send(()).unwrap();
         let mut cmd = CurrentCommand::default();
         for _ in 0..n {
             loop {
@@ -106,6 +123,7 @@ fn iox_ping_pong(n: u64, tag: &str) -> f64 {
             c.send(&cmd).unwrap();
         }
     });
+    ready_rx.recv().unwrap();
     let t = Instant::now();
     for k in 0..n {
         p.send(&SensorSample { tick: k as u32, ..Default::default() }).unwrap();
@@ -153,14 +171,23 @@ fn main() {
         }),
     );
     let steps = 20_000;
-    let lock_inproc = median((0..REPS).map(|_| lockstep_over(steps, || amb_link::inproc::pair(64))).collect());
+    let lock_inproc = median(
+        (0..REPS)
+            .map(|_| {
+                let (p, c) = amb_link::inproc::pair(64);
+                lockstep_over(steps, p, move || c)
+            })
+            .collect(),
+    );
     let inproc_ns = report("lockstep step over inproc (2 threads)", lock_inproc);
     let mut r = 0;
     let lock_iox = median(
         (0..REPS)
             .map(|_| {
                 r += 1;
-                lockstep_over(steps, || iox_pair(&format!("loop{r}")))
+                let s = iox_settings(&format!("loop{r}"));
+                let p = IoxPlantEnd::plant(&s).unwrap();
+                lockstep_over(steps, p, move || IoxCtrlEnd::ctrl(&s).unwrap())
             })
             .collect(),
     );
@@ -175,12 +202,25 @@ fn main() {
             .collect(),
     );
     let pp_ns = report("bare iceoryx2 ping-pong round trip", pp);
-    let in_loop_rt = iox_ns - plant_ns - ctrl_ns;
+    // The round trip inside the loop, timed by the real-time plant loop
+    // itself (sample k published -> its answer received), 1 s per batch.
+    let mut r = 0;
+    let in_loop = median(
+        (0..5)
+            .map(|_| {
+                r += 1;
+                let s = iox_settings(&format!("rt{r}"));
+                let p = IoxPlantEnd::plant(&s).unwrap();
+                loop_over(Mode::Realtime, 10_000, p, move || IoxCtrlEnd::ctrl(&s).unwrap()).1
+            })
+            .collect(),
+    );
+    let in_loop_rt = report("iceoryx2 sensor-to-command in the RT loop (p50)", in_loop);
     println!();
     println!("lockstep steps/s over inproc:    {:>10.0}", 1e9 / inproc_ns);
     println!("lockstep steps/s over iceoryx2:  {:>10.0}", 1e9 / iox_ns);
     println!("real-time factor at 10 kHz over iceoryx2: {:.2}", 1e9 / iox_ns / 10_000.0);
-    println!("iceoryx2 round trip in the loop (step - plant - ctrl): {in_loop_rt:.0} ns");
-    println!("ratio in-loop round trip / bare ping-pong: {:.2}", in_loop_rt / pp_ns);
+    println!("ratio in-loop sensor-to-command / bare ping-pong round trip: {:.2}", in_loop_rt / pp_ns);
+    println!("ratio lockstep step over inproc / plant step: {:.2}", inproc_ns / plant_ns);
     println!("ratio lockstep step over iceoryx2 / bare ping-pong: {:.2}", iox_ns / pp_ns);
 }

@@ -134,6 +134,13 @@ pub fn run<L: CtrlEnd>(
         if crate::signal::stop_requested() {
             break;
         }
+        // A backlog (after a stall) is answered at once; only an empty
+        // queue waits, sleeping first when the period is known.
+        if let Some(s) = link.try_recv()? {
+            sample = s;
+            rx_ns = monotonic_ns();
+            continue;
+        }
         if let Some(t) = cfg.expected_period {
             let wake = rx_ns + (t.saturating_sub(cfg.wake_margin)).as_nanos() as u64;
             if wake > monotonic_ns() {

@@ -23,9 +23,13 @@ pub struct PlantLoopConfig {
     pub handshake_timeout: Duration,
     /// Real-time: spin this long before each deadline instead of sleeping, ns.
     pub busy_tail_ns: u64,
-    /// Real-time: after the step, poll for the answer this long at most
-    /// (to time the sensor-to-command latency), ns; capped by the deadline.
+    /// Real-time: after publishing sample k, poll for its answer this long at
+    /// most before stepping (times the sensor-to-command latency), ns;
+    /// capped so the step still ends before the next deadline.
     pub answer_poll_ns: u64,
+    /// Real-time: the answer's minimum waiting time even when the tick is
+    /// behind its deadline, ns (never more than `answer_poll_ns`).
+    pub min_answer_wait_ns: u64,
     /// Real-time: overrun policy.
     pub overrun: OverrunPolicy,
 }
@@ -131,7 +135,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut pending: Option<CurrentCommand> = None;
     let mut clock = DeadlineClock::new(period_ns, monotonic_ns() + 2 * period_ns, cfg.overrun, cfg.busy_tail_ns);
     let mut last_wake = 0u64;
-    let mut sent_at_ns = 0u64;
+    let mut last_compute_ns = 0u64;
     let steps = cfg.steps.max(1);
 
     let mut k: u64 = 0;
@@ -195,21 +199,23 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             }
         }
         link.send(&sample)?;
-        sent_at_ns = if cfg.mode == Mode::Realtime { monotonic_ns() } else { sent_at_ns };
+        let sent_at_ns = monotonic_ns();
 
         row.applied_answers_tick = applied.answers_tick;
         row.applied_flags = applied.flags;
         row.applied_coil_counts = applied.coil_counts;
 
-        let t0 = monotonic_ns();
-        plant.step(&applied);
-        let t1 = monotonic_ns();
-        rep.compute.record_ns(t1 - t0);
-
         if cfg.mode == Mode::Realtime {
             // Poll for the answer to sample k until it comes or the window
-            // closes: this times the loop without delaying the physics.
-            let until = (t1 + cfg.answer_poll_ns).min(clock.next_deadline_ns().saturating_sub(2_000));
+            // closes, then step. The answer is applied only from tick k+1,
+            // so waiting here changes nothing in the trace; it times the
+            // sensor-to-command latency exactly. The window leaves the step
+            // its time before the next deadline.
+            // When behind (an overrun being caught up) the answer still gets
+            // `min_answer_wait_ns`: the tick is late anyway, and a held
+            // command for every caught-up tick would open the loop.
+            let by_deadline = clock.next_deadline_ns().saturating_sub(2 * last_compute_ns + 5_000);
+            let until = (sent_at_ns + cfg.answer_poll_ns).min(by_deadline.max(sent_at_ns + cfg.min_answer_wait_ns));
             let want = k as u32;
             loop {
                 if let Some(c) = link.try_recv()? {
@@ -230,6 +236,12 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                 std::hint::spin_loop();
             }
         }
+
+        let t0 = monotonic_ns();
+        plant.step(&applied);
+        let t1 = monotonic_ns();
+        rep.compute.record_ns(t1 - t0);
+        last_compute_ns = t1 - t0;
 
         if !rec.push(row) {
             rep.records_dropped += 1;

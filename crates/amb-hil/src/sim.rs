@@ -48,23 +48,31 @@ pub fn run_direct<P: PlantModel>(
     Ok(())
 }
 
-/// Runs the plant loop and the controller loop on two threads over the
-/// in-process link.
+/// Runs the plant loop (on the calling thread) and the controller loop (on a
+/// new thread) over the in-process link. `ctrl_rt` is applied on the
+/// controller's thread; the caller sets up its own.
 pub fn run_inproc<P: PlantModel>(
     plant: &mut P,
     mut ctrl: Controller,
     pcfg: &PlantLoopConfig,
     ccfg: &CtrlLoopConfig,
+    ctrl_rt: Option<amb_rt::RtSetup>,
     rec: &RecordTx,
-) -> Result<(PlantLoopReport, CtrlLoopReport), String> {
+) -> Result<(PlantLoopReport, CtrlLoopReport, String), String> {
     let (mut pe, mut ce) = amb_link::inproc::pair(64);
     std::thread::scope(|s| {
-        let ctrl_thread = s.spawn(move || ctrl_loop::run(&mut ctrl, &mut ce, ccfg));
+        let ctrl_thread = s.spawn(move || {
+            let rt = match ctrl_rt {
+                Some(r) => r.apply().to_string(),
+                None => "normal scheduling".to_string(),
+            };
+            ctrl_loop::run(&mut ctrl, &mut ce, ccfg).map(|r| (r, rt))
+        });
         let prep = plant_loop::handshake(&mut pe, pcfg.handshake_timeout)
             .and_then(|_| plant_loop::run(plant, &mut pe, pcfg, rec));
         let crep = ctrl_thread.join().map_err(|_| "controller thread panicked".to_string())?;
         let prep = prep.map_err(|e: PlantLoopError| e.to_string())?;
-        let crep = crep.map_err(|e| e.to_string())?;
-        Ok((prep, crep))
+        let (crep, crt) = crep.map_err(|e| e.to_string())?;
+        Ok((prep, crep, crt))
     })
 }

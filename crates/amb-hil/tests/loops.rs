@@ -41,10 +41,11 @@ fn looped(mode: Mode, steps: u64) -> (TraceSummary, amb_hil::plant_loop::PlantLo
         handshake_timeout: Duration::from_secs(5),
         busy_tail_ns: 0,
         answer_poll_ns: 50_000,
+        min_answer_wait_ns: 20_000,
         overrun: OverrunPolicy::CatchUp,
     };
     let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
-    let (prep, crep) = run_inproc(&mut plant, controller(), &cfg, &CtrlLoopConfig::default(), &tx).unwrap();
+    let (prep, crep, _) = run_inproc(&mut plant, controller(), &cfg, &CtrlLoopConfig { expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)), ..Default::default() }, None, &tx).unwrap();
     assert_eq!(crep.samples, steps);
     assert!(crep.ended_cleanly);
     (rec.finish().unwrap(), prep)

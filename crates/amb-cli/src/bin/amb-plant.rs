@@ -2,28 +2,16 @@
 //! sensors and rotor; owns time; prints its summary as one JSON line.
 //!
 //! Exit codes: 0 success, 1 run failed (message on stderr), 2 usage error.
-use std::path::PathBuf;
-
 use clap::Parser;
 
-use amb_cli::{print_json, run_plant_process, CommonArgs};
-use amb_hil::Mode;
+use amb_cli::{exit_with, run_plant_process, PlantArgs};
 
 /// The AMB plant process.
 #[derive(Parser, Debug)]
 #[command(version, about)]
 struct Cli {
     #[command(flatten)]
-    common: CommonArgs,
-    /// lockstep (deterministic) or realtime (absolute-deadline clock).
-    #[arg(long, default_value = "lockstep")]
-    mode: Mode,
-    /// Plant time to run, s.
-    #[arg(long, default_value_t = 2.0)]
-    duration: f64,
-    /// Write the trace as CSV to this file.
-    #[arg(long)]
-    trace: Option<PathBuf>,
+    plant: PlantArgs,
     /// Pretty-print the JSON summary.
     #[arg(long)]
     pretty: bool,
@@ -31,14 +19,5 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    match run_plant_process(&cli.common, cli.mode, cli.duration, cli.trace.as_deref()) {
-        Ok(v) => {
-            print_json(&v, cli.pretty);
-            std::process::ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("amb-plant: error: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    exit_with("amb-plant", run_plant_process(&cli.plant), cli.pretty)
 }

@@ -15,7 +15,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use serde_json::{json, Value};
 
-use amb_cli::{levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, LinkKind};
+use amb_cli::{levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, CtrlArgs, LinkKind, PlantArgs};
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{sim, summary, Mode};
 
@@ -39,43 +39,11 @@ enum Cmd {
     Ctrl(CtrlArgs),
 }
 
-#[derive(clap::Args, Debug)]
-struct PlantArgs {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// lockstep (deterministic) or realtime (absolute-deadline clock).
-    #[arg(long, default_value = "lockstep")]
-    mode: Mode,
-    /// Plant time to run, s.
-    #[arg(long, default_value_t = 2.0)]
-    duration: f64,
-    /// Write the trace as CSV to this file.
-    #[arg(long)]
-    trace: Option<PathBuf>,
-}
-
-#[derive(clap::Args, Debug)]
-struct CtrlArgs {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// realtime applies the RT setup and paces polling by the plant's period.
-    #[arg(long, default_value = "lockstep")]
-    mode: Mode,
-}
 
 #[derive(clap::Args, Debug)]
 struct HilArgs {
     #[command(flatten)]
-    common: CommonArgs,
-    /// lockstep (deterministic) or realtime (absolute-deadline clock).
-    #[arg(long, default_value = "lockstep")]
-    mode: Mode,
-    /// Plant time to run, s.
-    #[arg(long, default_value_t = 2.0)]
-    duration: f64,
-    /// Write the plant trace as CSV to this file.
-    #[arg(long)]
-    trace: Option<PathBuf>,
+    run: PlantArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -111,9 +79,8 @@ fn main() -> std::process::ExitCode {
     let r = match cli.cmd {
         Cmd::Hil(a) => hil(a),
         Cmd::Sim(a) => sim_cmd(a),
-        Cmd::Plant(a) => amb_cli::run_plant_process(&a.common, a.mode, a.duration, a.trace.as_deref())
-            .map(|v| print_json(&v, false)),
-        Cmd::Ctrl(a) => amb_cli::run_ctrl_process(&a.common, a.mode).map(|v| print_json(&v, false)),
+        Cmd::Plant(a) => return amb_cli::exit_with("amb plant", amb_cli::run_plant_process(&a), false),
+        Cmd::Ctrl(a) => return amb_cli::exit_with("amb ctrl", amb_cli::run_ctrl_process(&a), false),
     };
     match r {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -148,11 +115,12 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         rate_hz: a.rate_hz,
         rt_priority: 0,
         cpu: None,
+        busy_tail_us: 0,
     };
     let rig = load_rig(&common)?;
     let mut ctrl = load_ctrl(&common, &rig)?;
     let mut plant = amb_plant::RigidPlant::new(&rig)?;
-    let steps = plant_loop_config(Mode::Lockstep, &rig, a.duration)?.steps;
+    let steps = plant_loop_config(Mode::Lockstep, &rig, a.duration, 0)?.steps;
     let mut sink = TraceSink::new(levitation_check(&rig), Some(&a.out))?;
     let t0 = Instant::now();
     sim::run_direct(&mut plant, &mut ctrl, steps, &mut sink)?;
@@ -179,7 +147,7 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
 }
 
 fn hil(a: HilArgs) -> Result<()> {
-    let v = match a.common.link {
+    let v = match a.run.common.link {
         LinkKind::Inproc => hil_inproc(&a)?,
         _ => hil_two_processes(&a)?,
     };
@@ -193,19 +161,24 @@ fn hil(a: HilArgs) -> Result<()> {
 
 fn hil_inproc(a: &HilArgs) -> Result<Value> {
     amb_hil::signal::install();
-    let rig = load_rig(&a.common)?;
-    let ctrl = load_ctrl(&a.common, &rig)?;
+    let rig = load_rig(&a.run.common)?;
+    let ctrl = load_ctrl(&a.run.common, &rig)?;
     let mut plant = amb_plant::RigidPlant::new(&rig)?;
-    let pcfg = plant_loop_config(a.mode, &rig, a.duration)?;
-    let sink = TraceSink::new(levitation_check(&rig), a.trace.as_deref())?;
+    let pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
+    let sink = TraceSink::new(levitation_check(&rig), a.run.trace.as_deref())?;
     let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
-    let rt = amb_cli::rt_setup(a.mode, &a.common);
-    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &amb_cli::ctrl_loop_config(a.mode, &rig), &tx);
+    let (pcpu, ccpu) = if a.run.common.cpu.is_some() { (a.run.common.cpu, a.run.common.cpu) } else { amb_cli::default_cpus() };
+    let rt = match amb_cli::rt_request(a.run.mode, &a.run.common, pcpu) {
+        Some(r) => r.apply().to_string(),
+        None => "lockstep: normal scheduling".into(),
+    };
+    let crt = amb_cli::rt_request(a.run.mode, &a.run.common, ccpu);
+    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &amb_cli::ctrl_loop_config(a.run.mode, &rig), crt, &tx);
     let t = rec.finish()?;
-    let (prep, crep) = r.map_err(anyhow::Error::msg)?;
+    let (prep, crep, crt) = r.map_err(anyhow::Error::msg)?;
     let p = summary::plant(&prep, &t, &rt);
-    let c = summary::ctrl(&crep, &rt);
-    Ok(summary::merge("inproc", a.mode.as_str(), &p, &c))
+    let c = summary::ctrl(&crep, &crt);
+    Ok(summary::merge("inproc", a.run.mode.as_str(), &p, &c))
 }
 
 /// The command that starts process `role` (`plant` or `ctrl`): the
@@ -255,17 +228,25 @@ fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
 fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     // A fresh instance per run unless one was asked for: two runs never collide.
     let instance =
-        if a.common.instance == "default" { format!("hil-{}", std::process::id()) } else { a.common.instance.clone() };
-    let mut cargs = common_args(&a.common, a.mode, &instance);
+        if a.run.common.instance == "default" { format!("hil-{}", std::process::id()) } else { a.run.common.instance.clone() };
+    let mut cargs = common_args(&a.run.common, a.run.mode, &instance);
     let mut pargs = cargs.clone();
-    if let Some(cpu) = a.common.cpu {
-        // --cpu pins the plant; the controller goes to the next CPU.
-        pargs.extend(["--cpu".into(), cpu.to_string()]);
-        let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        cargs.extend(["--cpu".into(), ((cpu + 1) % n).to_string()]);
+    // --cpu pins the plant and puts the controller on the CPU before it;
+    // by default the pair takes the last two CPUs (see default_cpus).
+    let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let (pcpu, ccpu) = match a.run.common.cpu {
+        Some(c) => (Some(c), Some((c + n - 1) % n)),
+        None => amb_cli::default_cpus(),
+    };
+    if let Some(c) = pcpu {
+        pargs.extend(["--cpu".into(), c.to_string()]);
     }
-    pargs.extend(["--duration".into(), a.duration.to_string()]);
-    if let Some(t) = &a.trace {
+    if let Some(c) = ccpu {
+        cargs.extend(["--cpu".into(), c.to_string()]);
+    }
+    pargs.extend(["--duration".into(), a.run.duration.to_string()]);
+    pargs.extend(["--busy-tail-us".into(), a.run.common.busy_tail_us.to_string()]);
+    if let Some(t) = &a.run.trace {
         pargs.extend(["--trace".into(), t.display().to_string()]);
     }
     let mut ctrl = process_command("ctrl")?
@@ -286,7 +267,7 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
             return Err(e).context("starting amb-plant");
         }
     };
-    let limit = Duration::from_secs_f64(a.duration * 20.0 + a.grace);
+    let limit = Duration::from_secs_f64(a.run.duration * 20.0 + a.grace);
     let start = Instant::now();
     let mut pdone = None;
     let mut cdone = None;
@@ -322,8 +303,8 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     };
     let p = last_json(&pout, "amb-plant")?;
     let c = last_json(&cout, "amb-ctrl")?;
-    let link = if a.common.link == LinkKind::Can && a.common.can_fd { "canfd" } else { a.common.link.as_str() };
-    let mut v = summary::merge(link, a.mode.as_str(), &p, &c);
+    let link = if a.run.common.link == LinkKind::Can && a.run.common.can_fd { "canfd" } else { a.run.common.link.as_str() };
+    let mut v = summary::merge(link, a.run.mode.as_str(), &p, &c);
     v["instance"] = json!(instance);
     Ok(v)
 }
