@@ -15,13 +15,18 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 /// The workspace root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The directory of the release binaries (`$CARGO_TARGET_DIR/release` or
 /// `target/release`); panics with the command to run if `amb` is missing.
 pub fn bin_dir() -> PathBuf {
-    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root().join("target"));
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"));
     let dir = target.join("release");
     assert!(
         dir.join("amb").exists() && dir.join("amb-plant").exists() && dir.join("amb-ctrl").exists(),
@@ -41,10 +46,16 @@ pub fn run_json(cmd: &mut Command) -> Value {
     let out = cmd.current_dir(root()).output().expect("spawn");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{cmd:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{stderr}", out.status);
-    let line = stdout.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or_else(|| {
-        panic!("{cmd:?} printed no JSON\nstdout:\n{stdout}\nstderr:\n{stderr}")
-    });
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
+        out.status
+    );
+    let line = stdout
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or_else(|| panic!("{cmd:?} printed no JSON\nstdout:\n{stdout}\nstderr:\n{stderr}"));
     serde_json::from_str(line).unwrap_or_else(|e| panic!("bad JSON from {cmd:?}: {e}: {line}"))
 }
 

@@ -3,17 +3,29 @@
 //! corrupted traffic on the bus.
 use std::process::Command;
 
-use amb_integration_tests::{serial, amb_json, bin_dir, guest, root, run_json};
+use amb_integration_tests::{amb_json, bin_dir, guest, root, run_json, serial};
 use amb_signals::e2e::frame_crc;
 
 /// Path of amb-link's unit-test binary (release), built on demand.
 fn amb_link_test_binary() -> String {
     let out = Command::new(env!("CARGO"))
-        .args(["test", "--release", "-p", "amb-link", "--lib", "--no-run", "--message-format=json"])
+        .args([
+            "test",
+            "--release",
+            "-p",
+            "amb-link",
+            "--lib",
+            "--no-run",
+            "--message-format=json",
+        ])
         .current_dir(root())
         .output()
         .expect("cargo");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
@@ -27,11 +39,23 @@ fn link_socket_tests_pass_on_a_real_vcan_in_the_guest() {
     let _serial = serial();
     let Some(g) = guest() else { return };
     let bin = amb_link_test_binary();
-    let out = Command::new(g).args([&bin, "--test-threads=1", "can::"]).current_dir(root()).output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let out = Command::new(g)
+        .args([&bin, "--test-threads=1", "can::"])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{text}");
-    assert!(!text.contains("SKIPPED"), "vcan tests skipped inside the guest:\n{text}");
-    assert!(text.contains("vcan_injected_faults_classic ... ok") && text.contains("vcan_injected_faults_fd ... ok"), "{text}");
+    assert!(
+        !text.contains("SKIPPED"),
+        "vcan tests skipped inside the guest:\n{text}"
+    );
+    assert!(
+        text.contains("vcan_injected_faults_classic ... ok")
+            && text.contains("vcan_injected_faults_fd ... ok"),
+        "{text}"
+    );
 }
 
 /// A classic sensor frame on the plant's own id 0x100 whose CRC is wrong.
@@ -57,12 +81,34 @@ fn loop_on_vcan_ignores_foreign_frames_and_rejects_corrupt_ones_without_disturba
         amb = amb.display()
     );
     let v = run_json(Command::new(g).args(["sh", "-c", &script]));
-    let clean = amb_json(&["hil", "--link", "inproc", "--mode", "lockstep", "--duration", "1.5", "--json"]);
+    let clean = amb_json(&[
+        "hil",
+        "--link",
+        "inproc",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1.5",
+        "--json",
+    ]);
     let foreign = v["foreign_frames_ignored"].as_u64().unwrap();
     let rejected = v["rejected_frames"].as_u64().unwrap();
-    assert!(foreign > 0, "no foreign frame reached the ends during the run: {v}");
-    assert!(rejected > 0, "no corrupted frame reached the controller during the run: {v}");
-    assert_eq!(v["ctrl"]["link"]["rejected_crc"].as_u64().unwrap(), rejected, "{v}");
+    assert!(
+        foreign > 0,
+        "no foreign frame reached the ends during the run: {v}"
+    );
+    assert!(
+        rejected > 0,
+        "no corrupted frame reached the controller during the run: {v}"
+    );
+    assert_eq!(
+        v["ctrl"]["link"]["rejected_crc"].as_u64().unwrap(),
+        rejected,
+        "{v}"
+    );
     assert_eq!(v["late_commands"], 0);
-    assert_eq!(v["trace_digest"], clean["trace_digest"], "the injected traffic disturbed the loop: {v}");
+    assert_eq!(
+        v["trace_digest"], clean["trace_digest"],
+        "the injected traffic disturbed the loop: {v}"
+    );
 }

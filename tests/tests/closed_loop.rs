@@ -3,14 +3,25 @@
 //! must be bit-identical across every link.
 use std::sync::OnceLock;
 
-use amb_integration_tests::{serial, amb_json, bin_dir, guest, run_json};
+use amb_integration_tests::{amb_json, bin_dir, guest, run_json, serial};
 use serde_json::Value;
 
 const DURATION: &str = "0.5";
 
 fn inproc_lockstep() -> &'static Value {
     static V: OnceLock<Value> = OnceLock::new();
-    V.get_or_init(|| amb_json(&["hil", "--link", "inproc", "--mode", "lockstep", "--duration", DURATION, "--json"]))
+    V.get_or_init(|| {
+        amb_json(&[
+            "hil",
+            "--link",
+            "inproc",
+            "--mode",
+            "lockstep",
+            "--duration",
+            DURATION,
+            "--json",
+        ])
+    })
 }
 
 fn assert_levitated(v: &Value) {
@@ -24,7 +35,16 @@ fn assert_levitated(v: &Value) {
 #[test]
 fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
     let _serial = serial();
-    let ipc = amb_json(&["hil", "--link", "iceoryx2", "--mode", "lockstep", "--duration", DURATION, "--json"]);
+    let ipc = amb_json(&[
+        "hil",
+        "--link",
+        "iceoryx2",
+        "--mode",
+        "lockstep",
+        "--duration",
+        DURATION,
+        "--json",
+    ]);
     let inp = inproc_lockstep();
     assert_ne!(ipc["plant_pid"], ipc["ctrl_pid"], "{ipc}");
     assert_eq!(ipc["steps"], 5000);
@@ -32,14 +52,28 @@ fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
     assert_eq!(ipc["rejected_frames"], 0);
     assert_levitated(&ipc);
     assert_levitated(inp);
-    assert_eq!(ipc["trace_digest"], inp["trace_digest"], "iceoryx2 {ipc}\ninproc {inp}");
+    assert_eq!(
+        ipc["trace_digest"], inp["trace_digest"],
+        "iceoryx2 {ipc}\ninproc {inp}"
+    );
     assert!(ipc["trace_digest"].as_str().unwrap().len() == 16);
 }
 
 #[test]
 fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
     let _serial = serial();
-    let rt = amb_json(&["hil", "--link", "iceoryx2", "--mode", "realtime", "--rate", "10000", "--duration", "1", "--json"]);
+    let rt = amb_json(&[
+        "hil",
+        "--link",
+        "iceoryx2",
+        "--mode",
+        "realtime",
+        "--rate",
+        "10000",
+        "--duration",
+        "1",
+        "--json",
+    ]);
     assert_eq!(rt["steps"], 10_000, "the full duration runs: {rt}");
     let late = rt["late_commands"].as_u64().expect("late_commands counted");
     for h in ["wakeup_latency_us", "loop_latency_us"] {
@@ -47,11 +81,26 @@ fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
             let x = rt[h][p].as_f64().unwrap_or(-1.0);
             assert!(x > 0.0, "{h}.{p} = {x}: {rt}");
         }
-        assert!(rt[h]["p50"].as_f64() <= rt[h]["p99"].as_f64() && rt[h]["p99"].as_f64() <= rt[h]["max"].as_f64());
+        assert!(
+            rt[h]["p50"].as_f64() <= rt[h]["p99"].as_f64()
+                && rt[h]["p99"].as_f64() <= rt[h]["max"].as_f64()
+        );
     }
-    let lock = amb_json(&["hil", "--link", "iceoryx2", "--mode", "lockstep", "--duration", "1", "--json"]);
+    let lock = amb_json(&[
+        "hil",
+        "--link",
+        "iceoryx2",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1",
+        "--json",
+    ]);
     if late == 0 {
-        assert_eq!(rt["trace_digest"], lock["trace_digest"], "0 late commands must give the lockstep trace");
+        assert_eq!(
+            rt["trace_digest"], lock["trace_digest"],
+            "0 late commands must give the lockstep trace"
+        );
     } else {
         assert_ne!(rt["trace_digest"], lock["trace_digest"]);
         eprintln!("{late} late commands on this machine: digest equality not applicable");
@@ -70,13 +119,18 @@ fn standalone_processes_with_an_explicit_instance_close_the_loop() {
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let p = run_json(
-        std::process::Command::new(dir.join("amb-plant"))
-            .args(["--link", "iceoryx2", "--instance", &inst, "--duration", DURATION]),
-    );
+    let p = run_json(std::process::Command::new(dir.join("amb-plant")).args([
+        "--link",
+        "iceoryx2",
+        "--instance",
+        &inst,
+        "--duration",
+        DURATION,
+    ]));
     let out = ctrl.wait_with_output().unwrap();
     assert!(out.status.success());
-    let c: Value = serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let c: Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
     assert_eq!(c["samples"], 5000);
     assert_eq!(c["ended_cleanly"], true);
     assert_eq!(p["trace_digest"], inproc_lockstep()["trace_digest"]);
@@ -86,7 +140,18 @@ fn guest_hil(fd: bool) -> Option<Value> {
     let g = guest()?;
     let amb = bin_dir().join("amb");
     let mut cmd = std::process::Command::new(g);
-    cmd.arg(amb).args(["hil", "--link", "can", "--iface", "vcan0", "--mode", "lockstep", "--duration", DURATION, "--json"]);
+    cmd.arg(amb).args([
+        "hil",
+        "--link",
+        "can",
+        "--iface",
+        "vcan0",
+        "--mode",
+        "lockstep",
+        "--duration",
+        DURATION,
+        "--json",
+    ]);
     if fd {
         cmd.arg("--can-fd");
     }

@@ -43,7 +43,10 @@ pub struct CommonArgs {
     #[arg(long, default_value = "configs/rigs/zhang2023-rigid.toml")]
     pub rig: PathBuf,
     /// Controller file (TOML).
-    #[arg(long = "ctrl", default_value = "configs/controllers/zhang2023-rigid.toml")]
+    #[arg(
+        long = "ctrl",
+        default_value = "configs/controllers/zhang2023-rigid.toml"
+    )]
     pub ctrl: PathBuf,
     /// Link configuration file for CAN (ids, E2E options).
     #[arg(long = "can-config", default_value = "configs/links/can.toml")]
@@ -136,7 +139,10 @@ pub fn resolve(path: &Path) -> PathBuf {
             candidates.push(dir.join("../../..").join(path));
         }
     }
-    candidates.into_iter().find(|c| c.exists()).unwrap_or_else(|| path.to_path_buf())
+    candidates
+        .into_iter()
+        .find(|c| c.exists())
+        .unwrap_or_else(|| path.to_path_buf())
 }
 
 /// Loads the rig, applying a rate override.
@@ -159,8 +165,15 @@ pub fn load_ctrl(args: &CommonArgs, rig: &RigParams) -> Result<amb_control::Cont
 
 /// The levitation band of each sensor axis: 10 % of its air gap.
 pub fn levitation_check(rig: &RigParams) -> LevitationCheck {
-    let g = [rig.radial_amb[0].air_gap_m, rig.radial_amb[1].air_gap_m, rig.axial_amb.air_gap_m];
-    LevitationCheck { settle_s: 0.2, band_m: [g[0], g[0], g[1], g[1], g[2]].map(|x| 0.1 * x) }
+    let g = [
+        rig.radial_amb[0].air_gap_m,
+        rig.radial_amb[1].air_gap_m,
+        rig.axial_amb.air_gap_m,
+    ];
+    LevitationCheck {
+        settle_s: 0.2,
+        band_m: [g[0], g[0], g[1], g[1], g[2]].map(|x| 0.1 * x),
+    }
 }
 
 /// The plant end of the chosen link.
@@ -169,7 +182,10 @@ pub type PlantLink = Box<dyn Endpoint<Tx = SensorSample, Rx = CurrentCommand>>;
 pub type CtrlLink = Box<dyn Endpoint<Tx = CurrentCommand, Rx = SensorSample>>;
 
 fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
-    amb_link::iox::IoxSettings { instance: args.instance.clone(), ..Default::default() }
+    amb_link::iox::IoxSettings {
+        instance: args.instance.clone(),
+        ..Default::default()
+    }
 }
 
 /// Opens the plant end.
@@ -216,7 +232,9 @@ pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
 /// SCHED_FIFO loops of equal priority on one CPU would wait for each other
 /// (measured here: 30-40 % late commands unpinned, under 1 % pinned).
 pub fn default_cpus() -> (Option<usize>, Option<usize>) {
-    let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let n = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     if n >= 2 {
         (Some(n - 1), Some(n - 2))
     } else {
@@ -225,7 +243,12 @@ pub fn default_cpus() -> (Option<usize>, Option<usize>) {
 }
 
 /// Plant loop settings for a run of `duration_s` at the rig's rate.
-pub fn plant_loop_config(mode: Mode, rig: &RigParams, duration_s: f64, busy_tail_us: u64) -> Result<PlantLoopConfig> {
+pub fn plant_loop_config(
+    mode: Mode,
+    rig: &RigParams,
+    duration_s: f64,
+    busy_tail_us: u64,
+) -> Result<PlantLoopConfig> {
     if !(duration_s > 0.0 && duration_s <= 86_400.0) {
         bail!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
     }
@@ -248,7 +271,8 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let (args, mode, duration_s, trace) = (&a.common, a.mode, a.duration, a.trace.as_deref());
     amb_hil::signal::install();
     let rig = load_rig(args)?;
-    let mut plant = amb_plant::RigidPlant::new(&rig).map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
+    let mut plant = amb_plant::RigidPlant::new(&rig)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
     let cfg = plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
     let mut link = open_plant_link(args)?;
     let sink = TraceSink::new(levitation_check(&rig), trace)?;

@@ -27,15 +27,22 @@ fn median(mut v: Vec<f64>) -> (f64, f64, f64) {
 /// Runs `f(n)` REPS times; returns (median, min, max) of ns per iteration.
 fn measure(n: u64, mut f: impl FnMut(u64)) -> (f64, f64, f64) {
     f(n / 10 + 1); // warm-up
-    median((0..REPS).map(|_| {
-        let t = Instant::now();
-        f(n);
-        t.elapsed().as_nanos() as f64 / n as f64
-    }).collect())
+    median(
+        (0..REPS)
+            .map(|_| {
+                let t = Instant::now();
+                f(n);
+                t.elapsed().as_nanos() as f64 / n as f64
+            })
+            .collect(),
+    )
 }
 
 fn report(name: &str, m: (f64, f64, f64)) -> f64 {
-    println!("{name:<44} median {:>10.1} ns   (batch medians {:.1} .. {:.1})", m.0, m.1, m.2);
+    println!(
+        "{name:<44} median {:>10.1} ns   (batch medians {:.1} .. {:.1})",
+        m.0, m.1, m.2
+    );
     m.0
 }
 
@@ -45,7 +52,10 @@ fn controller() -> Controller {
 }
 
 fn check() -> LevitationCheck {
-    LevitationCheck { settle_s: 0.2, band_m: [30e-6; 5] }
+    LevitationCheck {
+        settle_s: 0.2,
+        band_m: [30e-6; 5],
+    }
 }
 
 fn cfg(mode: Mode, steps: u64) -> PlantLoopConfig {
@@ -62,45 +72,98 @@ fn cfg(mode: Mode, steps: u64) -> PlantLoopConfig {
 }
 
 /// Lockstep plant loop on this thread over `pe`, controller loop on another
-/// over the end `mk_ctrl` opens there (iceoryx2 ports are not `Send`).
-fn lockstep_over<P, C>(steps: u64, pe: P, mk_ctrl: impl FnOnce() -> C + Send + 'static) -> f64
+/// over the ends `mk_plant` and `mk_ctrl` open there (iceoryx2 ports are
+/// not `Send`).
+fn lockstep_over<P, C>(
+    steps: u64,
+    mk_plant: impl FnOnce() -> P + Send,
+    mk_ctrl: impl FnOnce() -> C + Send,
+) -> f64
 where
     P: amb_link::PlantEnd,
     C: amb_link::CtrlEnd,
 {
-    loop_over(Mode::Lockstep, steps, pe, mk_ctrl).0
+    loop_over(Mode::Lockstep, steps, mk_plant, mk_ctrl).0
 }
 
-/// As [`lockstep_over`] in `mode`; returns (wall ns per step, median
-/// sensor-to-command latency in ns as the plant loop measures it).
-fn loop_over<P, C>(mode: Mode, steps: u64, mut pe: P, mk_ctrl: impl FnOnce() -> C + Send + 'static) -> (f64, f64)
+/// As [`lockstep_over`] in `mode`, both loops on fresh threads (so no
+/// scheduling setup leaks from one batch to the next); returns (wall ns per
+/// step, median sensor-to-command latency in ns as the plant loop measures it).
+fn loop_over<P, C>(
+    mode: Mode,
+    steps: u64,
+    mk_plant: impl FnOnce() -> P + Send,
+    mk_ctrl: impl FnOnce() -> C + Send,
+) -> (f64, f64)
 where
     P: amb_link::PlantEnd,
     C: amb_link::CtrlEnd,
 {
-    let mut plant = RigidPlant::new(&seed_rig()).unwrap();
-    let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
-    let h = std::thread::spawn(move || {
-        let mut ce = mk_ctrl();
-        let mut c = controller();
-        let ccfg = CtrlLoopConfig {
-            expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)),
-            ..Default::default()
-        };
-        ctrl_loop::run(&mut c, &mut ce, &ccfg).unwrap().samples
-    });
-    plant_loop::handshake(&mut pe, Duration::from_secs(10)).unwrap();
-    let t = Instant::now();
-    let rep = plant_loop::run(&mut plant, &mut pe, &cfg(mode, steps), &tx).unwrap();
-    let ns = t.elapsed().as_nanos() as f64 / steps as f64;
-    assert_eq!(h.join().unwrap(), steps);
-    assert_eq!(rep.steps, steps);
-    rec.finish().unwrap();
-    (ns, rep.loop_latency.percentiles_us().p50 * 1000.0)
+    // The same setup as `amb hil --mode realtime`: the pair on the last two
+    // CPUs, SCHED_FIFO where permitted, 1 ns timer slack.
+    let (pcpu, ccpu) = pair_cpus();
+    let rt = move |cpu| amb_rt::RtSetup {
+        lock_memory: false,
+        fifo_priority: Some(80),
+        cpu,
+        timer_slack_ns: Some(1),
+    };
+    std::thread::scope(|s| {
+        let ctrl = s.spawn(move || {
+            if mode == Mode::Realtime {
+                rt(ccpu).apply();
+            }
+            let mut ce = mk_ctrl();
+            let mut c = controller();
+            let ccfg = CtrlLoopConfig {
+                expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)),
+                ..Default::default()
+            };
+            ctrl_loop::run(&mut c, &mut ce, &ccfg).unwrap().samples
+        });
+        let plant = s.spawn(move || {
+            let mut pe = mk_plant();
+            let mut plant = RigidPlant::new(&seed_rig()).unwrap();
+            let (tx, rec) =
+                Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
+            if mode == Mode::Realtime {
+                rt(pcpu).apply();
+            }
+            plant_loop::handshake(&mut pe, Duration::from_secs(10)).unwrap();
+            let t = Instant::now();
+            let rep = plant_loop::run(&mut plant, &mut pe, &cfg(mode, steps), &tx).unwrap();
+            let ns = t.elapsed().as_nanos() as f64 / steps as f64;
+            rec.finish().unwrap();
+            (ns, rep)
+        });
+        let (ns, rep) = plant.join().unwrap();
+        let answered = ctrl.join().unwrap();
+        assert_eq!(rep.steps, steps);
+        if mode == Mode::Lockstep {
+            assert_eq!(answered, steps);
+        } else if answered != steps {
+            println!("  (real-time batch: {answered} of {steps} samples answered)");
+        }
+        (ns, rep.loop_latency.percentiles_us().p50 * 1000.0)
+    })
+}
+
+fn pair_cpus() -> (Option<usize>, Option<usize>) {
+    let n = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    if n >= 2 {
+        (Some(n - 1), Some(n - 2))
+    } else {
+        (None, None)
+    }
 }
 
 fn iox_settings(tag: &str) -> IoxSettings {
-    IoxSettings { instance: format!("bench-{tag}-{}", std::process::id()), buffer_size: 16 }
+    IoxSettings {
+        instance: format!("bench-{tag}-{}", std::process::id()),
+        buffer_size: 16,
+    }
 }
 
 /// Bare iceoryx2 ping-pong of the same payloads: the floor for the loop.
@@ -126,7 +189,11 @@ fn iox_ping_pong(n: u64, tag: &str) -> f64 {
     ready_rx.recv().unwrap();
     let t = Instant::now();
     for k in 0..n {
-        p.send(&SensorSample { tick: k as u32, ..Default::default() }).unwrap();
+        p.send(&SensorSample {
+            tick: k as u32,
+            ..Default::default()
+        })
+        .unwrap();
         loop {
             if p.try_recv().unwrap().is_some() {
                 break;
@@ -148,7 +215,11 @@ fn main() {
     // A representative operating point: levitated, currents flowing.
     let mut cmd = CurrentCommand::default();
     for k in 0..2000u32 {
-        let s = SensorSample { tick: k, flags: 0, adc_counts: plant.read_sensors() };
+        let s = SensorSample {
+            tick: k,
+            flags: 0,
+            adc_counts: plant.read_sensors(),
+        };
         let next = ctrl.step(&s);
         plant.step(&cmd);
         cmd = next;
@@ -161,7 +232,11 @@ fn main() {
             }
         }),
     );
-    let sample = SensorSample { tick: 1, flags: 0, adc_counts: plant.read_sensors() };
+    let sample = SensorSample {
+        tick: 1,
+        flags: 0,
+        adc_counts: plant.read_sensors(),
+    };
     let ctrl_ns = report(
         "controller step (5 PID axes)",
         measure(200_000, |n| {
@@ -175,7 +250,7 @@ fn main() {
         (0..REPS)
             .map(|_| {
                 let (p, c) = amb_link::inproc::pair(64);
-                lockstep_over(steps, p, move || c)
+                lockstep_over(steps, move || p, move || c)
             })
             .collect(),
     );
@@ -186,8 +261,11 @@ fn main() {
             .map(|_| {
                 r += 1;
                 let s = iox_settings(&format!("loop{r}"));
-                let p = IoxPlantEnd::plant(&s).unwrap();
-                lockstep_over(steps, p, move || IoxCtrlEnd::ctrl(&s).unwrap())
+                lockstep_over(
+                    steps,
+                    || IoxPlantEnd::plant(&s).unwrap(),
+                    || IoxCtrlEnd::ctrl(&s).unwrap(),
+                )
             })
             .collect(),
     );
@@ -210,8 +288,13 @@ fn main() {
             .map(|_| {
                 r += 1;
                 let s = iox_settings(&format!("rt{r}"));
-                let p = IoxPlantEnd::plant(&s).unwrap();
-                loop_over(Mode::Realtime, 10_000, p, move || IoxCtrlEnd::ctrl(&s).unwrap()).1
+                loop_over(
+                    Mode::Realtime,
+                    10_000,
+                    || IoxPlantEnd::plant(&s).unwrap(),
+                    || IoxCtrlEnd::ctrl(&s).unwrap(),
+                )
+                .1
             })
             .collect(),
     );
@@ -219,8 +302,20 @@ fn main() {
     println!();
     println!("lockstep steps/s over inproc:    {:>10.0}", 1e9 / inproc_ns);
     println!("lockstep steps/s over iceoryx2:  {:>10.0}", 1e9 / iox_ns);
-    println!("real-time factor at 10 kHz over iceoryx2: {:.2}", 1e9 / iox_ns / 10_000.0);
-    println!("ratio in-loop sensor-to-command / bare ping-pong round trip: {:.2}", in_loop_rt / pp_ns);
-    println!("ratio lockstep step over inproc / plant step: {:.2}", inproc_ns / plant_ns);
-    println!("ratio lockstep step over iceoryx2 / bare ping-pong: {:.2}", iox_ns / pp_ns);
+    println!(
+        "real-time factor at 10 kHz over iceoryx2: {:.2}",
+        1e9 / iox_ns / 10_000.0
+    );
+    println!(
+        "ratio in-loop sensor-to-command / bare ping-pong round trip: {:.2}",
+        in_loop_rt / pp_ns
+    );
+    println!(
+        "ratio lockstep step over inproc / plant step: {:.2}",
+        inproc_ns / plant_ns
+    );
+    println!(
+        "ratio lockstep step over iceoryx2 / bare ping-pong: {:.2}",
+        iox_ns / pp_ns
+    );
 }

@@ -60,7 +60,10 @@ pub enum CtrlLoopError {
     /// The link failed.
     Link(LinkError),
     /// No sample within the timeout.
-    NoSample { after_samples: u64, waited: Duration },
+    NoSample {
+        after_samples: u64,
+        waited: Duration,
+    },
 }
 impl std::fmt::Display for CtrlLoopError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -101,7 +104,10 @@ pub fn run<L: CtrlEnd>(
             break s;
         }
         if start.elapsed() > cfg.start_timeout {
-            return Err(CtrlLoopError::NoSample { after_samples: 0, waited: cfg.start_timeout });
+            return Err(CtrlLoopError::NoSample {
+                after_samples: 0,
+                waited: cfg.start_timeout,
+            });
         }
     };
     let mut sample = first;
@@ -166,14 +172,19 @@ fn next<L: CtrlEnd>(
 ) -> Result<Option<amb_signals::SensorSample>, CtrlLoopError> {
     let deadline = Instant::now() + cfg.sample_timeout;
     loop {
-        if let Some(s) = link.recv_until(deadline.min(Instant::now() + Duration::from_millis(50)))? {
+        if let Some(s) =
+            link.recv_until(deadline.min(Instant::now() + Duration::from_millis(50)))?
+        {
             return Ok(Some(s));
         }
         if crate::signal::stop_requested() {
             return Ok(None);
         }
         if Instant::now() >= deadline {
-            return Err(CtrlLoopError::NoSample { after_samples: samples, waited: cfg.sample_timeout });
+            return Err(CtrlLoopError::NoSample {
+                after_samples: samples,
+                waited: cfg.sample_timeout,
+            });
         }
     }
 }

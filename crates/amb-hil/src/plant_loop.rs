@@ -130,10 +130,18 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut rep = PlantLoopReport::default();
     let period_ns = (plant.period_s() * 1e9).round() as u64;
     // Before any answer the amplifiers get no ENABLE: zero current.
-    let mut applied = CurrentCommand { answers_tick: u32::MAX, ..Default::default() };
+    let mut applied = CurrentCommand {
+        answers_tick: u32::MAX,
+        ..Default::default()
+    };
     // Newest command received but not yet applied.
     let mut pending: Option<CurrentCommand> = None;
-    let mut clock = DeadlineClock::new(period_ns, monotonic_ns() + 2 * period_ns, cfg.overrun, cfg.busy_tail_ns);
+    let mut clock = DeadlineClock::new(
+        period_ns,
+        monotonic_ns() + 2 * period_ns,
+        cfg.overrun,
+        cfg.busy_tail_ns,
+    );
     let mut last_wake = 0u64;
     let mut last_compute_ns = 0u64;
     let steps = cfg.steps.max(1);
@@ -146,7 +154,8 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             row.wall_wakeup_latency_ns = woke - deadline;
             rep.wakeup.record_ns(woke - deadline);
             if k > 0 {
-                rep.period_jitter.record_ns((woke - last_wake).abs_diff(period_ns));
+                rep.period_jitter
+                    .record_ns((woke - last_wake).abs_diff(period_ns));
             }
             last_wake = woke;
         }
@@ -214,8 +223,11 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             // When behind (an overrun being caught up) the answer still gets
             // `min_answer_wait_ns`: the tick is late anyway, and a held
             // command for every caught-up tick would open the loop.
-            let by_deadline = clock.next_deadline_ns().saturating_sub(2 * last_compute_ns + 5_000);
-            let until = (sent_at_ns + cfg.answer_poll_ns).min(by_deadline.max(sent_at_ns + cfg.min_answer_wait_ns));
+            let by_deadline = clock
+                .next_deadline_ns()
+                .saturating_sub(2 * last_compute_ns + 5_000);
+            let until = (sent_at_ns + cfg.answer_poll_ns)
+                .min(by_deadline.max(sent_at_ns + cfg.min_answer_wait_ns));
             let want = k as u32;
             loop {
                 if let Some(c) = link.try_recv()? {
@@ -278,7 +290,8 @@ fn accept(
     if c.is_ready() {
         return;
     }
-    let newer_than_applied = applied.answers_tick == u32::MAX || c.answers_tick > applied.answers_tick;
+    let newer_than_applied =
+        applied.answers_tick == u32::MAX || c.answers_tick > applied.answers_tick;
     let newer_than_pending = pending.is_none_or(|p| c.answers_tick > p.answers_tick);
     if c.answers_tick <= want && newer_than_applied && newer_than_pending {
         *pending = Some(c);

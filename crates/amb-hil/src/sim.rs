@@ -22,7 +22,10 @@ pub fn run_direct<P: PlantModel>(
     steps: u64,
     sink: &mut TraceSink,
 ) -> std::io::Result<()> {
-    let mut applied = CurrentCommand { answers_tick: u32::MAX, ..Default::default() };
+    let mut applied = CurrentCommand {
+        answers_tick: u32::MAX,
+        ..Default::default()
+    };
     for k in 0..steps {
         let sample = SensorSample {
             tick: k as u32,
@@ -70,7 +73,9 @@ pub fn run_inproc<P: PlantModel>(
         });
         let prep = plant_loop::handshake(&mut pe, pcfg.handshake_timeout)
             .and_then(|_| plant_loop::run(plant, &mut pe, pcfg, rec));
-        let crep = ctrl_thread.join().map_err(|_| "controller thread panicked".to_string())?;
+        let crep = ctrl_thread
+            .join()
+            .map_err(|_| "controller thread panicked".to_string())?;
         let prep = prep.map_err(|e: PlantLoopError| e.to_string())?;
         let (crep, crt) = crep.map_err(|e| e.to_string())?;
         Ok((prep, crep, crt))

@@ -142,11 +142,17 @@ pub fn csv_header() -> String {
 
 impl TraceSink {
     /// A sink; `csv_path` writes the trace as CSV.
-    pub fn new(check: LevitationCheck, csv_path: Option<&std::path::Path>) -> std::io::Result<Self> {
+    pub fn new(
+        check: LevitationCheck,
+        csv_path: Option<&std::path::Path>,
+    ) -> std::io::Result<Self> {
         let csv = match csv_path {
             Some(p) => {
                 let f = std::fs::File::create(p).map_err(|e| {
-                    std::io::Error::new(e.kind(), format!("cannot create trace file {}: {e}", p.display()))
+                    std::io::Error::new(
+                        e.kind(),
+                        format!("cannot create trace file {}: {e}", p.display()),
+                    )
                 })?;
                 let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
                 writeln!(w, "{}", csv_header())?;
@@ -154,7 +160,14 @@ impl TraceSink {
             }
             None => None,
         };
-        Ok(Self { digest: Digest::default(), check, max_abs_m: [0.0; AXES], rows: 0, judged: 0, csv })
+        Ok(Self {
+            digest: Digest::default(),
+            check,
+            max_abs_m: [0.0; AXES],
+            rows: 0,
+            judged: 0,
+            csv,
+        })
     }
 
     /// Takes one row.
@@ -172,18 +185,31 @@ impl TraceSink {
             for c in r.sensor_counts {
                 write!(w, ",{c}")?;
             }
-            let at = if r.applied_answers_tick == u32::MAX { -1 } else { r.applied_answers_tick as i64 };
+            let at = if r.applied_answers_tick == u32::MAX {
+                -1
+            } else {
+                r.applied_answers_tick as i64
+            };
             write!(w, ",{at},{}", r.applied_flags)?;
             for c in r.applied_coil_counts {
                 write!(w, ",{c}")?;
             }
-            for v in r.obs.sensor_displacement_m.iter().chain(&r.obs.coil_current_a).chain(&r.obs.amb_force_n)
+            for v in r
+                .obs
+                .sensor_displacement_m
+                .iter()
+                .chain(&r.obs.coil_current_a)
+                .chain(&r.obs.amb_force_n)
             {
                 // `{:e}` of an f64 is the shortest representation that
                 // round-trips: the CSV holds the exact bits.
                 write!(w, ",{v:e}")?;
             }
-            writeln!(w, ",{},{}", r.wall_wakeup_latency_ns, r.wall_loop_latency_ns)?;
+            writeln!(
+                w,
+                ",{},{}",
+                r.wall_wakeup_latency_ns, r.wall_loop_latency_ns
+            )?;
         }
         Ok(())
     }
@@ -194,7 +220,11 @@ impl TraceSink {
             w.flush()?;
         }
         let levitated = self.judged > 0
-            && self.max_abs_m.iter().zip(self.check.band_m).all(|(m, b)| m.is_finite() && *m < b);
+            && self
+                .max_abs_m
+                .iter()
+                .zip(self.check.band_m)
+                .all(|(m, b)| m.is_finite() && *m < b);
         Ok(TraceSummary {
             rows: self.rows,
             digest: self.digest.hex(),
@@ -259,7 +289,9 @@ impl Recorder {
     /// Drains what is left, flushes and returns the summary.
     pub fn finish(self) -> std::io::Result<TraceSummary> {
         self.stop.store(true, std::sync::atomic::Ordering::Release);
-        self.handle.join().unwrap_or_else(|_| Err(std::io::Error::other("recorder thread panicked")))
+        self.handle
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("recorder thread panicked")))
     }
 }
 
@@ -268,13 +300,20 @@ mod tests {
     use super::*;
 
     fn row(tick: u32, x: f64) -> TraceRow {
-        let mut r = TraceRow { tick, time_s: tick as f64 * 1e-4, ..Default::default() };
+        let mut r = TraceRow {
+            tick,
+            time_s: tick as f64 * 1e-4,
+            ..Default::default()
+        };
         r.obs.sensor_displacement_m = [x, -x, x, -x, 0.0];
         r
     }
 
     fn check() -> LevitationCheck {
-        LevitationCheck { settle_s: 0.2, band_m: [30e-6; AXES] }
+        LevitationCheck {
+            settle_s: 0.2,
+            band_m: [30e-6; AXES],
+        }
     }
 
     #[test]
@@ -321,14 +360,22 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         let mut lines = text.lines();
         let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-        let units = ["_s", "_counts", "_m", "_a", "_n", "_ns", "_tick", "_flags", "tick"];
+        let units = [
+            "_s", "_counts", "_m", "_a", "_n", "_ns", "_tick", "_flags", "tick",
+        ];
         for h in &head {
-            assert!(units.iter().any(|u| h.ends_with(u)), "column {h} has no unit");
+            assert!(
+                units.iter().any(|u| h.ends_with(u)),
+                "column {h} has no unit"
+            );
         }
         let vals: Vec<&str> = lines.next().unwrap().split(',').collect();
         assert_eq!(vals.len(), head.len());
         let i = head.iter().position(|h| *h == "disp_x1_m").unwrap();
-        assert_eq!(vals[i].parse::<f64>().unwrap().to_bits(), r.obs.sensor_displacement_m[0].to_bits());
+        assert_eq!(
+            vals[i].parse::<f64>().unwrap().to_bits(),
+            r.obs.sensor_displacement_m[0].to_bits()
+        );
         std::fs::remove_dir_all(dir).ok();
     }
 

@@ -14,7 +14,10 @@ use amb_plant::{seed_rig, RigidPlant};
 use amb_rt::OverrunPolicy;
 
 fn check() -> LevitationCheck {
-    LevitationCheck { settle_s: 0.2, band_m: [30e-6, 30e-6, 30e-6, 30e-6, 40e-6] }
+    LevitationCheck {
+        settle_s: 0.2,
+        band_m: [30e-6, 30e-6, 30e-6, 30e-6, 40e-6],
+    }
 }
 
 fn controller() -> Controller {
@@ -45,7 +48,18 @@ fn looped(mode: Mode, steps: u64) -> (TraceSummary, amb_hil::plant_loop::PlantLo
         overrun: OverrunPolicy::CatchUp,
     };
     let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
-    let (prep, crep, _) = run_inproc(&mut plant, controller(), &cfg, &CtrlLoopConfig { expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)), ..Default::default() }, None, &tx).unwrap();
+    let (prep, crep, _) = run_inproc(
+        &mut plant,
+        controller(),
+        &cfg,
+        &CtrlLoopConfig {
+            expected_period: (mode == Mode::Realtime).then(|| Duration::from_micros(100)),
+            ..Default::default()
+        },
+        None,
+        &tx,
+    )
+    .unwrap();
     assert_eq!(crep.samples, steps);
     assert!(crep.ended_cleanly);
     (rec.finish().unwrap(), prep)
@@ -77,7 +91,9 @@ fn realtime_run_without_late_commands_has_the_lockstep_digest() {
         }
         assert_ne!(t.digest, d.digest, "late commands change what is applied");
     }
-    eprintln!("no real-time run without late commands on this machine; digest equality not checked");
+    eprintln!(
+        "no real-time run without late commands on this machine; digest equality not checked"
+    );
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! In-process link over crossbeam bounded channels: for `amb sim`, tests and
 //! benchmarks. Both ends live in one process (usually two threads).
-use crossbeam::channel::{bounded, Receiver, Sender, TrySendError, TryRecvError};
+use crossbeam::channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
 
 use amb_signals::{CurrentCommand, SensorSample};
 
@@ -18,12 +18,23 @@ pub struct InprocEnd<Tx, Rx> {
 /// message and counts it in `overflow_dropped`.
 pub fn pair(
     capacity: usize,
-) -> (InprocEnd<SensorSample, CurrentCommand>, InprocEnd<CurrentCommand, SensorSample>) {
+) -> (
+    InprocEnd<SensorSample, CurrentCommand>,
+    InprocEnd<CurrentCommand, SensorSample>,
+) {
     let (s_tx, s_rx) = bounded(capacity.max(1));
     let (c_tx, c_rx) = bounded(capacity.max(1));
     (
-        InprocEnd { tx: s_tx, rx: c_rx, stats: LinkStats::default() },
-        InprocEnd { tx: c_tx, rx: s_rx, stats: LinkStats::default() },
+        InprocEnd {
+            tx: s_tx,
+            rx: c_rx,
+            stats: LinkStats::default(),
+        },
+        InprocEnd {
+            tx: c_tx,
+            rx: s_rx,
+            stats: LinkStats::default(),
+        },
     )
 }
 
@@ -77,7 +88,11 @@ mod tests {
     fn delivers_in_order_and_counts_overflow() {
         let (mut p, mut c) = pair(4);
         for t in 0..6u32 {
-            p.send(&SensorSample { tick: t, ..Default::default() }).unwrap();
+            p.send(&SensorSample {
+                tick: t,
+                ..Default::default()
+            })
+            .unwrap();
         }
         assert_eq!(p.stats().sent, 4);
         assert_eq!(p.stats().overflow_dropped, 2);

@@ -15,10 +15,10 @@
 //!   and SIGTERM themselves and flush their records.
 use core::fmt::Debug;
 
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 
 use amb_signals::{CurrentCommand, SensorSample};
 
@@ -38,7 +38,10 @@ pub struct IoxSettings {
 
 impl Default for IoxSettings {
     fn default() -> Self {
-        Self { instance: "default".into(), buffer_size: 16 }
+        Self {
+            instance: "default".into(),
+            buffer_size: 16,
+        }
     }
 }
 
@@ -47,7 +50,10 @@ impl IoxSettings {
     pub fn validate(&self) -> Result<(), String> {
         let ok = !self.instance.is_empty()
             && self.instance.len() <= 64
-            && self.instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            && self
+                .instance
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
         if !ok {
             return Err(format!(
                 "iceoryx2 instance name {:?} is invalid (allowed: 1..=64 of [A-Za-z0-9_-])",
@@ -135,17 +141,23 @@ pub type IoxPlantEnd = IoxEnd<SensorSample, CurrentCommand>;
 pub type IoxCtrlEnd = IoxEnd<CurrentCommand, SensorSample>;
 
 fn open_err(what: impl Into<String>, e: impl Debug) -> LinkError {
-    LinkError::Open { what: what.into(), reason: format!("{e:?}") }
+    LinkError::Open {
+        what: what.into(),
+        reason: format!("{e:?}"),
+    }
 }
 
 fn service<P: ZeroCopySend + Debug + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
     settings: &IoxSettings,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, P, ()>, LinkError>
-{
-    let sname: ServiceName =
-        name.try_into().map_err(|e| open_err(format!("iceoryx2 service name {name}"), e))?;
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, P, ()>,
+    LinkError,
+> {
+    let sname: ServiceName = name
+        .try_into()
+        .map_err(|e| open_err(format!("iceoryx2 service name {name}"), e))?;
     node.service_builder(&sname)
         .publish_subscribe::<P>()
         .enable_safe_overflow(false)
@@ -167,11 +179,21 @@ fn service<P: ZeroCopySend + Debug + Copy + 'static>(
 }
 
 impl<Tx: Wire, Rx: Wire> IoxEnd<Tx, Rx> {
-    fn open(settings: &IoxSettings, role: &str, tx_dir: &str, rx_dir: &str) -> Result<Self, LinkError> {
-        settings.validate().map_err(|e| LinkError::Open { what: "iceoryx2 link".into(), reason: e })?;
+    fn open(
+        settings: &IoxSettings,
+        role: &str,
+        tx_dir: &str,
+        rx_dir: &str,
+    ) -> Result<Self, LinkError> {
+        settings.validate().map_err(|e| LinkError::Open {
+            what: "iceoryx2 link".into(),
+            reason: e,
+        })?;
         let node_name = format!("amb-{role}-{}", settings.instance);
-        let node_name_v: NodeName =
-            node_name.as_str().try_into().map_err(|e| open_err(format!("node name {node_name}"), e))?;
+        let node_name_v: NodeName = node_name
+            .as_str()
+            .try_into()
+            .map_err(|e| open_err(format!("node name {node_name}"), e))?;
         // iceoryx2 runs on its built-in defaults (no config file); its log
         // goes to stderr from warnings up only when AMB_IOX_LOG is set.
         if std::env::var_os("AMB_IOX_LOG").is_none() {
@@ -266,7 +288,10 @@ mod tests {
     use std::time::{Duration, Instant};
 
     fn unique(tag: &str) -> IoxSettings {
-        IoxSettings { instance: format!("t-{tag}-{}", std::process::id()), buffer_size: 4 }
+        IoxSettings {
+            instance: format!("t-{tag}-{}", std::process::id()),
+            buffer_size: 4,
+        }
     }
 
     #[test]
@@ -274,15 +299,26 @@ mod tests {
         let s = unique("rt");
         let mut plant = IoxPlantEnd::plant(&s).unwrap();
         let mut ctrl = IoxCtrlEnd::ctrl(&s).unwrap();
-        let sample = SensorSample { tick: 7, flags: 1, adc_counts: [1, -2, 3, -4, 5] };
+        let sample = SensorSample {
+            tick: 7,
+            flags: 1,
+            adc_counts: [1, -2, 3, -4, 5],
+        };
         plant.send(&sample).unwrap();
-        let got = ctrl.recv_until(Instant::now() + Duration::from_secs(2)).unwrap();
+        let got = ctrl
+            .recv_until(Instant::now() + Duration::from_secs(2))
+            .unwrap();
         assert_eq!(got, Some(sample));
         let mut cmd = CurrentCommand::default();
         cmd.answers_tick = 7;
         cmd.coil_counts[3] = 1300;
         ctrl.send(&cmd).unwrap();
-        assert_eq!(plant.recv_until(Instant::now() + Duration::from_secs(2)).unwrap(), Some(cmd));
+        assert_eq!(
+            plant
+                .recv_until(Instant::now() + Duration::from_secs(2))
+                .unwrap(),
+            Some(cmd)
+        );
     }
 
     #[test]
@@ -291,7 +327,12 @@ mod tests {
         let mut plant = IoxPlantEnd::plant(&s).unwrap();
         let mut ctrl = IoxCtrlEnd::ctrl(&s).unwrap();
         for t in 0..10u32 {
-            plant.send(&SensorSample { tick: t, ..Default::default() }).unwrap();
+            plant
+                .send(&SensorSample {
+                    tick: t,
+                    ..Default::default()
+                })
+                .unwrap();
         }
         // Buffer of 4: 4 delivered, 6 counted as dropped.
         assert_eq!(plant.stats().overflow_dropped, 6);
@@ -310,14 +351,21 @@ mod tests {
         let mut pa = IoxPlantEnd::plant(&a).unwrap();
         let mut _pb = IoxPlantEnd::plant(&b).unwrap();
         let mut cb = IoxCtrlEnd::ctrl(&b).unwrap();
-        pa.send(&SensorSample { tick: 1, ..Default::default() }).unwrap();
+        pa.send(&SensorSample {
+            tick: 1,
+            ..Default::default()
+        })
+        .unwrap();
         std::thread::sleep(Duration::from_millis(10));
         assert_eq!(cb.try_recv().unwrap(), None);
     }
 
     #[test]
     fn bad_instance_name_is_a_clear_error() {
-        let s = IoxSettings { instance: "a/b".into(), buffer_size: 4 };
+        let s = IoxSettings {
+            instance: "a/b".into(),
+            buffer_size: 4,
+        };
         let err = IoxPlantEnd::plant(&s).err().unwrap().to_string();
         assert!(err.contains("instance name"), "{err}");
     }

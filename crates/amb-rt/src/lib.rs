@@ -15,7 +15,10 @@ use hdrhistogram::Histogram;
 /// Nanoseconds of `CLOCK_MONOTONIC`, the clock shared by every process on the
 /// machine (so a plant and a controller process can compare timestamps).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -30,7 +33,12 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     loop {
         // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
         let rc = unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
         };
         if rc != libc::EINTR {
             return;
@@ -67,7 +75,14 @@ impl DeadlineClock {
     /// deadline and spins the rest (lower wake-up latency, one core busy).
     pub fn new(period_ns: u64, start_ns: u64, policy: OverrunPolicy, busy_tail_ns: u64) -> Self {
         assert!(period_ns > 0, "period must be positive");
-        Self { period_ns, next_ns: start_ns, policy, overruns: 0, skipped: 0, busy_tail_ns }
+        Self {
+            period_ns,
+            next_ns: start_ns,
+            policy,
+            overruns: 0,
+            skipped: 0,
+            busy_tail_ns,
+        }
     }
 
     /// Period in nanoseconds.
@@ -160,7 +175,8 @@ impl RtSetup {
             if rc == 0 {
                 r.applied.push(format!("timer slack {ns} ns"));
             } else {
-                r.refused.push(format!("timer slack {ns} ns: {}", errno_str()));
+                r.refused
+                    .push(format!("timer slack {ns} ns: {}", errno_str()));
             }
         }
         if self.lock_memory {
@@ -179,7 +195,8 @@ impl RtSetup {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
                 if cpu < libc::CPU_SETSIZE as usize {
                     libc::CPU_SET(cpu, &mut set);
-                    if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+                    if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+                    {
                         r.applied.push(format!("cpu {cpu}"));
                     } else {
                         r.refused.push(format!("cpu {cpu}: {}", errno_str()));
@@ -190,7 +207,9 @@ impl RtSetup {
             }
         }
         if let Some(p) = self.fifo_priority {
-            let param = libc::sched_param { sched_priority: p as libc::c_int };
+            let param = libc::sched_param {
+                sched_priority: p as libc::c_int,
+            };
             // SAFETY: valid sched_param.
             let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
             if rc == 0 {
@@ -366,8 +385,13 @@ mod tests {
 
     #[test]
     fn setup_reports_every_item() {
-        let r = RtSetup { lock_memory: false, fifo_priority: None, cpu: Some(0), timer_slack_ns: Some(1) }
-            .apply();
+        let r = RtSetup {
+            lock_memory: false,
+            fifo_priority: None,
+            cpu: Some(0),
+            timer_slack_ns: Some(1),
+        }
+        .apply();
         assert_eq!(r.applied.len() + r.refused.len(), 2, "{r}");
     }
 }

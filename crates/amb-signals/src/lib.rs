@@ -79,7 +79,11 @@ pub struct CurrentCommand {
 impl CurrentCommand {
     /// The handshake command sent by a controller before the first sample.
     pub const fn ready() -> Self {
-        Self { answers_tick: u32::MAX, flags: command_flags::READY, coil_counts: [0; COILS] }
+        Self {
+            answers_tick: u32::MAX,
+            flags: command_flags::READY,
+            coil_counts: [0; COILS],
+        }
     }
     /// True for the handshake command.
     pub const fn is_ready(&self) -> bool {
@@ -147,7 +151,10 @@ fn round_half_away(x: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const S: Scaling = Scaling { sensor_m_per_count: 1e-7, current_a_per_count: 1e-3 };
+    const S: Scaling = Scaling {
+        sensor_m_per_count: 1e-7,
+        current_a_per_count: 1e-3,
+    };
 
     #[test]
     fn displacement_round_trip_within_half_a_count() {
@@ -176,7 +183,11 @@ mod tests {
         let a = v.abs();
         let fl = a - (a % 1.0);
         let r = if a - fl >= 0.5 { fl + 1.0 } else { fl };
-        if v < 0.0 { -r } else { r }
+        if v < 0.0 {
+            -r
+        } else {
+            r
+        }
     }
 
     #[test]

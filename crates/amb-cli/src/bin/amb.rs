@@ -15,7 +15,10 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use serde_json::{json, Value};
 
-use amb_cli::{levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, CtrlArgs, LinkKind, PlantArgs};
+use amb_cli::{
+    levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, CtrlArgs,
+    LinkKind, PlantArgs,
+};
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{sim, summary, Mode};
 
@@ -39,7 +42,6 @@ enum Cmd {
     Ctrl(CtrlArgs),
 }
 
-
 #[derive(clap::Args, Debug)]
 struct HilArgs {
     #[command(flatten)]
@@ -58,7 +60,10 @@ struct SimArgs {
     #[arg(long, default_value = "configs/rigs/zhang2023-rigid.toml")]
     rig: PathBuf,
     /// Controller file (TOML).
-    #[arg(long = "ctrl", default_value = "configs/controllers/zhang2023-rigid.toml")]
+    #[arg(
+        long = "ctrl",
+        default_value = "configs/controllers/zhang2023-rigid.toml"
+    )]
     ctrl: PathBuf,
     /// Plant time to run, s.
     #[arg(long, default_value_t = 2.0)]
@@ -79,8 +84,12 @@ fn main() -> std::process::ExitCode {
     let r = match cli.cmd {
         Cmd::Hil(a) => hil(a),
         Cmd::Sim(a) => sim_cmd(a),
-        Cmd::Plant(a) => return amb_cli::exit_with("amb plant", amb_cli::run_plant_process(&a), false),
-        Cmd::Ctrl(a) => return amb_cli::exit_with("amb ctrl", amb_cli::run_ctrl_process(&a), false),
+        Cmd::Plant(a) => {
+            return amb_cli::exit_with("amb plant", amb_cli::run_plant_process(&a), false)
+        }
+        Cmd::Ctrl(a) => {
+            return amb_cli::exit_with("amb ctrl", amb_cli::run_ctrl_process(&a), false)
+        }
     };
     match r {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -94,9 +103,18 @@ fn main() -> std::process::ExitCode {
 fn human(v: &Value) {
     println!(
         "link {} mode {}: {} steps, levitated {}, late commands {}, rejected frames {}, digest {}",
-        v["link"], v["mode"], v["steps"], v["levitated"], v["late_commands"], v["rejected_frames"], v["trace_digest"]
+        v["link"],
+        v["mode"],
+        v["steps"],
+        v["levitated"],
+        v["late_commands"],
+        v["rejected_frames"],
+        v["trace_digest"]
     );
-    println!("max |displacement| after 0.2 s, um: {}", v["max_abs_displacement_um"]);
+    println!(
+        "max |displacement| after 0.2 s, um: {}",
+        v["max_abs_displacement_um"]
+    );
     if v["mode"] == "realtime" {
         println!("wake-up latency us: {}", v["wakeup_latency_us"]);
         println!("sensor-to-command latency us: {}", v["loop_latency_us"]);
@@ -140,7 +158,11 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
     } else {
         println!(
             "{} steps in {wall:.3} s ({:.1}x real time), levitated {}, digest {}, trace {}",
-            t.rows, v["realtime_factor"].as_f64().unwrap_or(0.0), t.levitated, t.digest, a.out.display()
+            t.rows,
+            v["realtime_factor"].as_f64().unwrap_or(0.0),
+            t.levitated,
+            t.digest,
+            a.out.display()
         );
     }
     Ok(())
@@ -167,13 +189,24 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
     let sink = TraceSink::new(levitation_check(&rig), a.run.trace.as_deref())?;
     let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
-    let (pcpu, ccpu) = if a.run.common.cpu.is_some() { (a.run.common.cpu, a.run.common.cpu) } else { amb_cli::default_cpus() };
+    let (pcpu, ccpu) = if a.run.common.cpu.is_some() {
+        (a.run.common.cpu, a.run.common.cpu)
+    } else {
+        amb_cli::default_cpus()
+    };
     let rt = match amb_cli::rt_request(a.run.mode, &a.run.common, pcpu) {
         Some(r) => r.apply().to_string(),
         None => "lockstep: normal scheduling".into(),
     };
     let crt = amb_cli::rt_request(a.run.mode, &a.run.common, ccpu);
-    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &amb_cli::ctrl_loop_config(a.run.mode, &rig), crt, &tx);
+    let r = sim::run_inproc(
+        &mut plant,
+        ctrl,
+        &pcfg,
+        &amb_cli::ctrl_loop_config(a.run.mode, &rig),
+        crt,
+        &tx,
+    );
     let t = rec.finish()?;
     let (prep, crep, crt) = r.map_err(anyhow::Error::msg)?;
     let p = summary::plant(&prep, &t, &rt);
@@ -227,13 +260,18 @@ fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
 
 fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     // A fresh instance per run unless one was asked for: two runs never collide.
-    let instance =
-        if a.run.common.instance == "default" { format!("hil-{}", std::process::id()) } else { a.run.common.instance.clone() };
+    let instance = if a.run.common.instance == "default" {
+        format!("hil-{}", std::process::id())
+    } else {
+        a.run.common.instance.clone()
+    };
     let mut cargs = common_args(&a.run.common, a.run.mode, &instance);
     let mut pargs = cargs.clone();
     // --cpu pins the plant and puts the controller on the CPU before it;
     // by default the pair takes the last two CPUs (see default_cpus).
-    let n = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let n = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     let (pcpu, ccpu) = match a.run.common.cpu {
         Some(c) => (Some(c), Some((c + n - 1) % n)),
         None => amb_cli::default_cpus(),
@@ -245,7 +283,10 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         cargs.extend(["--cpu".into(), c.to_string()]);
     }
     pargs.extend(["--duration".into(), a.run.duration.to_string()]);
-    pargs.extend(["--busy-tail-us".into(), a.run.common.busy_tail_us.to_string()]);
+    pargs.extend([
+        "--busy-tail-us".into(),
+        a.run.common.busy_tail_us.to_string(),
+    ]);
     if let Some(t) = &a.run.trace {
         pargs.extend(["--trace".into(), t.display().to_string()]);
     }
@@ -281,7 +322,10 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         if start.elapsed() > limit {
             let _ = plant.kill();
             let _ = ctrl.kill();
-            bail!("the plant/controller pair did not finish within {:.0} s: killed", limit.as_secs_f64());
+            bail!(
+                "the plant/controller pair did not finish within {:.0} s: killed",
+                limit.as_secs_f64()
+            );
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -298,12 +342,20 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         bail!("plant exited with {ps}, controller with {cs} (their messages are above)");
     }
     let last_json = |s: &str, who: &str| -> Result<Value> {
-        let line = s.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or("");
+        let line = s
+            .lines()
+            .rev()
+            .find(|l| l.trim_start().starts_with('{'))
+            .unwrap_or("");
         serde_json::from_str(line).with_context(|| format!("{who} printed no JSON summary: {s:?}"))
     };
     let p = last_json(&pout, "amb-plant")?;
     let c = last_json(&cout, "amb-ctrl")?;
-    let link = if a.run.common.link == LinkKind::Can && a.run.common.can_fd { "canfd" } else { a.run.common.link.as_str() };
+    let link = if a.run.common.link == LinkKind::Can && a.run.common.can_fd {
+        "canfd"
+    } else {
+        a.run.common.link.as_str()
+    };
     let mut v = summary::merge(link, a.run.mode.as_str(), &p, &c);
     v["instance"] = json!(instance);
     Ok(v)
