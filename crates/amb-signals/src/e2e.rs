@@ -19,16 +19,17 @@
 //!
 //! # CRC parameters
 //!
-//! CRC-8 SAE J1850: polynomial 0x1D, initial value 0xFF, final XOR 0xFF, not
-//! reflected; check value ("123456789") 0x4B. The whole sequence (data id,
-//! then frame bytes 1..) is one CRC run with those parameters.
-//!
-//! Note for interoperability: a strict AUTOSAR Profile 1 implementation
-//! chains `Crc_CalculateCRC8` calls with start value 0xFF and
-//! `IsFirstCall = FALSE` and inverts the result, which amounts to initial
-//! value 0x00 and no final XOR. This rig uses the plain SAE J1850 parameters
-//! above; a third-party Profile 1 checker (e.g. in CANoe) would need its CRC
-//! start value / final XOR set accordingly.
+//! As AUTOSAR's `E2E_P01Protect` computes it: `Crc_CalculateCRC8` (CRC-8
+//! SAE J1850: polynomial 0x1D, init 0xFF, final XOR 0xFF, not reflected,
+//! check value 0x4B) chained over the data id low byte, the data id high
+//! byte and frame bytes 1.., each call with the previous result as start
+//! value and `IsFirstCall = FALSE`, the first with start value 0xFF, and the
+//! result inverted (`CRC ^ 0xFF`). Because a non-first call undoes the
+//! previous final XOR, the chain amounts to one CRC run with initial value
+//! 0x00 and no final XOR, which [`frame_crc`] computes directly; a test
+//! checks it against the chained form. A Profile 1 checker (CANoe, vsomeip)
+//! configured with data id mode "both", CRC at byte 0 and counter in the
+//! low nibble of byte 1 accepts these frames.
 //!
 //! # Receiver statuses
 //!
@@ -101,10 +102,14 @@ pub fn crc8_sae_j1850(data: &[u8]) -> u8 {
 #[inline]
 pub fn frame_crc(data_id: u16, frame: &[u8]) -> u8 {
     let id = data_id.to_le_bytes();
-    let crc = crc8_sae_j1850_update(CRC8_SAE_J1850_INIT, &id);
+    let crc = crc8_sae_j1850_update(E2E_P01_CRC_INIT, &id);
     let body = frame.get(1..).unwrap_or(&[]);
-    crc8_sae_j1850_update(crc, body) ^ CRC8_SAE_J1850_XOR_OUT
+    crc8_sae_j1850_update(crc, body)
 }
+
+/// Net initial register of the Profile 1 CRC chain (see the module docs);
+/// its net final XOR is 0.
+pub const E2E_P01_CRC_INIT: u8 = 0x00;
 
 /// The alive counter of a protected frame (low nibble of byte 1); `None` for
 /// a frame shorter than [`MIN_FRAME_LEN`].
@@ -294,7 +299,12 @@ mod tests {
 
     /// Bit-by-bit CRC-8 SAE J1850, written independently of the table.
     fn crc_bitwise(data: &[u8]) -> u8 {
-        let mut crc: u8 = 0xFF;
+        crc_bitwise_with(0xFF, data) ^ 0xFF
+    }
+
+    /// Bit-by-bit CRC register from `init`, no final XOR.
+    fn crc_bitwise_with(init: u8, data: &[u8]) -> u8 {
+        let mut crc: u8 = init;
         for &byte in data {
             for i in (0..8).rev() {
                 let in_bit = (byte >> i) & 1;
@@ -305,7 +315,7 @@ mod tests {
                 }
             }
         }
-        crc ^ 0xFF
+        crc
     }
 
     /// A tiny deterministic PRNG (xorshift32).
@@ -365,7 +375,8 @@ mod tests {
         seq[0] = 0x34; // data id 0x1234, low byte first
         seq[1] = 0x12;
         seq[2..].copy_from_slice(&frame[1..]);
-        assert_eq!(frame_crc(0x1234, &frame), crc_bitwise(&seq));
+        // Profile 1's chain: net initial value 0x00, no final XOR.
+        assert_eq!(frame_crc(0x1234, &frame), crc_bitwise_with(0x00, &seq));
         // The CRC byte itself is not covered.
         let mut other = frame;
         other[0] = 0x55;
@@ -492,5 +503,48 @@ mod tests {
         }
         assert!(E2eRx::new(0x201).crc_ok(&f));
         assert!(E2eStatus::Ok.is_accepted() && !E2eStatus::Repeated.is_accepted());
+    }
+}
+
+#[cfg(test)]
+mod p01_chain {
+    use super::*;
+
+    /// AUTOSAR `Crc_CalculateCRC8(data, len, start, is_first_call)`.
+    fn crc_calculate_crc8(data: &[u8], start: u8, is_first_call: bool) -> u8 {
+        let reg = if is_first_call {
+            CRC8_SAE_J1850_INIT
+        } else {
+            start ^ CRC8_SAE_J1850_XOR_OUT
+        };
+        crc8_sae_j1850_update(reg, data) ^ CRC8_SAE_J1850_XOR_OUT
+    }
+
+    /// `E2E_P01Protect`'s CRC, data id mode "both", CRC at byte 0.
+    fn e2e_p01_crc(data_id: u16, frame: &[u8]) -> u8 {
+        let mut crc = crc_calculate_crc8(&[data_id as u8], 0xFF, false);
+        crc = crc_calculate_crc8(&[(data_id >> 8) as u8], crc, false);
+        crc = crc_calculate_crc8(&frame[1..], crc, false);
+        crc ^ 0xFF
+    }
+
+    #[test]
+    fn frame_crc_equals_the_autosar_profile_1_chain() {
+        let mut x = 0x1234_5678u32;
+        for len in 2..=64usize {
+            let mut f = [0u8; 64];
+            for b in f.iter_mut().take(len) {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                *b = x as u8;
+            }
+            let id = (x >> 8) as u16;
+            assert_eq!(
+                frame_crc(id, &f[..len]),
+                e2e_p01_crc(id, &f[..len]),
+                "len {len}"
+            );
+        }
     }
 }
