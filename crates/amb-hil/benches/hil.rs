@@ -237,7 +237,7 @@ fn main() {
         flags: 0,
         adc_counts: plant.read_sensors(),
     };
-    let ctrl_ns = report(
+    report(
         "controller step (5 PID axes)",
         measure(200_000, |n| {
             for _ in 0..n {

@@ -198,7 +198,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                     while let Some(c) = link.try_recv()? {
                         accept(c, want, &applied, &mut pending, &mut rep);
                     }
-                    if !pending.is_some_and(|c| c.answers_tick == want) {
+                    if pending.is_none_or(|c| c.answers_tick != want) {
                         rep.late_commands += 1;
                     }
                 }

@@ -309,9 +309,13 @@ mod tests {
             .recv_until(Instant::now() + Duration::from_secs(2))
             .unwrap();
         assert_eq!(got, Some(sample));
-        let mut cmd = CurrentCommand::default();
-        cmd.answers_tick = 7;
-        cmd.coil_counts[3] = 1300;
+        let mut coil_counts = [0; amb_signals::COILS];
+        coil_counts[3] = 1300;
+        let cmd = CurrentCommand {
+            answers_tick: 7,
+            coil_counts,
+            ..Default::default()
+        };
         ctrl.send(&cmd).unwrap();
         assert_eq!(
             plant
