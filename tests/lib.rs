@@ -41,6 +41,22 @@ pub fn amb_json(args: &[&str]) -> Value {
     run_json(Command::new(bin_dir().join("amb")).args(args))
 }
 
+/// `amb hil --link LINK --mode MODE --duration S --json EXTRA...`.
+pub fn hil(link: &str, mode: &str, duration_s: &str, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "hil",
+        "--link",
+        link,
+        "--mode",
+        mode,
+        "--duration",
+        duration_s,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    amb_json(&args)
+}
+
 /// Runs a command, asserts success, parses the last JSON line of stdout.
 pub fn run_json(cmd: &mut Command) -> Value {
     let out = cmd.current_dir(root()).output().expect("spawn");

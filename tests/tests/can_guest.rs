@@ -3,7 +3,7 @@
 //! corrupted traffic on the bus.
 use std::process::Command;
 
-use amb_integration_tests::{amb_json, bin_dir, guest, root, run_json, serial};
+use amb_integration_tests::{bin_dir, guest, hil, root, run_json, serial};
 use amb_signals::e2e::frame_crc;
 
 /// Path of amb-link's unit-test binary (release), built on demand.
@@ -81,16 +81,7 @@ fn loop_on_vcan_ignores_foreign_frames_and_rejects_corrupt_ones_without_disturba
         amb = amb.display()
     );
     let v = run_json(Command::new(g).args(["sh", "-c", &script]));
-    let clean = amb_json(&[
-        "hil",
-        "--link",
-        "inproc",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1.5",
-        "--json",
-    ]);
+    let clean = hil("inproc", "lockstep", "1.5", &[]);
     let foreign = v["foreign_frames_ignored"].as_u64().unwrap();
     let rejected = v["rejected_frames"].as_u64().unwrap();
     assert!(

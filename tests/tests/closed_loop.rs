@@ -3,25 +3,14 @@
 //! must be bit-identical across every link.
 use std::sync::OnceLock;
 
-use amb_integration_tests::{amb_json, bin_dir, guest, run_json, serial};
+use amb_integration_tests::{bin_dir, guest, hil, run_json, serial};
 use serde_json::Value;
 
 const DURATION: &str = "0.5";
 
 fn inproc_lockstep() -> &'static Value {
     static V: OnceLock<Value> = OnceLock::new();
-    V.get_or_init(|| {
-        amb_json(&[
-            "hil",
-            "--link",
-            "inproc",
-            "--mode",
-            "lockstep",
-            "--duration",
-            DURATION,
-            "--json",
-        ])
-    })
+    V.get_or_init(|| hil("inproc", "lockstep", DURATION, &[]))
 }
 
 fn assert_levitated(v: &Value) {
@@ -35,16 +24,7 @@ fn assert_levitated(v: &Value) {
 #[test]
 fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
     let _serial = serial();
-    let ipc = amb_json(&[
-        "hil",
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "lockstep",
-        "--duration",
-        DURATION,
-        "--json",
-    ]);
+    let ipc = hil("iceoryx2", "lockstep", DURATION, &[]);
     let inp = inproc_lockstep();
     assert_ne!(ipc["plant_pid"], ipc["ctrl_pid"], "{ipc}");
     assert_eq!(ipc["steps"], 5000);
@@ -62,18 +42,7 @@ fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
 #[test]
 fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
     let _serial = serial();
-    let rt = amb_json(&[
-        "hil",
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "realtime",
-        "--rate",
-        "10000",
-        "--duration",
-        "1",
-        "--json",
-    ]);
+    let rt = hil("iceoryx2", "realtime", "1", &["--rate", "10000"]);
     assert_eq!(rt["steps"], 10_000, "the full duration runs: {rt}");
     let late = rt["late_commands"].as_u64().expect("late_commands counted");
     for h in ["wakeup_latency_us", "loop_latency_us"] {
@@ -86,16 +55,7 @@ fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
                 && rt[h]["p99"].as_f64() <= rt[h]["max"].as_f64()
         );
     }
-    let lock = amb_json(&[
-        "hil",
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--json",
-    ]);
+    let lock = hil("iceoryx2", "lockstep", "1", &[]);
     if late == 0 {
         assert_eq!(
             rt["trace_digest"], lock["trace_digest"],

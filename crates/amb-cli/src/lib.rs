@@ -219,26 +219,28 @@ pub fn rt_request(mode: Mode, args: &CommonArgs, cpu: Option<usize>) -> Option<a
     })
 }
 
-/// Applies [`rt_request`] to the calling thread; the report as text.
-pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
-    match rt_request(mode, args, args.cpu) {
+/// Applies [`rt_request`] for `cpu` to the calling thread; the report as text.
+pub fn rt_setup_on(mode: Mode, args: &CommonArgs, cpu: Option<usize>) -> String {
+    match rt_request(mode, args, cpu) {
         Some(r) => r.apply().to_string(),
         None => "lockstep: normal scheduling".into(),
     }
 }
 
-/// Default CPUs of a real-time pair on this machine: the plant on the last
-/// CPU, the controller on the one before. On one CPU: no pinning. Two
-/// SCHED_FIFO loops of equal priority on one CPU would wait for each other
-/// (measured here: 30-40 % late commands unpinned, under 1 % pinned).
-pub fn default_cpus() -> (Option<usize>, Option<usize>) {
+/// Applies [`rt_request`] for `--cpu` to the calling thread.
+pub fn rt_setup(mode: Mode, args: &CommonArgs) -> String {
+    rt_setup_on(mode, args, args.cpu)
+}
+
+/// CPUs of the (plant, controller) pair: `--cpu` pins the plant and puts
+/// the controller on the CPU before it; by default [`amb_rt::pair_cpus`].
+pub fn pair_cpus(args: &CommonArgs) -> (Option<usize>, Option<usize>) {
     let n = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
-    if n >= 2 {
-        (Some(n - 1), Some(n - 2))
-    } else {
-        (None, None)
+    match args.cpu {
+        Some(c) => (Some(c), Some((c + n - 1) % n)),
+        None => amb_rt::pair_cpus(),
     }
 }
 

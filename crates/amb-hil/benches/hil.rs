@@ -101,7 +101,7 @@ where
 {
     // The same setup as `amb hil --mode realtime`: the pair on the last two
     // CPUs, SCHED_FIFO where permitted, 1 ns timer slack.
-    let (pcpu, ccpu) = pair_cpus();
+    let (pcpu, ccpu) = amb_rt::pair_cpus();
     let rt = move |cpu| amb_rt::RtSetup {
         lock_memory: false,
         fifo_priority: Some(80),
@@ -146,17 +146,6 @@ where
         }
         (ns, rep.loop_latency.percentiles_us().p50 * 1000.0)
     })
-}
-
-fn pair_cpus() -> (Option<usize>, Option<usize>) {
-    let n = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    if n >= 2 {
-        (Some(n - 1), Some(n - 2))
-    } else {
-        (None, None)
-    }
 }
 
 fn iox_settings(tag: &str) -> IoxSettings {

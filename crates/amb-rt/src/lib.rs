@@ -233,6 +233,22 @@ fn prefault_stack() {
     std::hint::black_box(&buf);
 }
 
+/// CPUs for a real-time plant/controller pair: the plant on the last CPU,
+/// the controller on the one before; `(None, None)` on a single CPU. Two
+/// SCHED_FIFO loops of equal priority on one CPU wait for each other
+/// (measured on a 2-vCPU VM: 30-40 % late commands unpinned, under 1 %
+/// pinned).
+pub fn pair_cpus() -> (Option<usize>, Option<usize>) {
+    let n = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    if n >= 2 {
+        (Some(n - 1), Some(n - 2))
+    } else {
+        (None, None)
+    }
+}
+
 /// Percentiles of a latency distribution, microseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Percentiles {

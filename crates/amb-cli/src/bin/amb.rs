@@ -189,15 +189,8 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
     let sink = TraceSink::new(levitation_check(&rig), a.run.trace.as_deref())?;
     let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
-    let (pcpu, ccpu) = if a.run.common.cpu.is_some() {
-        (a.run.common.cpu, a.run.common.cpu)
-    } else {
-        amb_cli::default_cpus()
-    };
-    let rt = match amb_cli::rt_request(a.run.mode, &a.run.common, pcpu) {
-        Some(r) => r.apply().to_string(),
-        None => "lockstep: normal scheduling".into(),
-    };
+    let (pcpu, ccpu) = amb_cli::pair_cpus(&a.run.common);
+    let rt = amb_cli::rt_setup_on(a.run.mode, &a.run.common, pcpu);
     let crt = amb_cli::rt_request(a.run.mode, &a.run.common, ccpu);
     let r = sim::run_inproc(
         &mut plant,
@@ -267,15 +260,7 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     };
     let mut cargs = common_args(&a.run.common, a.run.mode, &instance);
     let mut pargs = cargs.clone();
-    // --cpu pins the plant and puts the controller on the CPU before it;
-    // by default the pair takes the last two CPUs (see default_cpus).
-    let n = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let (pcpu, ccpu) = match a.run.common.cpu {
-        Some(c) => (Some(c), Some((c + n - 1) % n)),
-        None => amb_cli::default_cpus(),
-    };
+    let (pcpu, ccpu) = amb_cli::pair_cpus(&a.run.common);
     if let Some(c) = pcpu {
         pargs.extend(["--cpu".into(), c.to_string()]);
     }
