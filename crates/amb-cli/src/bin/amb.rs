@@ -252,6 +252,10 @@ fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
 }
 
 fn hil_two_processes(a: &HilArgs) -> Result<Value> {
+    // Check the configs here first: one clear error instead of one per child.
+    let rig = load_rig(&a.run.common)?;
+    load_ctrl(&a.run.common, &rig)?;
+    plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
     // A fresh instance per run unless one was asked for: two runs never collide.
     let instance = if a.run.common.instance == "default" {
         format!("hil-{}", std::process::id())
@@ -303,6 +307,13 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         }
         if cdone.is_none() {
             cdone = ctrl.try_wait()?;
+        }
+        // A child that failed leaves its peer waiting for it: stop the peer.
+        if pdone.is_some_and(|st| !st.success()) && cdone.is_none() {
+            let _ = ctrl.kill();
+        }
+        if cdone.is_some_and(|st| !st.success()) && pdone.is_none() {
+            let _ = plant.kill();
         }
         if start.elapsed() > limit {
             let _ = plant.kill();
