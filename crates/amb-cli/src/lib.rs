@@ -221,8 +221,14 @@ pub fn rt_request(mode: Mode, args: &CommonArgs, cpu: Option<usize>) -> Option<a
 
 /// Applies [`rt_request`] for `cpu` to the calling thread; the report as text.
 pub fn rt_setup_on(mode: Mode, args: &CommonArgs, cpu: Option<usize>) -> String {
-    match rt_request(mode, args, cpu) {
-        Some(r) => r.apply().to_string(),
+    rt_text(rt_request(mode, args, cpu).map(|r| r.apply()))
+}
+
+/// The summary's `rt` field: what was applied and refused, or that the loop
+/// ran with normal scheduling (lockstep).
+pub fn rt_text(report: Option<amb_rt::RtReport>) -> String {
+    match report {
+        Some(r) => r.to_string(),
         None => "lockstep: normal scheduling".into(),
     }
 }

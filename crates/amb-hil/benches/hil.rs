@@ -27,15 +27,16 @@ fn median(mut v: Vec<f64>) -> (f64, f64, f64) {
 /// Runs `f(n)` REPS times; returns (median, min, max) of ns per iteration.
 fn measure(n: u64, mut f: impl FnMut(u64)) -> (f64, f64, f64) {
     f(n / 10 + 1); // warm-up
-    median(
-        (0..REPS)
-            .map(|_| {
-                let t = Instant::now();
-                f(n);
-                t.elapsed().as_nanos() as f64 / n as f64
-            })
-            .collect(),
-    )
+    batches(REPS, |_| {
+        let t = Instant::now();
+        f(n);
+        t.elapsed().as_nanos() as f64 / n as f64
+    })
+}
+
+/// Median (and range) over `n` batches of `f(batch_index)`.
+fn batches(n: usize, f: impl FnMut(usize) -> f64) -> (f64, f64, f64) {
+    median((0..n).map(f).collect())
 }
 
 fn report(name: &str, m: (f64, f64, f64)) -> f64 {
@@ -71,9 +72,9 @@ fn cfg(mode: Mode, steps: u64) -> PlantLoopConfig {
     }
 }
 
-/// Lockstep plant loop on this thread over `pe`, controller loop on another
-/// over the ends `mk_plant` and `mk_ctrl` open there (iceoryx2 ports are
-/// not `Send`).
+/// Lockstep plant loop and controller loop, each on its own thread, over
+/// the ends `mk_plant` and `mk_ctrl` open there (iceoryx2 ports are not
+/// `Send`); returns wall ns per step.
 fn lockstep_over<P, C>(
     steps: u64,
     mk_plant: impl FnOnce() -> P + Send,
@@ -235,58 +236,34 @@ fn main() {
         }),
     );
     let steps = 20_000;
-    let lock_inproc = median(
-        (0..REPS)
-            .map(|_| {
-                let (p, c) = amb_link::inproc::pair(64);
-                lockstep_over(steps, move || p, move || c)
-            })
-            .collect(),
-    );
+    let lock_inproc = batches(REPS, |_| {
+        let (p, c) = amb_link::inproc::pair(64);
+        lockstep_over(steps, move || p, move || c)
+    });
     let inproc_ns = report("lockstep step over inproc (2 threads)", lock_inproc);
-    let mut r = 0;
-    let lock_iox = median(
-        (0..REPS)
-            .map(|_| {
-                r += 1;
-                let s = iox_settings(&format!("loop{r}"));
-                lockstep_over(
-                    steps,
-                    || IoxPlantEnd::plant(&s).unwrap(),
-                    || IoxCtrlEnd::ctrl(&s).unwrap(),
-                )
-            })
-            .collect(),
-    );
+    let lock_iox = batches(REPS, |r| {
+        let s = iox_settings(&format!("loop{r}"));
+        lockstep_over(
+            steps,
+            || IoxPlantEnd::plant(&s).unwrap(),
+            || IoxCtrlEnd::ctrl(&s).unwrap(),
+        )
+    });
     let iox_ns = report("lockstep step over iceoryx2 (2 threads)", lock_iox);
-    let mut r = 0;
-    let pp = median(
-        (0..REPS)
-            .map(|_| {
-                r += 1;
-                iox_ping_pong(steps, &format!("pp{r}"))
-            })
-            .collect(),
-    );
+    let pp = batches(REPS, |r| iox_ping_pong(steps, &format!("pp{r}")));
     let pp_ns = report("bare iceoryx2 ping-pong round trip", pp);
     // The round trip inside the loop, timed by the real-time plant loop
     // itself (sample k published -> its answer received), 1 s per batch.
-    let mut r = 0;
-    let in_loop = median(
-        (0..5)
-            .map(|_| {
-                r += 1;
-                let s = iox_settings(&format!("rt{r}"));
-                loop_over(
-                    Mode::Realtime,
-                    10_000,
-                    || IoxPlantEnd::plant(&s).unwrap(),
-                    || IoxCtrlEnd::ctrl(&s).unwrap(),
-                )
-                .1
-            })
-            .collect(),
-    );
+    let in_loop = batches(5, |r| {
+        let s = iox_settings(&format!("rt{r}"));
+        loop_over(
+            Mode::Realtime,
+            10_000,
+            || IoxPlantEnd::plant(&s).unwrap(),
+            || IoxCtrlEnd::ctrl(&s).unwrap(),
+        )
+        .1
+    });
     let in_loop_rt = report("iceoryx2 sensor-to-command in the RT loop (p50)", in_loop);
     println!();
     println!("lockstep steps/s over inproc:    {:>10.0}", 1e9 / inproc_ns);

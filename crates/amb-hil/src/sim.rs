@@ -53,7 +53,7 @@ pub fn run_direct<P: PlantModel>(
 
 /// Runs the plant loop (on the calling thread) and the controller loop (on a
 /// new thread) over the in-process link. `ctrl_rt` is applied on the
-/// controller's thread; the caller sets up its own.
+/// controller's thread (its report is returned); the caller sets up its own.
 pub fn run_inproc<P: PlantModel>(
     plant: &mut P,
     mut ctrl: Controller,
@@ -61,14 +61,11 @@ pub fn run_inproc<P: PlantModel>(
     ccfg: &CtrlLoopConfig,
     ctrl_rt: Option<amb_rt::RtSetup>,
     rec: &RecordTx,
-) -> Result<(PlantLoopReport, CtrlLoopReport, String), String> {
+) -> Result<(PlantLoopReport, CtrlLoopReport, Option<amb_rt::RtReport>), String> {
     let (mut pe, mut ce) = amb_link::inproc::pair(64);
     std::thread::scope(|s| {
         let ctrl_thread = s.spawn(move || {
-            let rt = match ctrl_rt {
-                Some(r) => r.apply().to_string(),
-                None => "normal scheduling".to_string(),
-            };
+            let rt = ctrl_rt.map(|r| r.apply());
             ctrl_loop::run(&mut ctrl, &mut ce, ccfg).map(|r| (r, rt))
         });
         let prep = plant_loop::handshake(&mut pe, pcfg.handshake_timeout)

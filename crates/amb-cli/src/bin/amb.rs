@@ -203,7 +203,7 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let t = rec.finish()?;
     let (prep, crep, crt) = r.map_err(anyhow::Error::msg)?;
     let p = summary::plant(&prep, &t, &rt);
-    let c = summary::ctrl(&crep, &crt);
+    let c = summary::ctrl(&crep, &amb_cli::rt_text(crt));
     Ok(summary::merge("inproc", a.run.mode.as_str(), &p, &c))
 }
 
