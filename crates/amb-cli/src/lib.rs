@@ -7,9 +7,11 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde_json::Value;
 
+use amb_hil::faults::{self, FaultKind, FaultSpec};
 use amb_hil::plant_loop::{self, PlantLoopConfig};
 use amb_hil::trace::{LevitationCheck, Recorder, TraceSink};
 use amb_hil::{ctrl_loop, summary, Mode};
+use amb_link::faults::{Delayed, TxFaults};
 use amb_link::Endpoint;
 use amb_plant::RigParams;
 use amb_signals::{CurrentCommand, SensorSample};
@@ -81,6 +83,13 @@ pub struct CommonArgs {
     /// rig. Without it the base stands still.
     #[arg(long)]
     pub motion: Option<PathBuf>,
+    /// Inject a fault (repeatable): kill-ctrl@T, restart-ctrl@T,
+    /// drop-frames=P, corrupt-frames=P, delay-us=D, mute-plant@T:D,
+    /// drop-samples=P, corrupt-samples=P, delay-samples-us=D, nan@T (T
+    /// plant time in s, P a probability per frame, D in us or, for
+    /// mute-plant, s). Each process applies its own part.
+    #[arg(long = "fault", value_name = "SPEC")]
+    pub faults: Vec<FaultSpec>,
 }
 
 /// Options of the plant process (`amb-plant`, `amb plant`, and the core of
@@ -98,6 +107,11 @@ pub struct PlantArgs {
     /// Write the plant trace as CSV to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Process id of the controller, for `--fault kill-ctrl@T`; `amb hil`
+    /// passes it, and a later one as a `ctrl-pid N` line on stdin after a
+    /// restart.
+    #[arg(long = "ctrl-pid")]
+    pub ctrl_pid: Option<i32>,
 }
 
 /// Options of the controller process (`amb-ctrl`, `amb ctrl`).
@@ -119,12 +133,19 @@ pub const EXIT_CONFIG_REFUSED: u8 = 2;
 /// The exit code for an error: [`EXIT_CONFIG_REFUSED`] for a refused
 /// configuration ([`can::BusOverload`]), 1 for anything else.
 pub fn exit_code_of(e: &anyhow::Error) -> u8 {
-    if e.downcast_ref::<can::BusOverload>().is_some() {
+    if e.downcast_ref::<can::BusOverload>().is_some()
+        || e.downcast_ref::<faults::FaultSpecError>().is_some()
+    {
         EXIT_CONFIG_REFUSED
     } else {
         1
     }
 }
+
+/// Exit code of a run stopped by its blow-up guard (a NaN, an infinity or
+/// a displacement past the air gap): the summary, with its state dump, is
+/// still printed.
+pub const EXIT_BLOW_UP: u8 = 3;
 
 /// Runs a process body and maps it to an exit code: 0 success, 1 failure,
 /// 2 configuration refused ([`exit_code_of`]); the message on stderr as
@@ -133,6 +154,13 @@ pub fn exit_with(who: &str, r: Result<Value>, pretty: bool) -> std::process::Exi
     match r {
         Ok(v) => {
             print_json(&v, pretty);
+            if v.get("blow_up").is_some_and(|b| !b.is_null()) {
+                eprintln!(
+                    "{who}: error: the run stopped on a numerical blow-up at t = {} s; the state is in the summary's blow_up",
+                    v["blow_up"]["time_s"]
+                );
+                return std::process::ExitCode::from(EXIT_BLOW_UP);
+            }
             std::process::ExitCode::SUCCESS
         }
         Err(e) => {
@@ -341,16 +369,101 @@ pub fn plant_loop_config(
         bail!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
     }
     let period_ns = (rig.period_s() * 1e9).round() as u64;
+    let radial_gap = rig.radial_amb[0].air_gap_m.min(rig.radial_amb[1].air_gap_m);
     Ok(PlantLoopConfig {
         mode,
         steps: (duration_s * rig.exchange_rate_hz).round().max(1.0) as u64,
-        command_timeout: Duration::from_secs(5),
+        command_timeout: Duration::from_secs(2),
+        retry: Duration::from_millis(5),
         handshake_timeout: Duration::from_secs(60),
         busy_tail_ns: busy_tail_us * 1000,
         answer_poll_ns: period_ns / 2,
         min_answer_wait_ns: (period_ns / 5).min(period_ns / 2),
         overrun: amb_rt::OverrunPolicy::CatchUp,
+        watchdog_periods: rig.amplifier.command_watchdog_periods,
+        blowup_limit_m: [
+            radial_gap,
+            radial_gap,
+            radial_gap,
+            radial_gap,
+            rig.axial_amb.air_gap_m,
+        ],
+        max_coil_counts: (rig.amplifier.max_current_a / rig.scaling.current_a_per_count)
+            .ceil()
+            .min(u16::MAX as f64) as u16,
+        ..Default::default()
     })
+}
+
+/// Checks `--fault` for a run of `duration_s` over `link` (exit code 2 on
+/// an error).
+pub fn check_faults(args: &CommonArgs, duration_s: f64) -> Result<()> {
+    faults::check(&args.faults, duration_s, args.link.as_str())?;
+    Ok(())
+}
+
+/// The sender-side faults of one process: (drop, corrupt) kinds and seed.
+fn tx_faults(
+    args: &CommonArgs,
+    drop: FaultKind,
+    corrupt: FaultKind,
+    seed: u64,
+) -> Result<TxFaults> {
+    let f = &args.faults;
+    TxFaults::new(
+        faults::value_of(f, drop).unwrap_or(0.0),
+        faults::value_of(f, corrupt).unwrap_or(0.0),
+        seed,
+    )
+    .map_err(|e| faults::FaultSpecError(e).into())
+}
+
+/// Wraps a link into the receiver-side delay of `kind`, if given.
+fn with_delay<T: Copy + 'static, R: Copy + 'static>(
+    link: Box<dyn Endpoint<Tx = T, Rx = R>>,
+    args: &CommonArgs,
+    kind: FaultKind,
+) -> Box<dyn Endpoint<Tx = T, Rx = R>> {
+    match faults::value_of(&args.faults, kind) {
+        Some(us) if us > 0.0 => Box::new(Delayed::new(
+            link,
+            Duration::from_nanos((us * 1e3).round() as u64),
+        )),
+        _ => link,
+    }
+}
+
+/// The plant's helper thread for process faults: prints each announced
+/// event (`{"event":"restart-ctrl","tick":K}`) on stdout for `amb hil`,
+/// and takes `ctrl-pid N` lines from stdin. Not a real-time thread.
+fn fault_agent(
+    events: std::sync::Arc<crossbeam::queue::ArrayQueue<(FaultKind, u64)>>,
+    pid: std::sync::Arc<std::sync::atomic::AtomicI32>,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) {
+    use std::io::{BufRead, Write};
+    use std::sync::atomic::Ordering;
+    let p = pid.clone();
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lock().lines().map_while(|l| l.ok()) {
+            if let Some(n) = line.trim().strip_prefix("ctrl-pid ") {
+                if let Ok(n) = n.trim().parse::<i32>() {
+                    p.store(n, Ordering::Relaxed);
+                }
+            }
+        }
+    });
+    std::thread::spawn(move || loop {
+        while let Some((kind, tick)) = events.pop() {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "{{\"event\":\"{}\",\"tick\":{tick}}}", kind.name());
+            let _ = out.flush();
+        }
+        if done.load(Ordering::Relaxed) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    });
 }
 
 /// The body of the plant process: opens the link, waits for the controller,
@@ -360,9 +473,35 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     amb_hil::signal::install();
     let rig = load_rig(args)?;
     let mut plant = build_plant(args, &rig)?;
-    let cfg = plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
+    let mut cfg = plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
+    check_faults(args, duration_s)?;
+    let process_faults = args.faults.iter().any(|f| f.kind.needs_processes());
+    if args.faults.iter().any(|f| f.kind == FaultKind::KillCtrl) && a.ctrl_pid.is_none() {
+        return Err(faults::FaultSpecError(
+            "--fault kill-ctrl@T needs --ctrl-pid PID (amb hil passes it)".into(),
+        )
+        .into());
+    }
+    cfg.faults = faults::plant_schedule(&args.faults, rig.period_s());
+    cfg.ctrl_pid.store(
+        a.ctrl_pid.unwrap_or(0),
+        std::sync::atomic::Ordering::Relaxed,
+    );
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if process_faults {
+        let q = std::sync::Arc::new(crossbeam::queue::ArrayQueue::new(64));
+        cfg.events = Some(q.clone());
+        fault_agent(q, cfg.ctrl_pid.clone(), done.clone());
+    }
     can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
     let mut link = open_plant_link(args)?;
+    link.set_tx_faults(tx_faults(
+        args,
+        FaultKind::DropSamples,
+        FaultKind::CorruptSamples,
+        faults::PLANT_TX_SEED,
+    )?)?;
+    let mut link = with_delay(link, args, FaultKind::DelayUs);
     let sink = TraceSink::new(levitation_check(&rig), trace)?;
     // The recorder starts before the RT setup so it keeps normal scheduling.
     let (tx, rec) = Recorder::start(sink, (cfg.steps as usize).clamp(1024, 1 << 17));
@@ -370,15 +509,27 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     plant_loop::handshake(&mut link, cfg.handshake_timeout)?;
     let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
     let trace = rec.finish().context("writing the trace")?;
+    // Let the agent print what is left, then stop it.
+    std::thread::sleep(Duration::from_millis(if process_faults { 5 } else { 0 }));
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
     let rep = rep?;
-    Ok(summary::plant(&rep, &trace, &rt))
+    let mut v = summary::plant(&rep, &trace, &rt);
+    v["touchdown_stats"] = touchdown_json(&rig, &plant.touchdown());
+    Ok(v)
 }
 
 /// Controller loop settings: in real-time mode it sleeps until just before
 /// each sample is due.
-pub fn ctrl_loop_config(mode: Mode, rig: &RigParams) -> ctrl_loop::CtrlLoopConfig {
+pub fn ctrl_loop_config(
+    mode: Mode,
+    rig: &RigParams,
+    ctrl: &amb_control::Controller,
+) -> ctrl_loop::CtrlLoopConfig {
+    let rt = mode == Mode::Realtime;
+    let period = Duration::from_secs_f64(rig.period_s());
     ctrl_loop::CtrlLoopConfig {
-        expected_period: (mode == Mode::Realtime).then(|| Duration::from_secs_f64(rig.period_s())),
+        expected_period: rt.then_some(period),
+        plant_timeout: rt.then(|| period * ctrl.params().plant_timeout_periods),
         ..Default::default()
     }
 }
@@ -389,10 +540,19 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     amb_hil::signal::install();
     let rig = load_rig(args)?;
     let mut ctrl = load_ctrl(args, &rig)?;
+    faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;
     can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
-    let mut link = open_ctrl_link(args)?;
+    let link = open_ctrl_link(args)?;
+    let mut link = with_delay(link, args, FaultKind::DelaySamplesUs);
     let rt = rt_setup(mode, args);
-    let rep = ctrl_loop::run(&mut ctrl, &mut link, &ctrl_loop_config(mode, &rig))?;
+    let mut cfg = ctrl_loop_config(mode, &rig, &ctrl);
+    cfg.tx_faults = tx_faults(
+        args,
+        FaultKind::DropFrames,
+        FaultKind::CorruptFrames,
+        faults::CTRL_TX_SEED,
+    )?;
+    let rep = ctrl_loop::run(&mut ctrl, &mut link, &cfg)?;
     Ok(summary::ctrl(&rep, &rt))
 }
 

@@ -41,7 +41,11 @@
 //! landing without a recorded resting position, `landing_target_x_m`
 //! (x1, x2; default minus the rig's radial TDB clearance: x is up),
 //! `landing_target_y_m` (y1, y2; default 0) and `landing_target_z_m`
-//! (default 0). The exchange period and the scaling come from the rig. The
+//! (default 0); top-level optional `plant_timeout_periods` (real time:
+//! no sample for this many periods puts the controller into its safe state;
+//! default 20); `relevitate_after_amp_off_s`, how long an amplifier-off
+//! report of the board is ridden through before the rotor is lifted again
+//! (default 0.005 s). The exchange period and the scaling come from the rig. The
 //! controller's coil current limit must not exceed the rig amplifier's.
 #![forbid(unsafe_code)]
 
@@ -372,6 +376,7 @@ struct RawAmplifier {
     cutoff_hz: f64,
     supply_voltage_v: f64,
     max_current_a: f64,
+    command_watchdog_periods: Option<i64>,
 }
 
 #[derive(Deserialize)]
@@ -601,6 +606,17 @@ fn shaft_key(field: &str) -> String {
 
 impl RawRig {
     fn into_params(self, origin: &str) -> Result<RigParams, ConfigError> {
+        if let Some(n) = self.amplifier.command_watchdog_periods {
+            if !(1..=10_000).contains(&n) {
+                return Err(range_error(
+                    origin,
+                    "amplifier.command_watchdog_periods".into(),
+                    n as f64,
+                    1.0,
+                    1e4,
+                ));
+            }
+        }
         let stem = Path::new(origin)
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -701,6 +717,8 @@ impl RawRig {
                 cutoff_hz: self.amplifier.cutoff_hz,
                 supply_voltage_v: self.amplifier.supply_voltage_v,
                 max_current_a: self.amplifier.max_current_a,
+                command_watchdog_periods: self.amplifier.command_watchdog_periods.unwrap_or(3)
+                    as u32,
             },
             touchdown: TouchdownParams {
                 z_m: [self.touchdown.tdb1_z_m, self.touchdown.tdb2_z_m],
@@ -814,6 +832,7 @@ struct RawController {
     axis: RawOverrides,
     #[serde(default)]
     levitation: RawLevitation,
+    plant_timeout_periods: Option<i64>,
 }
 
 /// `[levitation]`: every key optional.
@@ -827,6 +846,7 @@ struct RawLevitation {
     landing_target_x_m: Option<f64>,
     landing_target_y_m: Option<f64>,
     landing_target_z_m: Option<f64>,
+    relevitate_after_amp_off_s: Option<f64>,
 }
 
 impl RawLevitation {
@@ -846,6 +866,9 @@ impl RawLevitation {
             ramp_jerk_m_s3: self.ramp_jerk_m_s3.unwrap_or(d.ramp_jerk_m_s3),
             settle_s: self.settle_s.unwrap_or(d.settle_s),
             landing_target_m: [x, y, x, y, z],
+            relevitate_after_amp_off_s: self
+                .relevitate_after_amp_off_s
+                .unwrap_or(d.relevitate_after_amp_off_s),
         }
     }
 }
@@ -1086,12 +1109,23 @@ pub fn parse_controller(
             ));
         }
     }
+    let timeout = raw.plant_timeout_periods.unwrap_or(20);
+    if !(1..=100_000).contains(&timeout) {
+        return Err(range_error(
+            origin,
+            "plant_timeout_periods".into(),
+            timeout as f64,
+            1.0,
+            1e5,
+        ));
+    }
     let params = ControllerParams {
         period_s: rig.period_s(),
         scaling: rig.scaling,
         axes,
         start,
         levitation: raw.levitation.into_params(rig),
+        plant_timeout_periods: timeout as u32,
     };
     amb_control::validate(&params).map_err(|e| match e {
         ControlError::OutOfRange { axis: Some(k), field, value, min, max } => {

@@ -107,7 +107,8 @@ fn levitation_keys_map_to_the_parameters() {
     let c = ok(&with(
         "start = \"levitate\"",
         "[levitation]\nramp_velocity_m_s = 1e-3\nramp_accel_m_s2 = 0.02\nramp_jerk_m_s3 = 1.5\n\
-         settle_s = 0.25\nlanding_target_x_m = -0.1e-3\nlanding_target_y_m = 2e-6\nlanding_target_z_m = -3e-6",
+         settle_s = 0.25\nlanding_target_x_m = -0.1e-3\nlanding_target_y_m = 2e-6\nlanding_target_z_m = -3e-6\n\
+         relevitate_after_amp_off_s = 0.02",
     ));
     assert_eq!(
         c.levitation,
@@ -117,6 +118,7 @@ fn levitation_keys_map_to_the_parameters() {
             ramp_jerk_m_s3: 1.5,
             settle_s: 0.25,
             landing_target_m: [-0.1e-3, 2e-6, -0.1e-3, 2e-6, -3e-6],
+            relevitate_after_amp_off_s: 0.02,
         }
     );
     amb_control::Controller::new(&c).unwrap();

@@ -269,6 +269,10 @@ pub struct ControllerParams {
     pub start: StartMode,
     /// Lift-off and landing ramps.
     pub levitation: LevitationParams,
+    /// The loop's plant watchdog (real time): with no sample for this many
+    /// periods the controller enters its safe state
+    /// ([`Controller::plant_silent`]) and says so; 1..=100000. Default 20 (2 ms at 10 kHz: shorter stalls of a shared machine are ridden through).
+    pub plant_timeout_periods: u32,
 }
 
 /// The supervisor state a controller starts in (and returns to on
@@ -333,6 +337,14 @@ pub struct LevitationParams {
     /// position was recorded, m; `|target| <=` the axis' trip limit.
     /// Default 0.
     pub landing_target_m: [f64; AXES],
+    /// How long the board may report its amplifiers off
+    /// ([`sample_flags::AMP_OFF`]) in `Run`, `Land` or a started lift before
+    /// the controller gives the rotor up for landed and levitates it again
+    /// from where it lies, s; 0..=60. Default 0.005: a watchdog trip of a
+    /// few periods (a stalled command) costs the rotor microns and is ridden
+    /// through; after 5 ms with the coils decaying on their own the rotor
+    /// has fallen some 0.1 mm and is lifted again on the ramp.
+    pub relevitate_after_amp_off_s: f64,
 }
 
 impl LevitationParams {
@@ -343,6 +355,7 @@ impl LevitationParams {
         ramp_jerk_m_s3: 2.0,
         settle_s: 0.1,
         landing_target_m: [0.0; AXES],
+        relevitate_after_amp_off_s: 0.005,
     };
 }
 
@@ -390,6 +403,7 @@ pub fn seed_controller(period_s: f64, scaling: Scaling) -> ControllerParams {
             landing_target_m: [-0.125e-3, 0.0, -0.125e-3, 0.0, 0.0],
             ..LevitationParams::DEFAULT
         },
+        plant_timeout_periods: 20,
     }
 }
 
@@ -553,6 +567,20 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
         1e6,
     )?;
     check(None, "levitation.settle_s", l.settle_s, 0.0, 60.0)?;
+    check(
+        None,
+        "plant_timeout_periods",
+        p.plant_timeout_periods as f64,
+        1.0,
+        1e5,
+    )?;
+    check(
+        None,
+        "levitation.relevitate_after_amp_off_s",
+        l.relevitate_after_amp_off_s,
+        0.0,
+        60.0,
+    )?;
     Ok(())
 }
 
@@ -735,6 +763,17 @@ pub struct Controller {
     setpoint_m: [f64; AXES],
     rest_m: Option<[f64; AXES]>,
     mv: Move,
+    /// No sample answered since the last reset.
+    fresh: bool,
+    /// The plant was silent ([`Controller::plant_silent`]) while in this
+    /// state: where to go when it is back.
+    resume: Option<SupervisorState>,
+    /// Consecutive samples with [`sample_flags::AMP_OFF`].
+    amp_off_samples: u64,
+    /// Levitations started by the supervisor itself (after a restart onto a
+    /// board with its amplifiers off, an amplifier-off spell, a silent
+    /// plant).
+    recoveries: u64,
 }
 
 impl Controller {
@@ -753,6 +792,10 @@ impl Controller {
             setpoint_m: [0.0; AXES],
             rest_m: None,
             mv: Move::NONE,
+            fresh: true,
+            resume: None,
+            amp_off_samples: 0,
+            recoveries: 0,
         };
         c.reset();
         Ok(c)
@@ -785,6 +828,9 @@ impl Controller {
         self.last_control_a = [0.0; AXES];
         self.rest_m = None;
         self.mv = Move::NONE;
+        self.fresh = true;
+        self.resume = None;
+        self.amp_off_samples = 0;
         self.apply_setpoints(self.working_setpoints());
         self.state = match self.params.start {
             StartMode::Idle => SupervisorState::Idle,
@@ -840,6 +886,50 @@ impl Controller {
         ) {
             self.state = SupervisorState::Idle;
         }
+    }
+
+    /// The plant (or the bus) went silent: the loop calls this when no
+    /// sample came for its timeout. `Levitate`, `Run` and `Land` drop to
+    /// `Idle` at once (the safe state: no ENABLE, zero currents). On the
+    /// next sample, the plant being back: if it reports its amplifiers off
+    /// ([`sample_flags::AMP_OFF`]: its watchdog dropped the rotor) the
+    /// controller levitates from where the rotor lies; if not (the board
+    /// held the last command, the rotor is still carried) it goes back to
+    /// the state it left, PID state kept. No effect in `Idle` and `Fault`.
+    pub fn plant_silent(&mut self) {
+        if matches!(
+            self.state,
+            SupervisorState::Levitate | SupervisorState::Run | SupervisorState::Land
+        ) {
+            self.resume = Some(self.state);
+            self.state = SupervisorState::Idle;
+        }
+    }
+
+    /// The command of the safe state, answering `tick`: no ENABLE, zero
+    /// currents, FAULT set (the controller says it is not in control).
+    pub fn safe_command(&self, tick: u32) -> CurrentCommand {
+        CurrentCommand {
+            answers_tick: tick,
+            flags: command_flags::FAULT,
+            coil_counts: [0; COILS],
+        }
+    }
+
+    /// Levitations the supervisor started by itself since construction:
+    /// a start onto a board with its amplifiers off, an amplifier-off spell
+    /// longer than [`LevitationParams::relevitate_after_amp_off_s`], the
+    /// plant back after [`Controller::plant_silent`].
+    pub fn recoveries(&self) -> u64 {
+        self.recoveries
+    }
+
+    /// Levitate again from where the rotor is (bumpless: the first sample of
+    /// the lift records it and resets the PID).
+    fn recover(&mut self) {
+        self.state = SupervisorState::Levitate;
+        self.mv = Move::NONE;
+        self.recoveries += 1;
     }
 
     /// One ramp for the largest per-axis distance, so that all axes arrive
@@ -920,7 +1010,7 @@ impl Controller {
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = sc.counts_to_displacement_m(s.adc_counts[k]);
         }
-        let (coils_a, flags) = self.step_m(&y, s.flags & sample_flags::FAULT != 0);
+        let (coils_a, flags) = self.step_flags(&y, s.flags);
         let mut cmd = CurrentCommand {
             answers_tick: s.tick,
             flags,
@@ -942,9 +1032,58 @@ impl Controller {
     /// offline analyses of the continuous loop (a quantised loop is a
     /// discontinuous map) and for firmware with its own converters.
     pub fn step_m(&mut self, y: &[f64; AXES], plant_fault: bool) -> ([f64; COILS], u16) {
+        let flags = if plant_fault { sample_flags::FAULT } else { 0 };
+        self.step_flags(y, flags)
+    }
+
+    /// [`Controller::step_m`] with the sample's whole flag set
+    /// ([`sample_flags`]): `FAULT` as there, and `AMP_OFF` (the board's
+    /// amplifiers are off after its command watchdog tripped):
+    /// - on the first sample after construction or [`Controller::reset`],
+    ///   a controller that would start in `Run` levitates instead (it was
+    ///   restarted onto a rotor that has fallen onto its TDBs);
+    /// - in `Run`, `Land` or a started lift, more than
+    ///   [`LevitationParams::relevitate_after_amp_off_s`] of consecutive
+    ///   `AMP_OFF` samples start the lift again from where the rotor is;
+    /// - a lift does not start (record the resting position, ramp) while
+    ///   `AMP_OFF` lasts: it sends the bias currents with ENABLE, which turn
+    ///   the amplifiers on, and starts on the first sample without the flag.
+    pub fn step_flags(&mut self, y: &[f64; AXES], sample_flags_in: u16) -> ([f64; COILS], u16) {
         let y = *y;
-        if plant_fault {
+        let amp_off = sample_flags_in & sample_flags::AMP_OFF != 0;
+        if sample_flags_in & sample_flags::FAULT != 0 {
             self.state = SupervisorState::Fault(FaultCause::PlantFault);
+        }
+        self.amp_off_samples = if amp_off {
+            self.amp_off_samples.saturating_add(1)
+        } else {
+            0
+        };
+        if core::mem::take(&mut self.fresh) {
+            if amp_off && self.state == SupervisorState::Run {
+                self.recover();
+            }
+        } else if let Some(was) = self.resume.take() {
+            // The plant is back. Its amplifiers still on: it held the last
+            // command and the rotor is where it was: carry on. Off: the
+            // rotor has fallen: lift it again from where it lies.
+            if self.state == SupervisorState::Idle {
+                if amp_off {
+                    self.recover();
+                } else {
+                    self.state = was;
+                }
+            }
+        } else if amp_off
+            && self.amp_off_samples
+                > samples(
+                    self.params.levitation.relevitate_after_amp_off_s,
+                    self.params.period_s,
+                )
+            && (matches!(self.state, SupervisorState::Run | SupervisorState::Land)
+                || (self.state == SupervisorState::Levitate && self.mv.started))
+        {
+            self.recover();
         }
         if matches!(
             self.state,
@@ -957,7 +1096,8 @@ impl Controller {
                 }
             }
         }
-        if self.state == SupervisorState::Levitate && !self.mv.started {
+        let waiting = self.state == SupervisorState::Levitate && !self.mv.started && amp_off;
+        if self.state == SupervisorState::Levitate && !self.mv.started && !amp_off {
             // The first sample of the lift: the rotor rests here.
             for pid in &mut self.pid {
                 pid.reset();
@@ -967,6 +1107,14 @@ impl Controller {
         }
         let mut next = self.state;
         match self.state {
+            SupervisorState::Levitate if waiting => {
+                // The amplifiers are off: hold the bias where the rotor is
+                // (no integral, no error) until they are on again.
+                for pid in &mut self.pid {
+                    pid.reset();
+                }
+                self.apply_setpoints(y);
+            }
             SupervisorState::Levitate => {
                 let (r, done) = self.advance();
                 self.apply_setpoints(r);

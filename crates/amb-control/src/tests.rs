@@ -29,6 +29,7 @@ fn params(a: AxisParams) -> ControllerParams {
         axes: [a; AXES],
         start: StartMode::Run,
         levitation: LevitationParams::DEFAULT,
+        plant_timeout_periods: 10,
     }
 }
 

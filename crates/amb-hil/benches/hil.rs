@@ -69,6 +69,7 @@ fn cfg(mode: Mode, steps: u64) -> PlantLoopConfig {
         answer_poll_ns: 50_000,
         min_answer_wait_ns: 20_000,
         overrun: amb_rt::OverrunPolicy::CatchUp,
+        ..Default::default()
     }
 }
 

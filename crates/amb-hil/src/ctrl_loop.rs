@@ -4,6 +4,7 @@
 use std::time::{Duration, Instant};
 
 use amb_control::Controller;
+use amb_link::faults::TxFaults;
 use amb_link::{CtrlEnd, LinkError, LinkStats};
 use amb_rt::{monotonic_ns, LatencyHistogram};
 use amb_signals::{sample_flags, CurrentCommand};
@@ -25,6 +26,16 @@ pub struct CtrlLoopConfig {
     pub expected_period: Option<Duration>,
     /// How long before the predicted arrival polling starts.
     pub wake_margin: Duration,
+    /// Real-time: the plant watchdog. No sample for this long (after the
+    /// first) puts the controller into its safe state
+    /// ([`Controller::plant_silent`]), sends its safe command and records
+    /// it; the plant back, the controller levitates again. `None`
+    /// (lockstep: the plant sets the pace): off.
+    pub plant_timeout: Option<Duration>,
+    /// Faults injected into what the controller sends, from the first
+    /// sample on (frames sent before the plant listens reach nobody and
+    /// would be counted as injected but never seen).
+    pub tx_faults: TxFaults,
 }
 
 impl Default for CtrlLoopConfig {
@@ -35,6 +46,8 @@ impl Default for CtrlLoopConfig {
             ready_interval: Duration::from_millis(10),
             expected_period: None,
             wake_margin: Duration::from_micros(30),
+            plant_timeout: None,
+            tx_faults: TxFaults::NONE,
         }
     }
 }
@@ -52,6 +65,33 @@ pub struct CtrlLoopReport {
     pub compute: LatencyHistogram,
     /// Link counters of the controller's end.
     pub link: LinkStats,
+    /// Samples that repeated the one answered last (the plant resending
+    /// after a lost answer): answered again with the same command.
+    pub resent_commands: u64,
+    /// Samples with values out of range (unknown flag bits): rejected,
+    /// not answered.
+    pub rejected_range: u64,
+    /// Samples reporting the board's amplifiers off (`AMP_OFF`).
+    pub amp_off_samples: u64,
+    /// Levitations the supervisor started by itself (restart onto a board
+    /// with its amplifiers off, an amplifier-off spell, the plant back).
+    pub recoveries: u64,
+    /// The plant watchdog's record.
+    pub plant_silent: PlantSilentReport,
+}
+
+/// What the controller's plant watchdog saw.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PlantSilentReport {
+    /// Times the plant went silent past the timeout.
+    pub events: u64,
+    /// Tick of the last sample before the first silence.
+    pub first_after_tick: Option<u32>,
+    /// The first detection: time from the last sample to the safe state,
+    /// in plant periods.
+    pub first_detected_after_periods: Option<f64>,
+    /// Longest silence, s.
+    pub longest_s: f64,
 }
 
 /// The controller loop failed.
@@ -110,27 +150,48 @@ pub fn run<L: CtrlEnd>(
             });
         }
     };
+    link.set_tx_faults(cfg.tx_faults)?;
+    let known = sample_flags::END | sample_flags::FAULT | sample_flags::AMP_OFF;
     let mut sample = first;
     let mut last_tick: Option<u32> = None;
+    let mut last_cmd = CurrentCommand::ready();
     let mut rx_ns = monotonic_ns();
     loop {
-        if let Some(t) = last_tick {
-            if sample.tick <= t {
+        let mut skip = sample.flags & !known != 0;
+        if skip {
+            rep.rejected_range += 1;
+        }
+        if let (Some(t), false) = (last_tick, skip) {
+            if sample.tick == t && sample.flags & sample_flags::END == 0 {
+                // The plant did not get the answer: the same command again.
+                link.send(&last_cmd)?;
+                rep.resent_commands += 1;
+                skip = true;
+            } else if sample.tick <= t {
                 // Older than what was answered: not for us to answer again.
-                match next(link, cfg, rep.samples)? {
-                    Some(s) => {
-                        sample = s;
-                        continue;
-                    }
-                    None => break,
-                }
+                skip = true;
+            } else {
+                rep.missed_samples += (sample.tick - t - 1) as u64;
             }
-            rep.missed_samples += (sample.tick - t - 1) as u64;
+        }
+        if skip {
+            match next(link, cfg, ctrl, last_tick, rx_ns, &mut rep)? {
+                Some(s) => {
+                    sample = s;
+                    rx_ns = monotonic_ns();
+                    continue;
+                }
+                None => break,
+            }
+        }
+        if sample.flags & sample_flags::AMP_OFF != 0 {
+            rep.amp_off_samples += 1;
         }
         let t0 = monotonic_ns();
         let cmd = ctrl.step(&sample);
         rep.compute.record_ns(monotonic_ns() - t0);
         link.send(&cmd)?;
+        last_cmd = cmd;
         rep.samples += 1;
         last_tick = Some(sample.tick);
         if sample.flags & sample_flags::END != 0 {
@@ -165,7 +226,7 @@ pub fn run<L: CtrlEnd>(
                 amb_rt::sleep_until_ns(wake);
             }
         }
-        match next(link, cfg, rep.samples)? {
+        match next(link, cfg, ctrl, last_tick, rx_ns, &mut rep)? {
             Some(s) => {
                 sample = s;
                 rx_ns = monotonic_ns();
@@ -173,28 +234,66 @@ pub fn run<L: CtrlEnd>(
             None => break,
         }
     }
+    rep.recoveries = ctrl.recoveries();
     rep.link = link.stats();
     Ok(rep)
 }
 
+/// Waits for the next sample: `None` on a stop signal, an error after
+/// `sample_timeout`. Past `plant_timeout` the controller goes to its safe
+/// state once per silence and the silence is recorded.
 fn next<L: CtrlEnd>(
     link: &mut L,
     cfg: &CtrlLoopConfig,
-    samples: u64,
+    ctrl: &mut Controller,
+    last_tick: Option<u32>,
+    last_rx_ns: u64,
+    rep: &mut CtrlLoopReport,
 ) -> Result<Option<amb_signals::SensorSample>, CtrlLoopError> {
-    let deadline = Instant::now() + cfg.sample_timeout;
+    // The silence counts from the last sample received.
+    let ago = Duration::from_nanos(monotonic_ns().saturating_sub(last_rx_ns));
+    let now0 = Instant::now();
+    let since = now0.checked_sub(ago).unwrap_or(now0);
+    let deadline = now0 + cfg.sample_timeout;
+    let silent_at = cfg.plant_timeout.map(|d| since + d);
+    let mut silent = false;
     loop {
-        if let Some(s) =
-            link.recv_until(deadline.min(Instant::now() + Duration::from_millis(50)))?
-        {
+        let mut until = deadline.min(Instant::now() + Duration::from_millis(50));
+        if let (Some(at), false) = (silent_at, silent) {
+            until = until.min(at);
+        }
+        if let Some(s) = link.recv_until(until)? {
+            if silent {
+                let d = since.elapsed().as_secs_f64();
+                rep.plant_silent.longest_s = rep.plant_silent.longest_s.max(d);
+            }
             return Ok(Some(s));
+        }
+        let now = Instant::now();
+        if let (Some(at), false) = (silent_at, silent) {
+            if now >= at {
+                silent = true;
+                ctrl.plant_silent();
+                if let Some(t) = last_tick {
+                    link.send(&ctrl.safe_command(t))?;
+                }
+                let p = &mut rep.plant_silent;
+                p.events += 1;
+                if p.first_after_tick.is_none() {
+                    p.first_after_tick = last_tick;
+                    if let Some(period) = cfg.expected_period {
+                        p.first_detected_after_periods =
+                            Some((now - since).as_secs_f64() / period.as_secs_f64());
+                    }
+                }
+            }
         }
         if crate::signal::stop_requested() {
             return Ok(None);
         }
-        if Instant::now() >= deadline {
+        if now >= deadline {
             return Err(CtrlLoopError::NoSample {
-                after_samples: samples,
+                after_samples: rep.samples,
                 waited: cfg.sample_timeout,
             });
         }

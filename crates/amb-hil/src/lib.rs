@@ -10,6 +10,7 @@
 //! real-time run with no late command reproduces the lockstep trace exactly.
 pub mod analysis;
 pub mod ctrl_loop;
+pub mod faults;
 pub mod plant_loop;
 pub mod signal;
 pub mod sim;

@@ -1,12 +1,17 @@
 //! The plant's loop: publishes sample k at tick k, applies the command that
 //! answers sample k from tick k+1 on, steps the physics, records the tick.
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use amb_link::{LinkError, LinkStats, PlantEnd};
-use amb_plant::PlantModel;
-use amb_rt::{monotonic_ns, DeadlineClock, LatencyHistogram, OverrunPolicy};
-use amb_signals::{sample_flags, CurrentCommand, SensorSample};
+use crossbeam::queue::ArrayQueue;
 
+use amb_link::{LinkError, LinkStats, PlantEnd};
+use amb_plant::{Observation, PlantModel};
+use amb_rt::{monotonic_ns, DeadlineClock, LatencyHistogram, OverrunPolicy};
+use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample, AXES};
+
+use crate::faults::{FaultKind, FaultRecord, TimedFault};
 use crate::trace::{RecordTx, TraceRow};
 use crate::Mode;
 
@@ -17,8 +22,16 @@ pub struct PlantLoopConfig {
     pub mode: Mode,
     /// Ticks to run (>= 1).
     pub steps: u64,
-    /// Lockstep: how long to wait for a command before declaring a fault.
+    /// Lockstep: how long to wait for a command in all, resending the
+    /// sample every [`PlantLoopConfig::retry`], before the command watchdog
+    /// trips (the controller is taken for dead; the plant then runs on at
+    /// the real-time rate with its amplifiers off until it answers again).
     pub command_timeout: Duration,
+    /// Lockstep: resend the sample when its answer has not come this long
+    /// after it was sent (a frame lost or rejected on the way there or
+    /// back); the controller answers a repeated sample with the command it
+    /// already computed, so the trace is the same as without the loss.
+    pub retry: Duration,
     /// How long to wait for the controller's READY before giving up.
     pub handshake_timeout: Duration,
     /// Real-time: spin this long before each deadline instead of sleeping, ns.
@@ -32,6 +45,81 @@ pub struct PlantLoopConfig {
     pub min_answer_wait_ns: u64,
     /// Real-time: overrun policy.
     pub overrun: OverrunPolicy,
+    /// Real-time: the amplifier board's command watchdog, periods
+    /// ([`amb_plant::AmplifierParams::command_watchdog_periods`]): after
+    /// this many on-time ticks in a row without a new valid command the
+    /// amplifiers go off. Ticks the plant itself runs late (catching up a
+    /// stall of its own) do not count: the controller had no chance to
+    /// answer them. 0 disables the watchdog.
+    pub watchdog_periods: u32,
+    /// A sensor-axis displacement beyond this (per axis, m; the AMB air
+    /// gap: the rotor cannot get there) or any non-finite value stops the
+    /// run as a numerical blow-up.
+    pub blowup_limit_m: [f64; AXES],
+    /// Largest valid coil command, counts (the amplifier's current limit);
+    /// a command above it is rejected and counted, never applied.
+    pub max_coil_counts: u16,
+    /// Timed faults to inject ([`crate::faults`]), in tick order.
+    pub faults: Vec<TimedFault>,
+    /// The controller's process id, for `kill-ctrl` (`amb hil` updates it
+    /// after a restart); 0: none known.
+    pub ctrl_pid: Arc<AtomicI32>,
+    /// Where `restart-ctrl` is announced (to the process that restarts
+    /// the controller); the tick it was due at.
+    pub events: Option<Arc<ArrayQueue<(FaultKind, u64)>>>,
+}
+
+impl Default for PlantLoopConfig {
+    /// Lockstep, one tick, generous timeouts, no faults, watchdog of 3
+    /// periods, no blow-up limit below 1 m, every command count valid.
+    fn default() -> Self {
+        Self {
+            mode: Mode::Lockstep,
+            steps: 1,
+            command_timeout: Duration::from_secs(5),
+            retry: Duration::from_millis(5),
+            handshake_timeout: Duration::from_secs(60),
+            busy_tail_ns: 0,
+            answer_poll_ns: 50_000,
+            min_answer_wait_ns: 20_000,
+            overrun: OverrunPolicy::CatchUp,
+            watchdog_periods: 3,
+            blowup_limit_m: [1.0; AXES],
+            max_coil_counts: u16::MAX,
+            faults: Vec::new(),
+            ctrl_pid: Arc::new(AtomicI32::new(0)),
+            events: None,
+        }
+    }
+}
+
+/// The run stopped on a numerical blow-up: where, and the plant state
+/// before and at it.
+#[derive(Clone, Copy, Debug)]
+pub struct BlowUp {
+    /// Tick at which the state was first bad.
+    pub tick: u64,
+    /// Plant time then, s.
+    pub time_s: f64,
+    /// The last good observation (the row of the tick before).
+    pub before: Observation,
+    /// The bad observation.
+    pub at: Observation,
+    /// True if a value was NaN or infinite (else: beyond the limit).
+    pub non_finite: bool,
+}
+
+/// The command watchdog's record.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WatchdogReport {
+    /// Times the amplifiers went off.
+    pub trips: u64,
+    /// Ticks with the amplifiers off.
+    pub off_ticks: u64,
+    /// Longest spell off, ticks.
+    pub longest_off_ticks: u64,
+    /// Amplifiers off at the end of the run.
+    pub off_at_end: bool,
 }
 
 /// What the plant loop measured.
@@ -45,6 +133,12 @@ pub struct PlantLoopReport {
     /// Commands that arrived after a newer one had been applied, or answered
     /// a sample the plant never sent; ignored.
     pub stale_commands: u64,
+    /// Commands rejected for values out of range (a coil count above the
+    /// amplifier's limit, unknown flag bits, READY with currents); never
+    /// applied.
+    pub rejected_range: u64,
+    /// Lockstep: samples sent again because their answer did not come.
+    pub resent_samples: u64,
     /// Trace rows lost to a full record queue.
     pub records_dropped: u64,
     /// True if SIGINT/SIGTERM ended the run early.
@@ -63,6 +157,12 @@ pub struct PlantLoopReport {
     pub overruns: u64,
     /// Deadlines skipped by the overrun policy.
     pub skipped: u64,
+    /// The command watchdog.
+    pub watchdog: WatchdogReport,
+    /// The timed faults injected and when the plant detected them.
+    pub faults: Vec<FaultRecord>,
+    /// Set if the run stopped on a numerical blow-up.
+    pub blow_up: Option<BlowUp>,
 }
 
 /// The plant loop failed.
@@ -115,20 +215,40 @@ pub fn handshake<L: PlantEnd>(link: &mut L, timeout: Duration) -> Result<(), Pla
     Ok(())
 }
 
+/// Size of the ring of sample send times (ticks).
+const SENT_RING: usize = 1024;
+
+/// True if every value of the observation is finite.
+fn finite(o: &Observation) -> bool {
+    o.sensor_displacement_m
+        .iter()
+        .chain(&o.coil_current_a)
+        .chain(&o.amb_force_n)
+        .chain(&o.tdb_normal_force_n)
+        .all(|x| x.is_finite())
+}
+
 /// Runs the plant loop after a successful [`handshake`].
 ///
-/// At tick k: (real-time: wait for the deadline) publish sample k; take the
-/// command answering k-1 (lockstep: wait for it; real-time: use the newest
-/// received, count a late command if it is not the answer to k-1); step the
-/// physics one period; record the row.
+/// At tick k: (real-time: wait for the deadline) inject the timed faults
+/// due; check the state (a blow-up stops the run); take the command
+/// answering k-1 (lockstep: wait for it, resending sample k-1 every
+/// `retry`; real-time: use the newest received, count a late command if it
+/// is not the answer to k-1); run the command watchdog; publish sample k
+/// (flag `AMP_OFF` while the amplifiers are off); step the physics one
+/// period; record the row.
 pub fn run<P: PlantModel, L: PlantEnd>(
     plant: &mut P,
     link: &mut L,
     cfg: &PlantLoopConfig,
     rec: &RecordTx,
 ) -> Result<PlantLoopReport, PlantLoopError> {
-    let mut rep = PlantLoopReport::default();
+    let mut rep = PlantLoopReport {
+        faults: Vec::with_capacity(cfg.faults.len()),
+        ..Default::default()
+    };
     let period_ns = (plant.period_s() * 1e9).round() as u64;
+    let period = Duration::from_nanos(period_ns);
     // Before any answer the amplifiers get no ENABLE: zero current.
     let mut applied = CurrentCommand {
         answers_tick: u32::MAX,
@@ -146,25 +266,96 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut last_compute_ns = 0u64;
     let steps = cfg.steps.max(1);
 
+    // Command watchdog: on-time ticks since the last new valid command.
+    let mut silent_ticks = 0u64;
+    let mut armed = false;
+    let mut amps_off = false;
+    let mut off_since = 0u64;
+    let mut sent_ns = [0u64; SENT_RING];
+    let mut next_fault = 0usize;
+    let mut mute_until = 0u64;
+    let mut prev_obs = plant.observe();
+    let mut prev_sample: Option<SensorSample> = None;
+
     let mut end_sample: Option<SensorSample> = None;
     let mut k: u64 = 0;
     while k < steps {
         let mut row = TraceRow::default();
+        let mut on_time = true;
         if cfg.mode == Mode::Realtime {
             let (deadline, woke) = clock.wait();
             row.wall_wakeup_latency_ns = woke - deadline;
             rep.wakeup.record_ns(woke - deadline);
+            on_time = woke - deadline < period_ns;
             if k > 0 {
                 rep.period_jitter
                     .record_ns((woke - last_wake).abs_diff(period_ns));
             }
             last_wake = woke;
         }
+        // Timed faults due now.
+        while let Some(f) = cfg.faults.get(next_fault).filter(|f| f.tick <= k) {
+            next_fault += 1;
+            let mut detected_tick = None;
+            match f.kind {
+                FaultKind::KillCtrl => {
+                    let pid = cfg.ctrl_pid.load(Ordering::Relaxed);
+                    if pid > 0 {
+                        // SAFETY: kill(2) with a plain pid and signal number.
+                        unsafe {
+                            libc::kill(pid, libc::SIGKILL);
+                        }
+                    }
+                }
+                FaultKind::RestartCtrl => {
+                    if let Some(q) = &cfg.events {
+                        let _ = q.push((FaultKind::RestartCtrl, k));
+                    }
+                    if !amps_off {
+                        detected_tick = Some(k);
+                    }
+                }
+                FaultKind::MutePlant => mute_until = k + f.ticks.max(1),
+                FaultKind::Nan => plant.inject_non_finite(),
+                _ => {}
+            }
+            rep.faults.push(FaultRecord {
+                kind: f.kind,
+                at_tick: k,
+                detected_tick,
+            });
+        }
+        let muted = k < mute_until;
         let last = k + 1 == steps || crate::signal::stop_requested();
         if last && k + 1 != steps {
             rep.interrupted = true;
         }
-        let sample = SensorSample {
+        row.obs = plant.observe();
+        // Blow-up guard: never a non-finite value in the trace.
+        let bad = !finite(&row.obs)
+            || row
+                .obs
+                .sensor_displacement_m
+                .iter()
+                .zip(&cfg.blowup_limit_m)
+                .any(|(x, lim)| x.abs() > *lim);
+        if bad {
+            rep.blow_up = Some(BlowUp {
+                tick: k,
+                time_s: plant.time_s(),
+                before: prev_obs,
+                at: row.obs,
+                non_finite: !finite(&row.obs),
+            });
+            for r in rep.faults.iter_mut() {
+                if r.kind == FaultKind::Nan && r.detected_tick.is_none() {
+                    r.detected_tick = Some(k);
+                }
+            }
+            break;
+        }
+        prev_obs = row.obs;
+        let mut sample = SensorSample {
             tick: k as u32,
             flags: if last { sample_flags::END } else { 0 },
             adc_counts: plant.read_sensors(),
@@ -172,32 +363,55 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         row.tick = sample.tick;
         row.time_s = plant.time_s();
         row.sensor_counts = sample.adc_counts;
-        row.obs = plant.observe();
 
         // The command answering k-1 is due now.
+        let mut fresh = false;
         if k > 0 {
             let want = (k - 1) as u32;
             match cfg.mode {
-                Mode::Lockstep => {
-                    let deadline = Instant::now() + cfg.command_timeout;
+                Mode::Lockstep if !amps_off => {
+                    let start = Instant::now();
+                    let give_up = start + cfg.command_timeout;
+                    let mut resend_at = start + cfg.retry;
                     loop {
                         if pending.is_some_and(|c| c.answers_tick == want) {
                             break;
                         }
-                        match link.recv_until(deadline)? {
-                            Some(c) => accept(c, want, &applied, &mut pending, &mut rep),
-                            None => {
+                        let now = Instant::now();
+                        if now >= give_up {
+                            if cfg.watchdog_periods == 0 {
                                 return Err(PlantLoopError::CommandTimeout {
                                     tick: k - 1,
                                     waited: cfg.command_timeout,
-                                })
+                                });
                             }
+                            // Taken for dead: the watchdog trips below.
+                            armed = true;
+                            silent_ticks = u64::MAX;
+                            break;
                         }
+                        if now >= resend_at {
+                            if let Some(s) = prev_sample {
+                                link.send(&s)?;
+                                rep.resent_samples += 1;
+                            }
+                            resend_at = now + cfg.retry;
+                        }
+                        if let Some(c) = link.recv_until(give_up.min(resend_at))? {
+                            accept(c, want, &applied, &mut pending, &mut rep, cfg);
+                        }
+                    }
+                }
+                Mode::Lockstep => {
+                    // No controller: run on at the real-time rate, listening.
+                    std::thread::sleep(period);
+                    while let Some(c) = link.try_recv()? {
+                        accept(c, want, &applied, &mut pending, &mut rep, cfg);
                     }
                 }
                 Mode::Realtime => {
                     while let Some(c) = link.try_recv()? {
-                        accept(c, want, &applied, &mut pending, &mut rep);
+                        accept(c, want, &applied, &mut pending, &mut rep, cfg);
                     }
                     if pending.is_none_or(|c| c.answers_tick != want) {
                         rep.late_commands += 1;
@@ -206,10 +420,53 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             }
             if let Some(c) = pending.take() {
                 applied = c;
+                fresh = true;
             }
         }
-        link.send(&sample)?;
+        // Command watchdog (real-time: counted in on-time ticks; lockstep:
+        // tripped above when the controller stopped answering).
+        if fresh {
+            armed = true;
+            silent_ticks = 0;
+            if amps_off && applied.flags & command_flags::ENABLE != 0 {
+                amps_off = false;
+                plant.set_amplifiers_off(false);
+                let spell = k - off_since;
+                rep.watchdog.longest_off_ticks = rep.watchdog.longest_off_ticks.max(spell);
+                for r in rep.faults.iter_mut() {
+                    if r.kind == FaultKind::RestartCtrl && r.detected_tick.is_none() {
+                        r.detected_tick = Some(k);
+                    }
+                }
+            }
+        } else if armed && k > 0 && (on_time || silent_ticks == u64::MAX) {
+            silent_ticks = silent_ticks.saturating_add(1);
+        }
+        if armed
+            && !amps_off
+            && cfg.watchdog_periods > 0
+            && silent_ticks >= cfg.watchdog_periods as u64
+        {
+            amps_off = true;
+            off_since = k;
+            plant.set_amplifiers_off(true);
+            rep.watchdog.trips += 1;
+            for r in rep.faults.iter_mut() {
+                if r.kind == FaultKind::KillCtrl && r.detected_tick.is_none() {
+                    r.detected_tick = Some(k);
+                }
+            }
+        }
+        if amps_off {
+            rep.watchdog.off_ticks += 1;
+            sample.flags |= sample_flags::AMP_OFF;
+        }
+        if !muted {
+            link.send(&sample)?;
+        }
         let sent_at_ns = monotonic_ns();
+        sent_ns[(k as usize) % SENT_RING] = sent_at_ns;
+        prev_sample = (!muted).then_some(sample);
         if last {
             end_sample = Some(sample);
         }
@@ -217,8 +474,9 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         row.applied_answers_tick = applied.answers_tick;
         row.applied_flags = applied.flags;
         row.applied_coil_counts = applied.coil_counts;
+        row.amplifiers_off = amps_off;
 
-        if cfg.mode == Mode::Realtime {
+        if cfg.mode == Mode::Realtime && !muted {
             // Poll for the answer to sample k until it comes or the window
             // closes, then step. The answer is applied only from tick k+1,
             // so waiting here changes nothing in the trace; it times the
@@ -240,7 +498,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                         row.wall_loop_latency_ns = now - sent_at_ns;
                         rep.loop_latency.record_ns(now - sent_at_ns);
                     }
-                    accept(c, want, &applied, &mut pending, &mut rep);
+                    accept(c, want, &applied, &mut pending, &mut rep, cfg);
                     if pending.is_some_and(|p| p.answers_tick == want) {
                         break;
                     }
@@ -270,10 +528,25 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     rep.steps = k;
     rep.overruns = clock.overruns;
     rep.skipped = clock.skipped;
+    rep.watchdog.off_at_end = amps_off;
+    if amps_off {
+        rep.watchdog.longest_off_ticks = rep.watchdog.longest_off_ticks.max(k - off_since);
+    }
     // Let the controller's answer to the END sample arrive (not applied).
     // A real-time link may have dropped the END sample (a receive buffer
     // full after a stall of the controller): send it again every 10 ms
-    // until it is answered, for at most 200 ms.
+    // until it is answered, for at most 200 ms. After a blow-up, send one
+    // END so the controller stops too.
+    if end_sample.is_none() && rep.blow_up.is_some() {
+        end_sample = Some(SensorSample {
+            tick: k as u32,
+            flags: sample_flags::END,
+            adc_counts: [0; AXES],
+        });
+        if let Some(e) = end_sample {
+            let _ = link.send(&e);
+        }
+    }
     let deadline = Instant::now() + Duration::from_millis(200);
     'end: while Instant::now() < deadline {
         let retry = (Instant::now() + Duration::from_millis(10)).min(deadline);
@@ -294,7 +567,8 @@ pub fn run<P: PlantModel, L: PlantEnd>(
 }
 
 /// Files a received command: keeps the newest answer not newer than `want`
-/// (the sample due), counts anything older than what was applied as stale.
+/// (the sample due), counts anything older than what was applied as stale,
+/// rejects and counts a command with values out of range.
 #[inline]
 fn accept(
     c: CurrentCommand,
@@ -302,8 +576,17 @@ fn accept(
     applied: &CurrentCommand,
     pending: &mut Option<CurrentCommand>,
     rep: &mut PlantLoopReport,
+    cfg: &PlantLoopConfig,
 ) {
     if c.is_ready() {
+        if c.flags != command_flags::READY || c.coil_counts.iter().any(|&n| n != 0) {
+            rep.rejected_range += 1;
+        }
+        return;
+    }
+    let known = command_flags::ENABLE | command_flags::FAULT;
+    if c.flags & !known != 0 || c.coil_counts.iter().any(|&n| n > cfg.max_coil_counts) {
+        rep.rejected_range += 1;
         return;
     }
     let newer_than_applied =

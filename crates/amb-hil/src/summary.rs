@@ -7,6 +7,7 @@ use amb_rt::LatencyHistogram;
 use amb_signals::AXIS_NAMES;
 
 use crate::ctrl_loop::CtrlLoopReport;
+use crate::faults::{FaultKind, FaultSpec};
 use crate::plant_loop::PlantLoopReport;
 use crate::trace::TraceSummary;
 
@@ -42,8 +43,37 @@ pub fn link_stats(s: &LinkStats) -> Value {
         "rejected_length": s.rejected_length,
         "foreign_ignored": s.foreign_ignored,
         "overflow_dropped": s.overflow_dropped,
+        "injected_dropped": s.injected_dropped,
+        "injected_corrupted": s.injected_corrupted,
     })
 }
+
+/// An observation as JSON, non-finite values as strings (`"NaN"`, `"inf"`).
+pub fn observation(o: &amb_plant::Observation) -> Value {
+    let v = |xs: &[f64]| -> Value {
+        Value::Array(
+            xs.iter()
+                .map(|x| {
+                    if x.is_finite() {
+                        json!(x)
+                    } else {
+                        json!(x.to_string())
+                    }
+                })
+                .collect(),
+        )
+    };
+    json!({
+        "sensor_displacement_m": v(&o.sensor_displacement_m),
+        "coil_current_a": v(&o.coil_current_a),
+        "amb_force_n": v(&o.amb_force_n),
+        "tdb_normal_force_n": v(&o.tdb_normal_force_n),
+    })
+}
+
+/// How long the rotor must stay clear of the TDBs and inside the
+/// levitation band at the end of a run to count as levitated again, s.
+pub const RELEVITATED_HOLD_S: f64 = 0.2;
 
 /// Per-axis displacement maxima keyed by axis name, um.
 pub fn per_axis(v: &[f64; amb_signals::AXES]) -> Value {
@@ -82,6 +112,32 @@ pub fn plant(rep: &PlantLoopReport, trace: &TraceSummary, rt: &str) -> Value {
         },
         "link": link_stats(&rep.link),
         "rt": rt,
+        "rejected_range": rep.rejected_range,
+        "resent_samples": rep.resent_samples,
+        "watchdog": {
+            "trips": rep.watchdog.trips,
+            "off_ticks": rep.watchdog.off_ticks,
+            "longest_off_ticks": rep.watchdog.longest_off_ticks,
+            "off_at_end": rep.watchdog.off_at_end,
+        },
+        "faults": rep.faults.iter().map(|f| json!({
+            "kind": f.kind.name(),
+            "at_tick": f.at_tick,
+            "detected_tick": f.detected_tick,
+        })).collect::<Vec<_>>(),
+        "blow_up": rep.blow_up.map(|b| json!({
+            "tick": b.tick,
+            "time_s": b.time_s,
+            "non_finite": b.non_finite,
+            "state_before": observation(&b.before),
+            "state_at": observation(&b.at),
+        })),
+        "non_finite": rep.blow_up.is_some_and(|b| b.non_finite),
+        "touchdown": trace.touchdown(),
+        "relevitated": trace.relevitated(RELEVITATED_HOLD_S),
+        "first_contact_s": trace.first_contact_s,
+        "last_contact_s": trace.last_contact_s,
+        "amplifiers_off_rows": trace.amplifiers_off_rows,
     })
 }
 
@@ -96,7 +152,129 @@ pub fn ctrl(rep: &CtrlLoopReport, rt: &str) -> Value {
         "compute_us": percentiles(&rep.compute),
         "link": link_stats(&rep.link),
         "rt": rt,
+        "resent_commands": rep.resent_commands,
+        "rejected_range": rep.rejected_range,
+        "amp_off_samples": rep.amp_off_samples,
+        "recoveries": rep.recoveries,
+        "plant_silent": {
+            "events": rep.plant_silent.events,
+            "first_after_tick": rep.plant_silent.first_after_tick,
+            "first_detected_after_periods": rep.plant_silent.first_detected_after_periods,
+            "longest_s": rep.plant_silent.longest_s,
+        },
     })
+}
+
+/// The run summary's `faults` list: one entry per injected fault with
+/// `kind`, `spec`, `at_s`, `detected` and `detected_after_periods` (null
+/// where a rate has no single moment), and for rates the frames
+/// `injected` and `rejected`. `ctrls` are the summaries of every
+/// controller process of the run (more than one after a restart).
+pub fn faults(specs: &[FaultSpec], period_s: f64, plant: &Value, ctrls: &[Value]) -> Value {
+    let sum = |vs: &[&Value], path: [&str; 2]| -> u64 {
+        vs.iter()
+            .map(|v| v[path[0]][path[1]].as_u64().unwrap_or(0))
+            .sum()
+    };
+    let ctrl_refs: Vec<&Value> = ctrls.iter().collect();
+    let plant_ref = [plant];
+    let mut used = vec![false; plant["faults"].as_array().map_or(0, |a| a.len())];
+    let mut out = Vec::new();
+    for f in specs {
+        let mut e = json!({"kind": f.kind.name(), "spec": f.to_string(), "at_s": f.at_s});
+        if f.kind.timed() {
+            let rec = plant["faults"].as_array().and_then(|a| {
+                a.iter()
+                    .enumerate()
+                    .find_map(|(i, r)| (!used[i] && r["kind"] == f.kind.name()).then_some((i, r)))
+            });
+            let (at, det) = match rec {
+                Some((i, r)) => {
+                    used[i] = true;
+                    (r["at_tick"].as_u64(), r["detected_tick"].as_u64())
+                }
+                None => (None, None),
+            };
+            if let Some(at) = at {
+                e["at_s"] = json!(at as f64 * period_s);
+            }
+            match f.kind {
+                FaultKind::MutePlant => {
+                    let p = ctrls
+                        .iter()
+                        .find(|c| c["plant_silent"]["events"].as_u64().unwrap_or(0) > 0);
+                    e["detected"] = json!(p.is_some());
+                    e["detected_by"] = json!("controller plant watchdog");
+                    e["detected_after_periods"] = p.map_or(Value::Null, |c| {
+                        c["plant_silent"]["first_detected_after_periods"].clone()
+                    });
+                }
+                _ => {
+                    e["detected"] = json!(det.is_some());
+                    e["detected_by"] = json!(match f.kind {
+                        FaultKind::KillCtrl => "plant command watchdog",
+                        FaultKind::RestartCtrl => "plant: valid commands, amplifiers on",
+                        _ => "plant blow-up guard",
+                    });
+                    e["detected_after_periods"] = match (at, det) {
+                        (Some(a), Some(d)) => json!(d.saturating_sub(a)),
+                        _ => Value::Null,
+                    };
+                }
+            }
+        } else {
+            // Sender and receiver of the frames the fault acts on.
+            let (tx, rx): (&[&Value], &[&Value]) = match f.kind {
+                FaultKind::DropFrames | FaultKind::CorruptFrames | FaultKind::DelayUs => {
+                    (&ctrl_refs, &plant_ref)
+                }
+                _ => (&plant_ref, &ctrl_refs),
+            };
+            let injected = match f.kind {
+                FaultKind::DropFrames | FaultKind::DropSamples => {
+                    sum(tx, ["link", "injected_dropped"])
+                }
+                FaultKind::CorruptFrames | FaultKind::CorruptSamples => {
+                    sum(tx, ["link", "injected_corrupted"])
+                }
+                _ => 0,
+            };
+            let rejected = sum(rx, ["link", "rejected"]);
+            let crc = sum(rx, ["link", "rejected_crc"]);
+            e["value"] = json!(f.value);
+            e["injected"] = json!(injected);
+            e["rejected"] = json!(rejected);
+            e["rejected_crc"] = json!(crc);
+            e["detected"] = json!(match f.kind {
+                FaultKind::CorruptFrames | FaultKind::CorruptSamples => crc >= injected,
+                FaultKind::DropFrames | FaultKind::DropSamples =>
+                    injected == 0
+                        || rejected
+                            + plant["late_commands"].as_u64().unwrap_or(0)
+                            + plant["resent_samples"].as_u64().unwrap_or(0)
+                            > 0,
+                _ =>
+                    plant["late_commands"].as_u64().unwrap_or(0)
+                        + plant["resent_samples"].as_u64().unwrap_or(0)
+                        > 0,
+            });
+            e["detected_by"] = json!(match f.kind {
+                FaultKind::CorruptFrames | FaultKind::CorruptSamples =>
+                    "receiver integrity check (CRC)",
+                FaultKind::DropFrames | FaultKind::DropSamples =>
+                    "receiver sequence check, late commands, resent samples",
+                _ => "late commands at the plant",
+            });
+            e["detected_after_periods"] =
+                if matches!(f.kind, FaultKind::CorruptFrames | FaultKind::CorruptSamples) {
+                    json!(0)
+                } else {
+                    Value::Null
+                };
+        }
+        out.push(e);
+    }
+    Value::Array(out)
 }
 
 /// Merges the two process summaries into the run summary printed by
@@ -116,6 +294,10 @@ pub fn merge(link: &str, mode: &str, plant: &Value, ctrl: &Value) -> Value {
         "trace_digest": plant["trace_digest"],
         "levitated": plant["levitated"],
         "max_abs_displacement_um": plant["max_abs_displacement_um"],
+        "touchdown": plant["touchdown"],
+        "relevitated": plant["relevitated"],
+        "non_finite": plant["non_finite"],
+        "watchdog_trips": plant["watchdog"]["trips"],
     });
     if mode == "realtime" {
         out["wakeup_latency_us"] = plant["wakeup_latency_us"].clone();

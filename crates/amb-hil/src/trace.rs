@@ -34,6 +34,9 @@ pub struct TraceRow {
     pub wall_wakeup_latency_ns: u64,
     /// Wall clock: sample-k-sent to its answer received, ns (0 if unknown).
     pub wall_loop_latency_ns: u64,
+    /// The amplifiers were off during this tick (the board's command
+    /// watchdog had tripped): the applied command was not followed.
+    pub amplifiers_off: bool,
 }
 
 /// FNV-1a, 64 bit: a small, fixed, dependency-free hash of the exact bits.
@@ -92,6 +95,37 @@ pub struct TraceSummary {
     pub max_abs_displacement_um: [f64; AXES],
     /// Every sensor axis stayed within the levitation band after settling.
     pub levitated: bool,
+    /// Rows with a touchdown bearing in contact (any normal force).
+    pub contact_rows: u64,
+    /// Plant time of the first and the last row in contact, s.
+    pub first_contact_s: Option<f64>,
+    /// See `first_contact_s`.
+    pub last_contact_s: Option<f64>,
+    /// Plant time of the last row after settling with a sensor axis outside
+    /// the levitation band, s.
+    pub last_out_of_band_s: Option<f64>,
+    /// Plant time of the last row, s.
+    pub end_s: f64,
+    /// Rows with the amplifiers off.
+    pub amplifiers_off_rows: u64,
+}
+
+impl TraceSummary {
+    /// The rotor touched a touchdown bearing during the run.
+    pub fn touchdown(&self) -> bool {
+        self.contact_rows > 0
+    }
+
+    /// The rotor touched down and was levitated again: for the last
+    /// `hold_s` of the run it was clear of every TDB and inside the
+    /// levitation band.
+    pub fn relevitated(&self, hold_s: f64) -> bool {
+        let since = self.end_s - hold_s;
+        self.touchdown()
+            && since > 0.0
+            && self.last_contact_s.is_some_and(|t| t < since)
+            && self.last_out_of_band_s.is_none_or(|t| t < since)
+    }
 }
 
 /// Settings of the displacement summary.
@@ -110,6 +144,12 @@ pub struct TraceSink {
     max_abs_m: [f64; AXES],
     rows: u64,
     judged: u64,
+    contact_rows: u64,
+    first_contact_s: Option<f64>,
+    last_contact_s: Option<f64>,
+    last_out_of_band_s: Option<f64>,
+    end_s: f64,
+    amplifiers_off_rows: u64,
     csv: Option<std::io::BufWriter<std::fs::File>>,
 }
 
@@ -137,6 +177,10 @@ pub fn csv_header() -> String {
     }
     h.push("wall_wakeup_latency_ns".into());
     h.push("wall_loop_latency_ns".into());
+    for t in ["tdb1", "tdb2", "tdb_axial"] {
+        h.push(format!("{t}_normal_force_n"));
+    }
+    h.push("amplifiers_off".into());
     h.join(",")
 }
 
@@ -166,6 +210,12 @@ impl TraceSink {
             max_abs_m: [0.0; AXES],
             rows: 0,
             judged: 0,
+            contact_rows: 0,
+            first_contact_s: None,
+            last_contact_s: None,
+            last_out_of_band_s: None,
+            end_s: 0.0,
+            amplifiers_off_rows: 0,
             csv,
         })
     }
@@ -174,11 +224,29 @@ impl TraceSink {
     pub fn push(&mut self, r: &TraceRow) -> std::io::Result<()> {
         self.digest.add_row(r);
         self.rows += 1;
+        self.end_s = r.time_s;
         if r.time_s >= self.check.settle_s {
             self.judged += 1;
             for (m, d) in self.max_abs_m.iter_mut().zip(r.obs.sensor_displacement_m) {
                 *m = m.max(d.abs());
             }
+            let out = r
+                .obs
+                .sensor_displacement_m
+                .iter()
+                .zip(self.check.band_m)
+                .any(|(d, b)| d.abs() >= b);
+            if out {
+                self.last_out_of_band_s = Some(r.time_s);
+            }
+        }
+        if r.obs.tdb_normal_force_n.iter().any(|f| *f > 0.0) {
+            self.contact_rows += 1;
+            self.first_contact_s.get_or_insert(r.time_s);
+            self.last_contact_s = Some(r.time_s);
+        }
+        if r.amplifiers_off {
+            self.amplifiers_off_rows += 1;
         }
         if let Some(w) = self.csv.as_mut() {
             write!(w, "{},{:e}", r.tick, r.time_s)?;
@@ -205,11 +273,15 @@ impl TraceSink {
                 // round-trips: the CSV holds the exact bits.
                 write!(w, ",{v:e}")?;
             }
-            writeln!(
+            write!(
                 w,
                 ",{},{}",
                 r.wall_wakeup_latency_ns, r.wall_loop_latency_ns
             )?;
+            for f in r.obs.tdb_normal_force_n {
+                write!(w, ",{f:e}")?;
+            }
+            writeln!(w, ",{}", r.amplifiers_off as u8)?;
         }
         Ok(())
     }
@@ -230,6 +302,12 @@ impl TraceSink {
             digest: self.digest.hex(),
             max_abs_displacement_um: self.max_abs_m.map(|m| m * 1e6),
             levitated,
+            contact_rows: self.contact_rows,
+            first_contact_s: self.first_contact_s,
+            last_contact_s: self.last_contact_s,
+            last_out_of_band_s: self.last_out_of_band_s,
+            end_s: self.end_s,
+            amplifiers_off_rows: self.amplifiers_off_rows,
         })
     }
 }

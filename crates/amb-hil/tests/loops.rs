@@ -46,6 +46,7 @@ fn looped(mode: Mode, steps: u64) -> (TraceSummary, amb_hil::plant_loop::PlantLo
         answer_poll_ns: 50_000,
         min_answer_wait_ns: 20_000,
         overrun: OverrunPolicy::CatchUp,
+        ..Default::default()
     };
     let (tx, rec) = Recorder::start(TraceSink::new(check(), None).unwrap(), steps as usize + 16);
     let (prep, crep, _) = run_inproc(

@@ -43,6 +43,7 @@ use socketcan::{
     SocketOptions, StandardId,
 };
 
+use crate::faults::{TxFault, TxFaults};
 use crate::{Endpoint, LinkError, LinkStats};
 
 /// Most frames one `try_recv` call reads before returning, so that a flood
@@ -63,6 +64,7 @@ pub struct CanEnd<Tx: CanMessage, Rx: CanMessage> {
     sent: u64,
     received: u64,
     overflow_dropped: u64,
+    faults: TxFaults,
 }
 
 /// The plant's (or board's) end: sends samples, receives commands.
@@ -266,6 +268,7 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
             sent: 0,
             received: 0,
             overflow_dropped: 0,
+            faults: TxFaults::NONE,
         })
     }
 
@@ -357,8 +360,18 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
 
     fn send(&mut self, msg: &Tx) -> Result<(), LinkError> {
         let counter = self.enc.counter();
-        let group = self.enc.encode(msg);
-        for (k, f) in group.as_slice().iter().enumerate() {
+        let mut group = self.enc.encode(msg);
+        for (k, f) in group.as_mut_slice().iter_mut().enumerate() {
+            let fault = self.faults.roll();
+            match fault {
+                TxFault::None => {}
+                TxFault::Drop => continue,
+                TxFault::Flip { .. } => {
+                    let len = f.payload().len();
+                    TxFaults::apply(fault, &mut f.data[..len]);
+                }
+            }
+            let f = &*f;
             let mut r = self.write(k, f);
             if matches!(&r, Err(e) if e.kind() == io::ErrorKind::Interrupted) {
                 r = self.write(k, f);
@@ -450,7 +463,14 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
             rejected_length: d.rejected_length,
             foreign_ignored: d.foreign_ignored,
             overflow_dropped: self.overflow_dropped,
+            injected_dropped: self.faults.dropped,
+            injected_corrupted: self.faults.corrupted,
         }
+    }
+
+    fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
+        self.faults = f;
+        Ok(())
     }
 
     fn name(&self) -> &'static str {

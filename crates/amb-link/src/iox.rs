@@ -2,9 +2,13 @@
 //! direction, under `amb/<instance>/...` so two rigs or two test runs on one
 //! machine never collide.
 //!
-//! - Payloads are the fixed-size `#[repr(C)]` messages of `amb-signals`,
-//!   wrapped in [`IoxSample`] / [`IoxCommand`] with a versioned type name, so a
-//!   peer built from an incompatible layout cannot open the service.
+//! - Payloads are the integrity-protected frames of [`amb_signals::shm`]
+//!   (sequence number, sender session, message, CRC-32), wrapped in
+//!   [`IoxSample`] / [`IoxCommand`] with a versioned type name, so a peer
+//!   built from an incompatible layout cannot open the service. A
+//!   corrupted frame is rejected (`rejected_crc`), a replayed one too
+//!   (`rejected_repeated`), like a bad CAN frame; a restarted peer is a new
+//!   session and is followed from its first frame.
 //! - Safe overflow is off and the publisher's back-pressure strategy is
 //!   `DiscardData`: a sample that finds the subscriber's buffer full is not
 //!   delivered and is counted in `overflow_dropped` (iceoryx2's default would
@@ -20,8 +24,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
+use amb_signals::shm::{self, ShmMessage, ShmRejection, ShmRx};
 use amb_signals::{CurrentCommand, SensorSample};
 
+use crate::faults::{TxFault, TxFaults};
 use crate::{Endpoint, LinkError, LinkStats};
 
 /// Settings of the iceoryx2 link (`configs/links/iceoryx2.toml`).
@@ -70,55 +76,78 @@ impl IoxSettings {
     }
 }
 
-/// Shared-memory payload of the sensor direction.
+/// Shared-memory payload of the sensor direction: the integrity-protected
+/// frame of [`amb_signals::shm`] (sequence number, message, CRC-32).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default)]
-pub struct IoxSample(pub SensorSample);
-/// Shared-memory payload of the command direction.
+#[derive(Clone, Copy, Debug)]
+pub struct IoxSample(pub [u8; shm::SAMPLE_FRAME_LEN]);
+/// Shared-memory payload of the command direction (as [`IoxSample`]).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default)]
-pub struct IoxCommand(pub CurrentCommand);
+#[derive(Clone, Copy, Debug)]
+pub struct IoxCommand(pub [u8; shm::COMMAND_FRAME_LEN]);
 
-// SAFETY: both are `#[repr(C)]`, `Copy`, made of integers only (no pointers,
+impl Default for IoxSample {
+    fn default() -> Self {
+        Self([0; shm::SAMPLE_FRAME_LEN])
+    }
+}
+impl Default for IoxCommand {
+    fn default() -> Self {
+        Self([0; shm::COMMAND_FRAME_LEN])
+    }
+}
+
+// SAFETY: both are `#[repr(C)]`, `Copy`, plain byte arrays (no pointers,
 // no references, no heap); the type names carry a layout version.
 unsafe impl ZeroCopySend for IoxSample {
     unsafe fn type_name() -> &'static str {
-        "amb::SensorSample/v1"
+        "amb::SensorSample/v2-crc32"
     }
 }
 // SAFETY: as above.
 unsafe impl ZeroCopySend for IoxCommand {
     unsafe fn type_name() -> &'static str {
-        "amb::CurrentCommand/v1"
+        "amb::CurrentCommand/v2-crc32"
     }
 }
 
 /// Wraps a message into its shared-memory payload and back.
-pub trait Wire: Copy + Debug + 'static {
+pub trait Wire: ShmMessage + Debug + 'static {
     /// The shared-memory payload type.
     type Payload: ZeroCopySend + Copy + Debug + Default + 'static;
-    /// Message to payload.
-    fn wrap(self) -> Self::Payload;
-    /// Payload to message.
-    fn unwrap(p: Self::Payload) -> Self;
+    /// Frame to payload.
+    fn wrap(frame: Self::Frame) -> Self::Payload;
+    /// The payload's bytes.
+    fn bytes(p: &Self::Payload) -> &[u8];
 }
 impl Wire for SensorSample {
     type Payload = IoxSample;
-    fn wrap(self) -> IoxSample {
-        IoxSample(self)
+    fn wrap(frame: Self::Frame) -> IoxSample {
+        IoxSample(frame)
     }
-    fn unwrap(p: IoxSample) -> Self {
-        p.0
+    fn bytes(p: &IoxSample) -> &[u8] {
+        &p.0
     }
 }
 impl Wire for CurrentCommand {
     type Payload = IoxCommand;
-    fn wrap(self) -> IoxCommand {
-        IoxCommand(self)
+    fn wrap(frame: Self::Frame) -> IoxCommand {
+        IoxCommand(frame)
     }
-    fn unwrap(p: IoxCommand) -> Self {
-        p.0
+    fn bytes(p: &IoxCommand) -> &[u8] {
+        &p.0
     }
+}
+
+/// A session number that differs between two starts of a sender: process
+/// id and clock mixed.
+fn new_session() -> u32 {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    let x = (t ^ ((std::process::id() as u64) << 32)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    (x ^ (x >> 32)) as u32
 }
 
 /// One end of the iceoryx2 link.
@@ -133,6 +162,12 @@ pub struct IoxEnd<Tx: Wire, Rx: Wire> {
     peer_seen: bool,
     /// Dead nodes whose resources were removed at start.
     pub cleaned_dead_nodes: u64,
+    /// Sequence number of the next message sent.
+    tx_seq: u32,
+    /// This end's session (differs between two starts of a process).
+    session: u32,
+    rx: ShmRx,
+    faults: TxFaults,
 }
 
 /// The plant's end: publishes samples, subscribes to commands.
@@ -226,6 +261,10 @@ impl<Tx: Wire, Rx: Wire> IoxEnd<Tx, Rx> {
             stats: LinkStats::default(),
             peer_seen: false,
             cleaned_dead_nodes: cleaned,
+            tx_seq: 0,
+            session: new_session(),
+            rx: ShmRx::new(),
+            faults: TxFaults::NONE,
         })
     }
 }
@@ -249,11 +288,19 @@ impl<Tx: Wire, Rx: Wire> Endpoint for IoxEnd<Tx, Rx> {
     type Rx = Rx;
 
     fn send(&mut self, msg: &Tx) -> Result<(), LinkError> {
+        let mut frame = shm::encode(self.session, self.tx_seq, msg);
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        self.stats.sent += 1;
+        let fault = self.faults.roll();
+        match fault {
+            TxFault::None => {}
+            TxFault::Drop => return Ok(()),
+            TxFault::Flip { .. } => TxFaults::apply(fault, frame.as_mut()),
+        }
         let delivered = self
             .publisher
-            .send_copy(msg.wrap())
+            .send_copy(Tx::wrap(frame))
             .map_err(|e| LinkError::Send(format!("iceoryx2: {e:?}")))?;
-        self.stats.sent += 1;
         if delivered > 0 {
             self.peer_seen = true;
         } else if self.peer_seen {
@@ -263,28 +310,45 @@ impl<Tx: Wire, Rx: Wire> Endpoint for IoxEnd<Tx, Rx> {
     }
 
     fn try_recv(&mut self) -> Result<Option<Rx>, LinkError> {
-        match self.subscriber.receive() {
-            Ok(Some(s)) => {
-                self.stats.received += 1;
-                Ok(Some(Rx::unwrap(*s.payload())))
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => match self.rx.check::<Rx>(Rx::bytes(s.payload())) {
+                    Ok(m) => {
+                        self.stats.received += 1;
+                        return Ok(Some(m));
+                    }
+                    Err(ShmRejection::Crc) => self.stats.rejected_crc += 1,
+                    Err(ShmRejection::Repeated) => self.stats.rejected_repeated += 1,
+                    Err(ShmRejection::Length) => self.stats.rejected_length += 1,
+                },
+                Ok(None) => return Ok(None),
+                Err(e) => return Err(LinkError::Recv(format!("iceoryx2: {e:?}"))),
             }
-            Ok(None) => Ok(None),
-            Err(e) => Err(LinkError::Recv(format!("iceoryx2: {e:?}"))),
         }
     }
 
     fn stats(&self) -> LinkStats {
-        self.stats
+        LinkStats {
+            injected_dropped: self.faults.dropped,
+            injected_corrupted: self.faults.corrupted,
+            ..self.stats
+        }
     }
 
     fn name(&self) -> &'static str {
         "iceoryx2"
+    }
+
+    fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
+        self.faults = f;
+        Ok(())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::faults::TxFaults;
     use std::time::{Duration, Instant};
 
     fn unique(tag: &str) -> IoxSettings {
@@ -346,6 +410,43 @@ mod tests {
             n += 1;
         }
         assert_eq!(n, 4);
+    }
+
+    #[test]
+    fn corrupted_frames_are_rejected_and_counted_never_returned() {
+        let s = unique("corrupt");
+        let mut plant = IoxPlantEnd::plant(&s).unwrap();
+        let mut ctrl = IoxCtrlEnd::ctrl(&s).unwrap();
+        ctrl.set_tx_faults(TxFaults::new(0.1, 0.3, 11).unwrap())
+            .unwrap();
+        let cmd = |t: u32| CurrentCommand {
+            answers_tick: t,
+            flags: amb_signals::command_flags::ENABLE,
+            coil_counts: [t as u16; amb_signals::COILS],
+        };
+        let mut got = Vec::new();
+        for t in 0..400u32 {
+            ctrl.send(&cmd(t)).unwrap();
+            while let Some(c) = plant.try_recv().unwrap() {
+                got.push(c);
+            }
+        }
+        let (tx, rx) = (ctrl.stats(), plant.stats());
+        assert_eq!(tx.sent, 400);
+        assert!(
+            tx.injected_corrupted > 80 && tx.injected_dropped > 20,
+            "{tx:?}"
+        );
+        assert_eq!(rx.rejected_crc, tx.injected_corrupted, "{rx:?}");
+        assert_eq!(
+            rx.received,
+            tx.sent - tx.injected_corrupted - tx.injected_dropped
+        );
+        // What came through is exactly what was sent, in order.
+        assert!(got.iter().all(|c| *c == cmd(c.answers_tick)));
+        assert!(got
+            .windows(2)
+            .all(|w| w[0].answers_tick < w[1].answers_tick));
     }
 
     #[test]

@@ -22,6 +22,7 @@ use amb_signals::{CurrentCommand, SensorSample};
 
 #[cfg(feature = "can")]
 pub mod can;
+pub mod faults;
 pub mod inproc;
 #[cfg(feature = "iceoryx2")]
 pub mod iox;
@@ -45,6 +46,11 @@ pub struct LinkStats {
     pub foreign_ignored: u64,
     /// Messages lost because a buffer was full, where the transport reports it.
     pub overflow_dropped: u64,
+    /// Frames this end did not send because an injected fault dropped them
+    /// ([`faults::TxFaults`]).
+    pub injected_dropped: u64,
+    /// Frames this end sent with one bit flipped by an injected fault.
+    pub injected_corrupted: u64,
 }
 
 impl LinkStats {
@@ -124,6 +130,19 @@ pub trait Endpoint {
 
     /// Short name for reports: `inproc`, `iceoryx2`, `can`, `canfd`.
     fn name(&self) -> &'static str;
+
+    /// Injects faults into what this end sends from now on: frames dropped
+    /// or sent with a bit flipped after the integrity protection
+    /// ([`faults::TxFaults`]). Links without a wire format (inproc) refuse.
+    fn set_tx_faults(&mut self, f: faults::TxFaults) -> Result<(), LinkError> {
+        if f.active() {
+            return Err(LinkError::Open {
+                what: format!("{} link", self.name()),
+                reason: "it has no wire frames to drop or corrupt: use iceoryx2 or can".into(),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// The plant's (or board's) end of a link.
@@ -151,5 +170,8 @@ impl<E: Endpoint + ?Sized> Endpoint for Box<E> {
     }
     fn name(&self) -> &'static str {
         (**self).name()
+    }
+    fn set_tx_faults(&mut self, f: faults::TxFaults) -> Result<(), LinkError> {
+        (**self).set_tx_faults(f)
     }
 }

@@ -193,17 +193,22 @@ struct StepConsts {
     h_s: f64,
     prop: Vec<Propagator>,
     amp_decay: f64,
+    /// Amplifiers off: each coil's free decay `exp(-R h / L)` over the step.
+    off_decay: [f64; COILS],
     sens_foh: (f64, f64, f64),
 }
 
 impl StepConsts {
-    fn new(red: &PlaneModel, wa: f64, ws: f64, h: f64) -> Self {
+    fn new(red: &PlaneModel, wa: f64, ws: f64, e: &crate::force::Electrics, h: f64) -> Self {
         Self {
             h_s: h,
             prop: (0..red.n())
                 .map(|i| Propagator::new(red.omega_rad_s[i], red.damping_per_s[i], h))
                 .collect(),
             amp_decay: (-wa * h).exp(),
+            off_decay: core::array::from_fn(|k| {
+                (-e.coil_r_ohm[k] * e.coil_inv_l_per_h[k] * h).exp()
+            }),
             sens_foh: first_order_foh(ws, h),
         }
     }
@@ -579,6 +584,8 @@ pub struct FlexPlant {
     f0: [Vec<f64>; 2],
     f1: [Vec<f64>; 2],
     refs_a: [f64; COILS],
+    /// The amplifiers are off ([`PlantModel::set_amplifiers_off`]).
+    amps_off: bool,
     gap_clamped: u64,
     touchdown: TouchdownStats,
     motion: Option<Motion>,
@@ -629,6 +636,7 @@ impl FlexPlant {
             f0: [vec![0.0; n], vec![0.0; n]],
             f1: [vec![0.0; n], vec![0.0; n]],
             refs_a: [0.0; COILS],
+            amps_off: false,
             gap_clamped: 0,
             touchdown: TouchdownStats::new(),
             motion: None,
@@ -849,6 +857,11 @@ impl FlexPlant {
         let mut cur1 = [0.0; COILS];
         for (k, c1) in cur1.iter_mut().enumerate() {
             let i0 = self.st.cur[k];
+            if self.amps_off {
+                // Bridge open: the coil current decays on L/R alone.
+                *c1 = i0 * c.off_decay[k];
+                continue;
+            }
             let r = self.refs_a[k];
             let r_drop = m.coil_r_ohm[k] * i0;
             let lo = (-m.supply_v - r_drop) * m.coil_inv_l_per_h[k] * h;
@@ -1076,10 +1089,10 @@ fn model_from_reduced(
     let fine_parts: Vec<u32> = (0..FINE_LEVELS).map(|k| fine_substeps << k).collect();
     let model = Model {
         n,
-        coarse: StepConsts::new(red, wa, ws, h),
+        coarse: StepConsts::new(red, wa, ws, &e, h),
         fine: fine_parts
             .iter()
-            .map(|&p| StepConsts::new(red, wa, ws, h / p as f64))
+            .map(|&p| StepConsts::new(red, wa, ws, &e, h / p as f64))
             .collect(),
         fine_parts,
         fine_substeps,
@@ -1151,6 +1164,14 @@ impl PlantModel for FlexPlant {
             };
         }
         self.advance_period();
+    }
+
+    fn set_amplifiers_off(&mut self, off: bool) {
+        self.amps_off = off;
+    }
+
+    fn inject_non_finite(&mut self) {
+        self.st.ex[0] = f64::NAN;
     }
 
     fn observe(&self) -> Observation {

@@ -127,6 +127,11 @@ pub struct AmplifierParams {
     pub supply_voltage_v: f64,
     /// Largest coil current the amplifier delivers, A; 0.01..=1e3.
     pub max_current_a: f64,
+    /// Command watchdog: after this many exchange periods without a valid
+    /// new command the amplifiers go off (bridges open, the coil currents
+    /// decay at `L/R`) until the next valid command with ENABLE; 1..=10000.
+    /// Default 3.
+    pub command_watchdog_periods: u32,
 }
 
 /// Touchdown (auxiliary) bearings: where they are, their clearances and
@@ -309,6 +314,7 @@ pub fn seed_rig() -> RigParams {
             cutoff_hz: 1500.0,
             supply_voltage_v: 48.0,
             max_current_a: 3.0,
+            command_watchdog_periods: 3,
         },
         touchdown: TouchdownParams {
             z_m: [-0.07, 0.59],
@@ -340,6 +346,16 @@ pub trait PlantModel {
     fn step(&mut self, cmd: &CurrentCommand);
     /// Physical state for the trace.
     fn observe(&self) -> Observation;
+    /// The amplifiers' fault state, as a board's command watchdog enters
+    /// it: `true` opens every bridge, so the coil currents no longer follow
+    /// the references but decay freely at the coils' own time constant
+    /// (`di/dt = -R i / L`, from the current where they are); `false` (the
+    /// initial state) puts the amplifiers back under command.
+    fn set_amplifiers_off(&mut self, off: bool);
+    /// Fault injection for the blow-up guard: makes the rotor state
+    /// non-finite (one coordinate becomes NaN), as a numerical blow-up
+    /// would. Only for testing that a run stops on it.
+    fn inject_non_finite(&mut self);
 }
 
 /// Physical quantities at the current time, for the trace.

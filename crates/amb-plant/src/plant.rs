@@ -90,4 +90,16 @@ impl PlantModel for Plant {
             Plant::Flex(p) => p.observe(),
         }
     }
+    fn set_amplifiers_off(&mut self, off: bool) {
+        match self {
+            Plant::Rigid(p) => p.set_amplifiers_off(off),
+            Plant::Flex(p) => p.set_amplifiers_off(off),
+        }
+    }
+    fn inject_non_finite(&mut self) {
+        match self {
+            Plant::Rigid(p) => p.inject_non_finite(),
+            Plant::Flex(p) => p.inject_non_finite(),
+        }
+    }
 }

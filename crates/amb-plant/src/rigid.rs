@@ -125,6 +125,8 @@ pub struct RigidPlant {
     tick: u64,
     x: State,
     refs_a: [f64; COILS],
+    /// The amplifiers are off ([`PlantModel::set_amplifiers_off`]).
+    amps_off: bool,
     gap_clamped: u64,
     gravity_b_m_s2: [f64; 3],
     spin_rad_s: f64,
@@ -277,6 +279,12 @@ pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
         0.01,
         1e3,
     )?;
+    c.range(
+        "amplifier.command_watchdog_periods",
+        r.amplifier.command_watchdog_periods as f64,
+        1.0,
+        1e4,
+    )?;
     c.on_rotor("touchdown.z_m[0]", r.touchdown.z_m[0])?;
     c.on_rotor("touchdown.z_m[1]", r.touchdown.z_m[1])?;
     let min_gap = r.radial_amb[0].air_gap_m.min(r.radial_amb[1].air_gap_m);
@@ -360,6 +368,7 @@ impl RigidPlant {
             tick: 0,
             x: [0.0; N],
             refs_a: [0.0; COILS],
+            amps_off: false,
             gap_clamped: 0,
             gravity_b_m_s2: rig.gravity_b_m_s2,
             spin_rad_s: 0.0,
@@ -632,7 +641,12 @@ impl RigidPlant {
             let r = self.coil_r_ohm[k] * i;
             let lo = (-self.supply_v - r) * self.coil_inv_l_per_h[k];
             let hi = (self.supply_v - r) * self.coil_inv_l_per_h[k];
-            let mut di = (self.amp_w_rad_s * (self.refs_a[k] - i)).max(lo).min(hi);
+            let mut di = if self.amps_off {
+                // Bridge open: the coil current decays on L/R alone.
+                -r * self.coil_inv_l_per_h[k]
+            } else {
+                (self.amp_w_rad_s * (self.refs_a[k] - i)).max(lo).min(hi)
+            };
             if (i <= 0.0 && di < 0.0) || (i >= self.max_current_a && di > 0.0) {
                 di = 0.0;
             }
@@ -746,6 +760,14 @@ impl PlantModel for RigidPlant {
             self.substep(t0 + j as f64 * self.h_s);
         }
         self.tick += 1;
+    }
+
+    fn set_amplifiers_off(&mut self, off: bool) {
+        self.amps_off = off;
+    }
+
+    fn inject_non_finite(&mut self) {
+        self.x[0] = f64::NAN;
     }
 
     fn observe(&self) -> Observation {

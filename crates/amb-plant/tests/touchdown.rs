@@ -253,3 +253,57 @@ fn spinning_rotor_on_the_race_spins_it_up_and_climbs_against_the_spin() {
         }
     }
 }
+
+/// A board's watchdog opens the bridges: every coil current decays on its
+/// own `L/R` from where it was, `i(t) = i0 exp(-R t / L)`, whatever the
+/// command says; closed again, the currents follow the command.
+#[test]
+fn amplifiers_off_the_coil_currents_decay_at_the_coil_time_constant() {
+    let rig = seed_rig();
+    let mut cmd = CurrentCommand {
+        flags: amb_signals::command_flags::ENABLE,
+        ..Default::default()
+    };
+    cmd.coil_counts = [1300; amb_signals::COILS];
+    let tau = |k: usize| {
+        let (r, l) = if k < 8 {
+            let a = &rig.radial_amb[k / 4];
+            (a.coil_resistance_ohm, a.coil_inductance_h)
+        } else {
+            (
+                rig.axial_amb.coil_resistance_ohm,
+                rig.axial_amb.coil_inductance_h,
+            )
+        };
+        l / r
+    };
+    let plants: [Box<dyn PlantModel>; 2] = [
+        Box::new(RigidPlant::new(&rig).unwrap()),
+        Box::new(FlexPlant::new(&fe_rig()).unwrap()),
+    ];
+    for mut p in plants {
+        // Hold the rotor at the centre is not needed: the currents do not
+        // depend on it. Let them settle at the reference first.
+        for _ in 0..200 {
+            p.step(&cmd);
+        }
+        let i0 = p.observe().coil_current_a;
+        p.set_amplifiers_off(true);
+        let n = 100;
+        for _ in 0..n {
+            p.step(&cmd);
+        }
+        let t = n as f64 * p.period_s();
+        let i = p.observe().coil_current_a;
+        for k in 0..amb_signals::COILS {
+            let want = i0[k] * (-t / tau(k)).exp();
+            assert!(rel(i[k], want) < 1e-6, "coil {k}: {} vs {want}", i[k]);
+        }
+        p.set_amplifiers_off(false);
+        for _ in 0..200 {
+            p.step(&cmd);
+        }
+        let back = p.observe().coil_current_a;
+        assert!(back.iter().all(|&x| (x - 1.3).abs() < 1e-3), "{back:?}");
+    }
+}

@@ -15,7 +15,7 @@
 //!
 //! | message | byte 1 bit 4 | bit 5 | bit 6 | bit 7 |
 //! |---|---|---|---|---|
-//! | [`SensorSample`] | `END` | `FAULT` | reserved 0 | reserved 0 |
+//! | [`SensorSample`] | `END` | `FAULT` | `AMP_OFF` | reserved 0 |
 //! | [`CurrentCommand`] | `READY` | `ENABLE` | `FAULT` | reserved 0 |
 //!
 //! Then the message *body*, little-endian: the low 16 bits of the tick
@@ -83,8 +83,9 @@ pub const CLASSIC_BODY_PER_FRAME: usize = CLASSIC_LEN - 2;
 pub const MAX_STANDARD_ID: u32 = 0x7FF;
 /// Largest extended (29-bit) id.
 pub const MAX_EXTENDED_ID: u32 = 0x1FFF_FFFF;
-/// Sample flags that travel on CAN (`END`, `FAULT`).
-pub const SAMPLE_FLAGS_ON_WIRE: u16 = sample_flags::END | sample_flags::FAULT;
+/// Sample flags that travel on CAN (`END`, `FAULT`, `AMP_OFF`).
+pub const SAMPLE_FLAGS_ON_WIRE: u16 =
+    sample_flags::END | sample_flags::FAULT | sample_flags::AMP_OFF;
 /// Command flags that travel on CAN (`READY`, `ENABLE`, `FAULT`).
 pub const COMMAND_FLAGS_ON_WIRE: u16 =
     command_flags::READY | command_flags::ENABLE | command_flags::FAULT;
@@ -1369,7 +1370,10 @@ mod tests {
             ..sample(0)
         };
         let got = feed_all(&mut dec, &enc.encode(&s)).unwrap();
-        assert_eq!(got.flags, sample_flags::END | sample_flags::FAULT);
+        assert_eq!(
+            got.flags,
+            sample_flags::END | sample_flags::FAULT | sample_flags::AMP_OFF
+        );
     }
 
     #[test]
@@ -1613,6 +1617,7 @@ mod tests {
             (MessageKind::Command, "Tick16") => ((c.answers_tick & 0xFFFF) as i64, false),
             (MessageKind::Sensor, "END") => flag(sample_flags::END),
             (MessageKind::Sensor, "FAULT") => flag(sample_flags::FAULT),
+            (MessageKind::Sensor, "AMP_OFF") => flag(sample_flags::AMP_OFF),
             (MessageKind::Command, "READY") => flag(command_flags::READY),
             (MessageKind::Command, "ENABLE") => flag(command_flags::ENABLE),
             (MessageKind::Command, "FAULT") => flag(command_flags::FAULT),

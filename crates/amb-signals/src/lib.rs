@@ -22,6 +22,7 @@
 pub mod can;
 pub mod can_timing;
 pub mod e2e;
+pub mod shm;
 
 /// Number of measured axes: `x1, y1, x2, y2, z`.
 pub const AXES: usize = 5;
@@ -36,6 +37,13 @@ pub mod sample_flags {
     pub const END: u16 = 1 << 0;
     /// The plant (board) reports a fault; the controller must not levitate.
     pub const FAULT: u16 = 1 << 1;
+    /// The board's amplifiers are off: its command watchdog saw no valid
+    /// command for its timeout, the bridges are open and the coil currents
+    /// decay at the coils' own time constant `L/R`. Set in every sample
+    /// while it lasts; the next valid command with `ENABLE` turns the
+    /// amplifiers on again. Not a latched fault: a controller that just
+    /// started and sees it levitates from the touchdown bearings.
+    pub const AMP_OFF: u16 = 1 << 2;
 }
 
 /// Flags of a [`CurrentCommand`].

@@ -23,6 +23,7 @@ use amb_hil::trace::{Recorder, TraceSink};
 
 #[path = "../jitter.rs"]
 mod jitter;
+use amb_hil::faults::FaultKind;
 use amb_hil::{sim, summary, Mode};
 
 /// AMB hardware-in-the-loop rig.
@@ -318,6 +319,7 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         cpu: None,
         busy_tail_us: 0,
         motion: a.motion.clone(),
+        faults: Vec::new(),
     };
     if let Some(f) = a.lowpass_hz {
         if !(f.is_finite() && f > 0.0) {
@@ -631,6 +633,14 @@ fn hil(a: HilArgs) -> Result<()> {
     } else {
         human(&v);
     }
+    let b = &v["plant"]["blow_up"];
+    if !b.is_null() {
+        eprintln!(
+            "amb: error: the run stopped on a numerical blow-up at t = {} s (tick {}); the state before and at it is in the summary's plant.blow_up",
+            b["time_s"], b["tick"]
+        );
+        std::process::exit(amb_cli::EXIT_BLOW_UP.into());
+    }
     Ok(())
 }
 
@@ -639,25 +649,36 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let rig = load_rig(&a.run.common)?;
     let ctrl = load_ctrl(&a.run.common, &rig)?;
     let mut plant = amb_cli::build_plant(&a.run.common, &rig)?;
-    let pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
+    let mut pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
+    amb_cli::check_faults(&a.run.common, a.run.duration)?;
+    if let Some(f) = a
+        .run
+        .common
+        .faults
+        .iter()
+        .find(|f| matches!(f.kind, FaultKind::DelayUs | FaultKind::DelaySamplesUs))
+    {
+        return Err(amb_hil::faults::FaultSpecError(format!(
+            "--fault {f}: delays act on a link between processes (use --link iceoryx2 or can)"
+        ))
+        .into());
+    }
+    pcfg.faults = amb_hil::faults::plant_schedule(&a.run.common.faults, rig.period_s());
+    let ccfg = amb_cli::ctrl_loop_config(a.run.mode, &rig, &ctrl);
     let sink = TraceSink::new(levitation_check(&rig), a.run.trace.as_deref())?;
     let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
     let (pcpu, ccpu) = amb_cli::pair_cpus(&a.run.common);
     let rt = amb_cli::rt_setup_on(a.run.mode, &a.run.common, pcpu);
     let crt = amb_cli::rt_request(a.run.mode, &a.run.common, ccpu);
-    let r = sim::run_inproc(
-        &mut plant,
-        ctrl,
-        &pcfg,
-        &amb_cli::ctrl_loop_config(a.run.mode, &rig),
-        crt,
-        &tx,
-    );
+    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &ccfg, crt, &tx);
     let t = rec.finish()?;
     let (prep, crep, crt) = r.map_err(anyhow::Error::msg)?;
-    let p = summary::plant(&prep, &t, &rt);
+    let mut p = summary::plant(&prep, &t, &rt);
+    p["touchdown_stats"] = amb_cli::touchdown_json(&rig, &plant.touchdown());
     let c = summary::ctrl(&crep, &amb_cli::rt_text(crt));
-    Ok(summary::merge("inproc", a.run.mode.as_str(), &p, &c))
+    let mut v = summary::merge("inproc", a.run.mode.as_str(), &p, &c);
+    v["faults"] = summary::faults(&a.run.common.faults, rig.period_s(), &p, &[c]);
+    Ok(v)
 }
 
 /// The command that starts process `role` (`plant` or `ctrl`): the
@@ -717,6 +738,8 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         "amb",
         amb_cli::can::check_bus_load(&a.run.common, a.run.mode, rig.exchange_rate_hz),
     );
+    amb_cli::exit_on_refusal("amb", amb_cli::check_faults(&a.run.common, a.run.duration));
+    let faults = &a.run.common.faults;
     // A fresh instance per run unless one was asked for: two runs never collide.
     let instance = if a.run.common.instance == "default" {
         format!("hil-{}", std::process::id())
@@ -724,6 +747,9 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         a.run.common.instance.clone()
     };
     let mut cargs = common_args(&a.run.common, a.run.mode, &instance);
+    for f in faults {
+        cargs.extend(["--fault".into(), f.to_string()]);
+    }
     let mut pargs = cargs.clone();
     let (pcpu, ccpu) = amb_cli::pair_cpus(&a.run.common);
     if let Some(c) = pcpu {
@@ -740,52 +766,130 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     if let Some(t) = &a.run.trace {
         pargs.extend(["--trace".into(), t.display().to_string()]);
     }
-    let mut ctrl = process_command("ctrl")?
-        .args(&cargs)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .context("starting amb-ctrl")?;
+    let spawn_ctrl = || -> Result<std::process::Child> {
+        process_command("ctrl")?
+            .args(&cargs)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("starting amb-ctrl")
+    };
+    let mut ctrls = vec![spawn_ctrl()?];
+    pargs.extend(["--ctrl-pid".into(), ctrls[0].id().to_string()]);
     let mut plant = match process_command("plant")?
         .args(&pargs)
+        .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
     {
         Ok(p) => p,
         Err(e) => {
-            let _ = ctrl.kill();
+            let _ = ctrls[0].kill();
             return Err(e).context("starting amb-plant");
         }
     };
+    // The plant's stdout, line by line: fault events while it runs, the
+    // summary last.
+    let (line_tx, line_rx) = std::sync::mpsc::channel::<String>();
+    let pout = plant.stdout.take();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut summary = String::new();
+        if let Some(o) = pout {
+            for line in std::io::BufReader::new(o).lines().map_while(|l| l.ok()) {
+                if line.starts_with("{\"event\"") {
+                    let _ = line_tx.send(line);
+                } else {
+                    summary.push_str(&line);
+                    summary.push('\n');
+                }
+            }
+        }
+        summary
+    });
+    let mut pstdin = plant.stdin.take();
+    let kills = faults
+        .iter()
+        .filter(|f| f.kind == FaultKind::KillCtrl)
+        .count();
     let limit = Duration::from_secs_f64(a.run.duration * 20.0 + a.grace);
     let start = Instant::now();
     let mut pdone = None;
-    let mut cdone = None;
-    while pdone.is_none() || cdone.is_none() {
+    let mut cdone: Vec<Option<std::process::ExitStatus>> = vec![None];
+    let term = |c: &std::process::Child| {
+        // SAFETY: kill(2) on a child's pid; SIGTERM lets it flush its records.
+        unsafe {
+            libc::kill(c.id() as i32, libc::SIGTERM);
+        }
+    };
+    let killed_by_fault = |st: &std::process::ExitStatus, i: usize| {
+        use std::os::unix::process::ExitStatusExt;
+        i < kills && st.signal() == Some(libc::SIGKILL)
+    };
+    let mut terminated = false;
+    // SIGINT / SIGTERM to `amb hil`: passed on to the plant, which ends the
+    // run (END to the controller), flushes its trace and prints its summary.
+    amb_hil::signal::install();
+    loop {
+        if amb_hil::signal::stop_requested() && !terminated && pdone.is_none() {
+            term(&plant);
+            terminated = true;
+        }
+        while let Ok(ev) = line_rx.try_recv() {
+            if ev.contains("\"restart-ctrl\"") {
+                let c = spawn_ctrl()?;
+                if let Some(w) = pstdin.as_mut() {
+                    use std::io::Write;
+                    let _ = writeln!(w, "ctrl-pid {}", c.id());
+                    let _ = w.flush();
+                }
+                ctrls.push(c);
+                cdone.push(None);
+            }
+        }
         if pdone.is_none() {
             pdone = plant.try_wait()?;
         }
-        if cdone.is_none() {
-            cdone = ctrl.try_wait()?;
+        for (i, c) in ctrls.iter_mut().enumerate() {
+            if cdone[i].is_none() {
+                cdone[i] = c.try_wait()?;
+            }
         }
-        // A child that failed leaves its peer waiting for it: stop the peer.
-        if pdone.is_some_and(|st| !st.success()) && cdone.is_none() {
-            let _ = ctrl.kill();
+        let ctrl_failed = cdone
+            .iter()
+            .enumerate()
+            .any(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, i)));
+        // A child that failed leaves its peer waiting for it: stop the peer
+        // (the plant with SIGTERM, so that it still writes its trace).
+        if pdone.is_some_and(|st| !st.success()) {
+            for (i, c) in ctrls.iter_mut().enumerate() {
+                if cdone[i].is_none() {
+                    let _ = c.kill();
+                }
+            }
         }
-        if cdone.is_some_and(|st| !st.success()) && pdone.is_none() {
-            let _ = plant.kill();
+        if ctrl_failed && pdone.is_none() && !terminated {
+            term(&plant);
+            terminated = true;
+        }
+        if pdone.is_some() && cdone.iter().all(|d| d.is_some()) {
+            break;
         }
         if start.elapsed() > limit {
             let _ = plant.kill();
-            let _ = ctrl.kill();
+            for c in ctrls.iter_mut() {
+                let _ = c.kill();
+            }
             bail!(
                 "the plant/controller pair did not finish within {:.0} s: killed",
                 limit.as_secs_f64()
             );
         }
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(Duration::from_millis(2));
     }
+    drop(pstdin);
+    let pout = reader.join().unwrap_or_default();
     let read = |c: &mut std::process::Child| -> String {
         let mut s = String::new();
         if let Some(mut o) = c.stdout.take() {
@@ -793,9 +897,15 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         }
         s
     };
-    let (pout, cout) = (read(&mut plant), read(&mut ctrl));
-    let (ps, cs) = (pdone.unwrap(), cdone.unwrap());
-    if !ps.success() || !cs.success() {
+    let couts: Vec<String> = ctrls.iter_mut().map(read).collect();
+    let ps = pdone.unwrap();
+    let blown = ps.code() == Some(amb_cli::EXIT_BLOW_UP.into());
+    let bad_ctrl = cdone
+        .iter()
+        .enumerate()
+        .find(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, *i)));
+    if (!ps.success() && !blown) || bad_ctrl.is_some() {
+        let cs = bad_ctrl.and_then(|(_, s)| *s).or(cdone[0]).unwrap();
         bail!("plant exited with {ps}, controller with {cs} (their messages are above)");
     }
     let last_json = |s: &str, who: &str| -> Result<Value> {
@@ -807,13 +917,29 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         serde_json::from_str(line).with_context(|| format!("{who} printed no JSON summary: {s:?}"))
     };
     let p = last_json(&pout, "amb-plant")?;
-    let c = last_json(&cout, "amb-ctrl")?;
+    // Controllers killed by a fault print no summary.
+    let cs: Vec<Value> = couts
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !cdone[*i].is_some_and(|st| killed_by_fault(&st, *i)))
+        .map(|(_, o)| last_json(o, "amb-ctrl"))
+        .collect::<Result<_>>()?;
     let link = if a.run.common.link == LinkKind::Can && a.run.common.can_fd {
         "canfd"
     } else {
         a.run.common.link.as_str()
     };
-    let mut v = summary::merge(link, a.run.mode.as_str(), &p, &c);
+    let null = Value::Null;
+    let c = cs.last().unwrap_or(&null);
+    let mut v = summary::merge(link, a.run.mode.as_str(), &p, c);
     v["instance"] = json!(instance);
+    v["faults"] = summary::faults(faults, rig.period_s(), &p, &cs);
+    v["ctrl_processes"] = json!(ctrls.len());
+    if ctrls.len() > 1 {
+        v["ctrls"] = json!(cs);
+    }
+    if blown {
+        v["blow_up"] = p["blow_up"].clone();
+    }
     Ok(v)
 }

@@ -1,0 +1,387 @@
+//! Faults and bad input, end to end: a killed and restarted controller,
+//! lost and corrupted frames on iceoryx2 and on CAN (in the vcan guest), a
+//! silent plant, a numerical blow-up, signals, stale iceoryx2 resources.
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use amb_integration_tests::{amb_json, bin_dir, guest, hil, root, run_json, serial};
+use serde_json::Value;
+
+fn fault<'a>(v: &'a Value, kind: &str) -> &'a Value {
+    v["faults"]
+        .as_array()
+        .and_then(|a| a.iter().find(|f| f["kind"] == kind))
+        .unwrap_or_else(|| panic!("no {kind} in faults: {v}"))
+}
+
+/// Every line of a trace CSV is complete (as many fields as the header),
+/// numeric, finite; returns the number of data rows.
+fn check_trace(path: &std::path::Path) -> usize {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.ends_with('\n'), "the trace ends with a partial line");
+    let mut lines = text.lines();
+    let cols = lines.next().unwrap().split(',').count();
+    let mut rows = 0;
+    for (i, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), cols, "row {i} has {} fields: {l}", f.len());
+        for x in f {
+            let v: f64 = x.parse().unwrap_or_else(|_| panic!("row {i}: {x:?}"));
+            assert!(v.is_finite(), "row {i}: {x}");
+        }
+        rows += 1;
+    }
+    rows
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("amb-faults-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitates_again() {
+    let _serial = serial();
+    let trace = tmp("kill-restart.csv");
+    let v = hil(
+        "iceoryx2",
+        "realtime",
+        "4",
+        &[
+            "--fault",
+            "kill-ctrl@1",
+            "--fault",
+            "restart-ctrl@2",
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
+    );
+    let kill = fault(&v, "kill-ctrl");
+    assert_eq!(kill["at_s"], 1.0, "{v}");
+    assert_eq!(kill["detected"], true, "{v}");
+    let after = kill["detected_after_periods"].as_u64().unwrap();
+    assert!(after <= 3, "kill detected after {after} periods: {v}");
+    let restart = fault(&v, "restart-ctrl");
+    assert_eq!(restart["detected"], true, "{v}");
+    assert_eq!(v["touchdown"], true, "the rotor never landed: {v}");
+    assert_eq!(v["relevitated"], true, "not levitated again: {v}");
+    assert_eq!(v["non_finite"], false, "{v}");
+    assert_eq!(v["ctrl_processes"], 2, "{v}");
+    // The restarted controller levitated by itself (it saw the amplifiers
+    // off) and the rotor landed on the TDBs in between.
+    assert!(v["ctrl"]["recoveries"].as_u64().unwrap() >= 1, "{v}");
+    let td = &v["plant"]["touchdown_stats"];
+    assert!(td["contacts"].as_u64().unwrap() > 0, "{v}");
+    assert!(
+        td["max_penetration_um"].as_f64().unwrap() < td["penetration_bound_um"].as_f64().unwrap(),
+        "{v}"
+    );
+    // The amplifiers were off from the kill to the restart's first command.
+    let off = v["plant"]["watchdog"]["longest_off_ticks"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        (9_000..=11_000).contains(&off),
+        "longest spell off {off} ticks: {v}"
+    );
+    // A complete trace: every tick, every line whole, nothing non-finite.
+    assert_eq!(check_trace(&trace), 40_000);
+    assert_eq!(v["plant"]["trace_rows"], 40_000);
+}
+
+#[test]
+fn lost_and_corrupted_frames_over_iceoryx2_are_rejected_and_change_nothing() {
+    let _serial = serial();
+    let clean = hil("inproc", "lockstep", "1", &[]);
+    let v = hil(
+        "iceoryx2",
+        "lockstep",
+        "1",
+        &[
+            "--fault",
+            "corrupt-frames=0.01",
+            "--fault",
+            "drop-frames=0.01",
+            "--fault",
+            "corrupt-samples=0.01",
+        ],
+    );
+    for kind in ["corrupt-frames", "corrupt-samples"] {
+        let f = fault(&v, kind);
+        let injected = f["injected"].as_u64().unwrap();
+        assert!(injected > 30, "{kind}: {f}");
+        assert_eq!(
+            f["rejected_crc"], injected,
+            "{kind}: every one rejected: {v}"
+        );
+        assert_eq!(f["detected"], true, "{v}");
+    }
+    assert!(fault(&v, "drop-frames")["injected"].as_u64().unwrap() > 30);
+    // Lockstep resends a sample whose answer did not come, and the
+    // controller answers it with the command it had: the run is the same,
+    // bit for bit, as without a single lost frame. A corrupted command
+    // applied would have changed it.
+    assert!(v["plant"]["resent_samples"].as_u64().unwrap() > 60, "{v}");
+    assert_eq!(v["trace_digest"], clean["trace_digest"], "{v}");
+    assert_eq!(v["levitated"], true);
+    assert_eq!(v["watchdog_trips"], 0, "{v}");
+}
+
+#[test]
+fn corrupted_can_frames_in_the_guest_are_all_rejected_and_none_is_applied() {
+    let _serial = serial();
+    let Some(g) = guest() else { return };
+    let clean = hil("inproc", "lockstep", "1", &[]);
+    let v = run_json(Command::new(g).arg(bin_dir().join("amb")).args([
+        "hil",
+        "--link",
+        "can",
+        "--iface",
+        "vcan0",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1",
+        "--fault",
+        "corrupt-frames=0.01",
+        "--json",
+    ]));
+    let f = fault(&v, "corrupt-frames");
+    let injected = f["injected"].as_u64().unwrap();
+    // 4 frames per classic command, 1 %: about 400 in 10000 periods.
+    assert!(injected > 200, "{f}");
+    assert_eq!(
+        v["plant"]["link"]["rejected_crc"], injected,
+        "every corrupted frame rejected by its CRC: {v}"
+    );
+    assert_eq!(f["detected"], true);
+    assert_eq!(
+        v["trace_digest"], clean["trace_digest"],
+        "a corrupted frame was applied: {v}"
+    );
+    assert_eq!(v["levitated"], true, "{v}");
+}
+
+#[test]
+fn a_silent_plant_puts_the_controller_in_its_safe_state_and_the_rotor_is_lifted_again() {
+    let _serial = serial();
+    let v = hil(
+        "iceoryx2",
+        "realtime",
+        "3",
+        &["--fault", "mute-plant@1:0.3"],
+    );
+    let f = fault(&v, "mute-plant");
+    assert_eq!(f["detected"], true, "{v}");
+    let after = f["detected_after_periods"].as_f64().unwrap();
+    // The controller's timeout is 20 periods; its wake-up adds a little.
+    assert!(
+        (20.0..30.0).contains(&after),
+        "safe state after {after} periods: {v}"
+    );
+    assert!(
+        v["ctrl"]["plant_silent"]["longest_s"].as_f64().unwrap() >= 0.29,
+        "{v}"
+    );
+    // No command either way: the board's watchdog dropped the rotor, and
+    // the controller lifted it again once the plant was back.
+    assert!(v["watchdog_trips"].as_u64().unwrap() >= 1, "{v}");
+    assert_eq!(v["touchdown"], true, "{v}");
+    assert_eq!(v["relevitated"], true, "{v}");
+    assert!(v["ctrl"]["recoveries"].as_u64().unwrap() >= 1, "{v}");
+}
+
+#[test]
+fn a_numerical_blow_up_stops_the_run_with_a_state_dump_and_no_nan_in_the_trace() {
+    let _serial = serial();
+    let trace = tmp("nan.csv");
+    let out = Command::new(bin_dir().join("amb"))
+        .args([
+            "hil",
+            "--link",
+            "inproc",
+            "--duration",
+            "1",
+            "--fault",
+            "nan@0.5",
+            "--json",
+            "--trace",
+            trace.to_str().unwrap(),
+        ])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("numerical blow-up"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let b = &v["plant"]["blow_up"];
+    assert_eq!(b["tick"], 5000, "{v}");
+    assert_eq!(b["non_finite"], true);
+    assert_eq!(b["state_at"]["sensor_displacement_m"][0], "NaN", "{b}");
+    assert!(
+        b["state_before"]["sensor_displacement_m"][0].is_number(),
+        "{b}"
+    );
+    assert_eq!(v["non_finite"], true);
+    let nan = fault(&v, "nan");
+    assert_eq!(nan["detected_after_periods"], 0, "{v}");
+    // The trace stops before the bad tick and holds no NaN.
+    assert_eq!(check_trace(&trace), 5000);
+}
+
+#[test]
+fn bad_fault_specs_are_refused_with_exit_code_2_before_anything_starts() {
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--fault", "corrupt-frames=2"],
+            "probability P = 2 is out of range (allowed 0 ..= 1)",
+        ),
+        (
+            &["--fault", "restart-ctrl@1"],
+            "the controller is alive then",
+        ),
+        (&["--fault", "kill-ctrl@9"], "is not within the run"),
+        (&["--fault", "unplug@1"], "unknown fault \"unplug\""),
+    ];
+    for (args, want) in cases {
+        let out = Command::new(bin_dir().join("amb"))
+            .args(["hil", "--link", "iceoryx2", "--duration", "2"])
+            .args(args)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(want), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
+
+/// SIGTERM (and SIGINT) end a run cleanly: the trace is flushed whole, the
+/// summary is printed and says the run was interrupted.
+#[test]
+fn sigterm_and_sigint_flush_the_trace_and_still_write_the_summary() {
+    let _serial = serial();
+    for sig in [libc_sigterm(), libc_sigint()] {
+        let trace = tmp(&format!("sig{sig}.csv"));
+        let child = Command::new(bin_dir().join("amb"))
+            .args([
+                "hil",
+                "--link",
+                "iceoryx2",
+                "--mode",
+                "realtime",
+                "--duration",
+                "30",
+                "--json",
+                "--trace",
+                trace.to_str().unwrap(),
+            ])
+            .current_dir(root())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        // To `amb hil`, which passes it on to the plant process.
+        let pid = child.id() as i32;
+        let status = Command::new("kill")
+            .args([&format!("-{sig}"), &format!("{pid}")])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let t0 = Instant::now();
+        let out = child.wait_with_output().unwrap();
+        assert!(t0.elapsed() < Duration::from_secs(20));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let line = stdout.lines().rev().find(|l| l.starts_with('{'));
+        let v: Value = serde_json::from_str(line.unwrap_or("null")).unwrap();
+        assert_eq!(v["plant"]["interrupted"], true, "signal {sig}: {v}");
+        let rows = check_trace(&trace);
+        assert_eq!(rows as u64, v["plant"]["trace_rows"].as_u64().unwrap());
+        assert!(rows > 1000 && rows < 300_000, "{rows}");
+    }
+}
+
+fn libc_sigterm() -> i32 {
+    15
+}
+fn libc_sigint() -> i32 {
+    2
+}
+
+/// A killed pair leaves its iceoryx2 resources behind; the next start on
+/// the same instance removes them (three SIGKILLed pairs would otherwise
+/// exhaust the services' two publisher slots), and a run on another
+/// instance at the same time is not disturbed.
+#[test]
+fn stale_iceoryx2_resources_are_cleaned_and_instances_do_not_interfere() {
+    let _serial = serial();
+    let instance = format!("stale-{}", std::process::id());
+    let bin = bin_dir();
+    for _ in 0..3 {
+        let mut ctrl = Command::new(bin.join("amb-ctrl"))
+            .args(["--link", "iceoryx2", "--instance", &instance])
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut plant = Command::new(bin.join("amb-plant"))
+            .args([
+                "--link",
+                "iceoryx2",
+                "--instance",
+                &instance,
+                "--duration",
+                "60",
+            ])
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(700));
+        plant.kill().unwrap();
+        ctrl.kill().unwrap();
+        plant.wait().unwrap();
+        ctrl.wait().unwrap();
+    }
+    // The same instance, and another one beside it, both as in lockstep
+    // alone.
+    let clean = hil("inproc", "lockstep", "0.5", &[]);
+    let other = format!("other-{}", std::process::id());
+    let beside = Command::new(bin.join("amb"))
+        .args([
+            "hil",
+            "--link",
+            "iceoryx2",
+            "--duration",
+            "0.5",
+            "--json",
+            "--instance",
+            &other,
+        ])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let v = amb_json(&[
+        "hil",
+        "--link",
+        "iceoryx2",
+        "--duration",
+        "0.5",
+        "--json",
+        "--instance",
+        &instance,
+    ]);
+    let out = beside.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let w: Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(v["trace_digest"], clean["trace_digest"], "{v}");
+    assert_eq!(w["trace_digest"], clean["trace_digest"], "{w}");
+    assert_eq!(v["rejected_frames"], 0);
+    assert_eq!(w["rejected_frames"], 0);
+}
