@@ -161,6 +161,16 @@ fn corrupted_can_frames_in_the_guest_are_all_rejected_and_none_is_applied() {
         "a corrupted frame was applied: {v}"
     );
     assert_eq!(v["levitated"], true, "{v}");
+    // Status frames both ways, every 100 periods: the controller's
+    // heartbeat says Run (2), the board's status says amplifiers on (0) and
+    // counts the frames the board rejected.
+    let hb = &v["plant"]["ctrl_heartbeat"];
+    assert_eq!(hb["received"], 100, "{v}");
+    assert_eq!(hb["last_state"], 2, "{v}");
+    let st = &v["ctrl"]["board_status"];
+    assert_eq!(st["received"], 100, "{v}");
+    assert_eq!(st["last_state"], 0, "{v}");
+    assert!(st["last_rejected"].as_u64().unwrap() > 0, "{v}");
 }
 
 #[test]

@@ -5,8 +5,9 @@ use std::time::{Duration, Instant};
 
 use amb_control::Controller;
 use amb_link::faults::TxFaults;
-use amb_link::{CtrlEnd, LinkError, LinkStats};
+use amb_link::{CtrlEnd, LinkError, LinkStats, PeerStatus};
 use amb_rt::{monotonic_ns, LatencyHistogram};
+use amb_signals::can::Status;
 use amb_signals::{sample_flags, CurrentCommand};
 
 /// Settings of the controller loop.
@@ -36,6 +37,10 @@ pub struct CtrlLoopConfig {
     /// sample on (frames sent before the plant listens reach nobody and
     /// would be counted as injected but never seen).
     pub tx_faults: TxFaults,
+    /// The controller's heartbeat frame goes out every this many samples
+    /// answered (and at once on entering the safe state), where the link
+    /// carries one (CAN); 0: never.
+    pub heartbeat_interval: u64,
 }
 
 impl Default for CtrlLoopConfig {
@@ -48,6 +53,7 @@ impl Default for CtrlLoopConfig {
             wake_margin: Duration::from_micros(30),
             plant_timeout: None,
             tx_faults: TxFaults::NONE,
+            heartbeat_interval: 100,
         }
     }
 }
@@ -78,6 +84,8 @@ pub struct CtrlLoopReport {
     pub recoveries: u64,
     /// The plant watchdog's record.
     pub plant_silent: PlantSilentReport,
+    /// The board's status frames (CAN), `None` on other links.
+    pub peer: Option<PeerStatus>,
 }
 
 /// What the controller's plant watchdog saw.
@@ -193,6 +201,9 @@ pub fn run<L: CtrlEnd>(
         link.send(&cmd)?;
         last_cmd = cmd;
         rep.samples += 1;
+        if cfg.heartbeat_interval > 0 && rep.samples % cfg.heartbeat_interval == 1 {
+            link.send_status(&heartbeat(ctrl, &cmd, link.stats(), &rep))?;
+        }
         last_tick = Some(sample.tick);
         if sample.flags & sample_flags::END != 0 {
             rep.ended_cleanly = true;
@@ -236,7 +247,32 @@ pub fn run<L: CtrlEnd>(
     }
     rep.recoveries = ctrl.recoveries();
     rep.link = link.stats();
+    rep.peer = link.peer_status();
     Ok(rep)
+}
+
+/// The controller's heartbeat: supervisor state (0 idle, 1 levitate, 2
+/// run, 3 land, 4 fault), the flags of its last command, its rejections.
+fn heartbeat(
+    ctrl: &Controller,
+    cmd: &CurrentCommand,
+    link: LinkStats,
+    rep: &CtrlLoopReport,
+) -> Status {
+    use amb_control::SupervisorState as S;
+    let state = match ctrl.state() {
+        S::Idle => 0,
+        S::Levitate => 1,
+        S::Run => 2,
+        S::Land => 3,
+        S::Fault(_) => 4,
+    };
+    Status {
+        state,
+        flags: (cmd.flags & 0x0F) as u8,
+        rejected: (link.rejected() + rep.rejected_range).min(u16::MAX as u64) as u16,
+        tick16: cmd.answers_tick as u16,
+    }
 }
 
 /// Waits for the next sample: `None` on a stop signal, an error after
@@ -275,7 +311,11 @@ fn next<L: CtrlEnd>(
                 silent = true;
                 ctrl.plant_silent();
                 if let Some(t) = last_tick {
-                    link.send(&ctrl.safe_command(t))?;
+                    let safe = ctrl.safe_command(t);
+                    link.send(&safe)?;
+                    let mut hb = heartbeat(ctrl, &safe, link.stats(), rep);
+                    hb.state = 5;
+                    link.send_status(&hb)?;
                 }
                 let p = &mut rep.plant_silent;
                 p.events += 1;

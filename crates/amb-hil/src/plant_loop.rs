@@ -6,9 +6,10 @@ use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
 
-use amb_link::{LinkError, LinkStats, PlantEnd};
+use amb_link::{LinkError, LinkStats, PeerStatus, PlantEnd};
 use amb_plant::{Observation, PlantModel};
 use amb_rt::{monotonic_ns, DeadlineClock, LatencyHistogram, OverrunPolicy};
+use amb_signals::can::Status;
 use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample, AXES};
 
 use crate::faults::{FaultKind, FaultRecord, TimedFault};
@@ -67,6 +68,9 @@ pub struct PlantLoopConfig {
     /// Where `restart-ctrl` is announced (to the process that restarts
     /// the controller); the tick it was due at.
     pub events: Option<Arc<ArrayQueue<(FaultKind, u64)>>>,
+    /// The board's status frame goes out every this many ticks, where the
+    /// link carries one (CAN); 0: never.
+    pub status_interval: u64,
 }
 
 impl Default for PlantLoopConfig {
@@ -89,6 +93,7 @@ impl Default for PlantLoopConfig {
             faults: Vec::new(),
             ctrl_pid: Arc::new(AtomicI32::new(0)),
             events: None,
+            status_interval: 100,
         }
     }
 }
@@ -163,6 +168,8 @@ pub struct PlantLoopReport {
     pub faults: Vec<FaultRecord>,
     /// Set if the run stopped on a numerical blow-up.
     pub blow_up: Option<BlowUp>,
+    /// The controller's heartbeat frames (CAN), `None` on other links.
+    pub peer: Option<PeerStatus>,
 }
 
 /// The plant loop failed.
@@ -463,6 +470,15 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         }
         if !muted {
             link.send(&sample)?;
+            if cfg.status_interval > 0 && k % cfg.status_interval == 0 {
+                let rejected = link.stats().rejected() + rep.rejected_range;
+                link.send_status(&Status {
+                    state: amps_off as u8,
+                    flags: (sample.flags & 0x0F) as u8,
+                    rejected: rejected.min(u16::MAX as u64) as u16,
+                    tick16: k as u16,
+                })?;
+            }
         }
         let sent_at_ns = monotonic_ns();
         sent_ns[(k as usize) % SENT_RING] = sent_at_ns;
@@ -563,6 +579,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         }
     }
     rep.link = link.stats();
+    rep.peer = link.peer_status();
     Ok(rep)
 }
 

@@ -48,6 +48,20 @@ pub fn link_stats(s: &LinkStats) -> Value {
     })
 }
 
+/// The peer's status frames as JSON (`null` on links without them).
+pub fn peer_status(p: &Option<amb_link::PeerStatus>) -> Value {
+    match p {
+        None => Value::Null,
+        Some(p) => json!({
+            "received": p.received,
+            "rejected": p.rejected,
+            "last_state": p.last.map(|s| s.state),
+            "last_flags": p.last.map(|s| s.flags),
+            "last_rejected": p.last.map(|s| s.rejected),
+        }),
+    }
+}
+
 /// An observation as JSON, non-finite values as strings (`"NaN"`, `"inf"`).
 pub fn observation(o: &amb_plant::Observation) -> Value {
     let v = |xs: &[f64]| -> Value {
@@ -138,6 +152,7 @@ pub fn plant(rep: &PlantLoopReport, trace: &TraceSummary, rt: &str) -> Value {
         "first_contact_s": trace.first_contact_s,
         "last_contact_s": trace.last_contact_s,
         "amplifiers_off_rows": trace.amplifiers_off_rows,
+        "ctrl_heartbeat": peer_status(&rep.peer),
     })
 }
 
@@ -162,6 +177,7 @@ pub fn ctrl(rep: &CtrlLoopReport, rt: &str) -> Value {
             "first_detected_after_periods": rep.plant_silent.first_detected_after_periods,
             "longest_s": rep.plant_silent.longest_s,
         },
+        "board_status": peer_status(&rep.peer),
     })
 }
 

@@ -180,7 +180,7 @@ pub fn csv_header() -> String {
     for t in ["tdb1", "tdb2", "tdb_axial"] {
         h.push(format!("{t}_normal_force_n"));
     }
-    h.push("amplifiers_off".into());
+    h.push("amplifiers_off_flag".into());
     h.join(",")
 }
 
@@ -439,7 +439,7 @@ mod tests {
         let mut lines = text.lines();
         let head: Vec<&str> = lines.next().unwrap().split(',').collect();
         let units = [
-            "_s", "_counts", "_m", "_a", "_n", "_ns", "_tick", "_flags", "tick",
+            "_s", "_counts", "_m", "_a", "_n", "_ns", "_tick", "_flags", "_flag", "tick",
         ];
         for h in &head {
             assert!(

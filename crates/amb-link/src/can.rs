@@ -45,6 +45,8 @@ use socketcan::{
 
 use crate::faults::{TxFault, TxFaults};
 use crate::{Endpoint, LinkError, LinkStats};
+use amb_signals::can::{encode_status, Status, StatusRx};
+use amb_signals::e2e::E2eTx;
 
 /// Most frames one `try_recv` call reads before returning, so that a flood
 /// of foreign traffic cannot keep it from returning.
@@ -65,6 +67,8 @@ pub struct CanEnd<Tx: CanMessage, Rx: CanMessage> {
     received: u64,
     overflow_dropped: u64,
     faults: TxFaults,
+    status_tx: E2eTx,
+    status_rx: StatusRx,
 }
 
 /// The plant's (or board's) end: sends samples, receives commands.
@@ -269,6 +273,8 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
             received: 0,
             overflow_dropped: 0,
             faults: TxFaults::NONE,
+            status_tx: E2eTx::new(layout.status_data_id(Tx::KIND)),
+            status_rx: StatusRx::new(layout, Rx::KIND),
         })
     }
 
@@ -310,6 +316,19 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
     }
 
     fn feed(&mut self, frame: &CanAnyFrame) -> Option<Rx> {
+        // The peer's status frames are its own id, not one of the messages.
+        if let CanAnyFrame::Normal(f) = frame {
+            if self.status_rx.owns(from_socketcan_id(f.id())) && !self.layout.fd {
+                self.status_rx.feed(f.data());
+                return None;
+            }
+        }
+        if let CanAnyFrame::Fd(f) = frame {
+            if self.status_rx.owns(from_socketcan_id(f.id())) && self.layout.fd {
+                self.status_rx.feed(f.data());
+                return None;
+            }
+        }
         match frame {
             CanAnyFrame::Normal(f) => self.dec.feed(from_socketcan_id(f.id()), f.data(), false),
             CanAnyFrame::Fd(f) => self.dec.feed(from_socketcan_id(f.id()), f.data(), true),
@@ -471,6 +490,44 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
     fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
         self.faults = f;
         Ok(())
+    }
+
+    fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
+        let f = encode_status(&self.layout, Tx::KIND, &mut self.status_tx, status);
+        let id = to_socketcan_id(f.id)
+            .ok_or_else(|| LinkError::Send(format!("status id {} out of range", f.id)))?;
+        let r = if f.fd {
+            match CanFdFrame::new(id, f.payload()) {
+                Some(mut frame) => {
+                    frame.set_brs(f.brs);
+                    self.sock.write_frame(&frame)
+                }
+                None => Err(io::Error::from(io::ErrorKind::InvalidInput)),
+            }
+        } else {
+            match CanDataFrame::new(id, f.payload()) {
+                Some(frame) => self.sock.write_frame(&frame),
+                None => Err(io::Error::from(io::ErrorKind::InvalidInput)),
+            }
+        };
+        match r {
+            Ok(()) => Ok(true),
+            // A full queue loses a status frame, never a message: the next
+            // one comes in a few periods.
+            Err(e) if is_overflow(&e) => Ok(false),
+            Err(e) => Err(LinkError::Send(format!(
+                "writing the status frame to CAN interface {}: {e}",
+                self.iface
+            ))),
+        }
+    }
+
+    fn peer_status(&self) -> Option<crate::PeerStatus> {
+        Some(crate::PeerStatus {
+            last: self.status_rx.last,
+            received: self.status_rx.received,
+            rejected: self.status_rx.rejected,
+        })
     }
 
     fn name(&self) -> &'static str {

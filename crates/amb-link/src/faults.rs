@@ -208,6 +208,14 @@ impl<E: Endpoint> Endpoint for Delayed<E> {
     fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
         self.inner.set_tx_faults(f)
     }
+
+    fn send_status(&mut self, status: &amb_signals::can::Status) -> Result<bool, LinkError> {
+        self.inner.send_status(status)
+    }
+
+    fn peer_status(&self) -> Option<crate::PeerStatus> {
+        self.inner.peer_status()
+    }
 }
 
 #[cfg(test)]

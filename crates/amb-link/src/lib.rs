@@ -18,6 +18,7 @@
 //! classic CAN or CAN FD, E2E-protected frames).
 use std::time::{Duration, Instant};
 
+use amb_signals::can::Status;
 use amb_signals::{CurrentCommand, SensorSample};
 
 #[cfg(feature = "can")]
@@ -51,6 +52,18 @@ pub struct LinkStats {
     pub injected_dropped: u64,
     /// Frames this end sent with one bit flipped by an injected fault.
     pub injected_corrupted: u64,
+}
+
+/// What an end heard of its peer's status frames (board status or
+/// controller heartbeat, [`Status`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PeerStatus {
+    /// The last status accepted.
+    pub last: Option<Status>,
+    /// Status frames accepted.
+    pub received: u64,
+    /// Status frames rejected (length, CRC, counter).
+    pub rejected: u64,
 }
 
 impl LinkStats {
@@ -131,6 +144,19 @@ pub trait Endpoint {
     /// Short name for reports: `inproc`, `iceoryx2`, `can`, `canfd`.
     fn name(&self) -> &'static str;
 
+    /// Sends this end's status frame (the board's status, the controller's
+    /// heartbeat) where the link carries one (CAN: `true` once on the bus);
+    /// the other links carry the state in every message's flags and send
+    /// nothing (`false`).
+    fn send_status(&mut self, _status: &Status) -> Result<bool, LinkError> {
+        Ok(false)
+    }
+
+    /// The peer's status frames so far; `None` on links without them.
+    fn peer_status(&self) -> Option<PeerStatus> {
+        None
+    }
+
     /// Injects faults into what this end sends from now on: frames dropped
     /// or sent with a bit flipped after the integrity protection
     /// ([`faults::TxFaults`]). Links without a wire format (inproc) refuse.
@@ -173,5 +199,11 @@ impl<E: Endpoint + ?Sized> Endpoint for Box<E> {
     }
     fn set_tx_faults(&mut self, f: faults::TxFaults) -> Result<(), LinkError> {
         (**self).set_tx_faults(f)
+    }
+    fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
+        (**self).send_status(status)
+    }
+    fn peer_status(&self) -> Option<PeerStatus> {
+        (**self).peer_status()
     }
 }

@@ -366,6 +366,18 @@ impl CanLayout {
         }
     }
 
+    /// Id of the status frame sent by the sender of `kind`: the id after
+    /// its message frames (classic: board status 0x102, controller
+    /// heartbeat 0x204; FD: 0x111, 0x211).
+    pub const fn status_id(&self, kind: MessageKind) -> CanId {
+        self.base_id(kind).offset(self.frames(kind))
+    }
+
+    /// E2E data id of the status frame of `kind`'s sender.
+    pub const fn status_data_id(&self, kind: MessageKind) -> u16 {
+        self.data_id(kind, self.frames(kind))
+    }
+
     /// Which frame of `kind` has `id`, if any.
     pub fn slot_of(&self, kind: MessageKind, id: CanId) -> Option<usize> {
         let base = self.base_id(kind);
@@ -381,9 +393,10 @@ impl CanLayout {
         if !(1..=e2e::MAX_COUNTER).contains(&self.max_delta_counter) {
             return Err(LayoutError::MaxDeltaCounter(self.max_delta_counter));
         }
+        // Each direction's ids: its message frames and its status frame.
         for kind in [MessageKind::Sensor, MessageKind::Command] {
             let base = self.base_id(kind);
-            let last = base.raw() as u64 + self.frames(kind) as u64 - 1;
+            let last = base.raw() as u64 + self.frames(kind) as u64;
             if last > base.max_raw() as u64 {
                 return Err(LayoutError::IdOutOfRange {
                     kind,
@@ -394,8 +407,8 @@ impl CanLayout {
         }
         let (s, c) = (self.sensor_base_id, self.command_base_id);
         if s.is_extended() == c.is_extended() {
-            let s_end = s.raw() + self.frames(MessageKind::Sensor) as u32;
-            let c_end = c.raw() + self.frames(MessageKind::Command) as u32;
+            let s_end = s.raw() + self.frames(MessageKind::Sensor) as u32 + 1;
+            let c_end = c.raw() + self.frames(MessageKind::Command) as u32 + 1;
             if s.raw() < c_end && c.raw() < s_end {
                 return Err(LayoutError::IdsOverlap {
                     sensor: s,
@@ -414,16 +427,16 @@ impl CanLayout {
                 (MessageKind::Sensor, sensor_base),
                 (MessageKind::Command, command_base),
             ] {
-                if base as usize + self.frames(kind) - 1 > u16::MAX as usize {
+                if base as usize + self.frames(kind) > u16::MAX as usize {
                     return Err(LayoutError::DataIdOutOfRange { kind, base });
                 }
             }
         }
-        // All data ids of both directions distinct.
-        let mut ids = [0u16; 2 * MAX_FRAMES];
+        // All data ids of both directions distinct (status frames too).
+        let mut ids = [0u16; 2 * MAX_FRAMES + 2];
         let mut n = 0;
         for kind in [MessageKind::Sensor, MessageKind::Command] {
-            for k in 0..self.frames(kind) {
+            for k in 0..=self.frames(kind) {
                 let d = self.data_id(kind, k);
                 if ids[..n].contains(&d) {
                     return Err(LayoutError::DataIdClash { data_id: d });
@@ -488,9 +501,10 @@ impl fmt::Display for LayoutError {
             LayoutError::IdOutOfRange { kind, base, frames } => {
                 write!(
                 f,
-                "CAN layout: {} base id {base} needs {frames} ids, past the largest {} id 0x{:X}; \
+                "CAN layout: {} base id {base} needs {} ids ({frames} message frames and a status frame), past the largest {} id 0x{:X}; \
                  choose a lower {}_base_id",
                 kind.name(),
+                frames + 1,
                 if base.is_extended() { "29-bit extended" } else { "11-bit standard" },
                 base.max_raw(),
                 kind.name(),
@@ -504,7 +518,8 @@ impl fmt::Display for LayoutError {
             } => write!(
                 f,
                 "CAN layout: sensor ids {sensor}+{sensor_frames} and command ids \
-                 {command}+{command_frames} overlap; move sensor_base_id or command_base_id apart",
+                 {command}+{command_frames} (each with a status frame after them) overlap; move \
+                 sensor_base_id or command_base_id apart",
             ),
             LayoutError::DataIdOutOfRange { kind, base } => write!(
                 f,
@@ -886,6 +901,106 @@ impl<M: CanMessage> Decoder<M> {
                 self.have = 0;
             }
         }
+    }
+}
+
+/// Length of a status frame, bytes (classic or FD alike).
+pub const STATUS_LEN: usize = 8;
+
+/// A status frame: the board's status (sent by the plant / board every
+/// few periods) or the controller's heartbeat. One 8-byte frame on the id
+/// after the sender's message frames ([`CanLayout::status_id`]),
+/// E2E-protected like every frame:
+///
+/// | byte | content |
+/// |---|---|
+/// | 0 | CRC-8 |
+/// | 1 | bits 0-3 alive counter, bits 4-7 [`Status::flags`] |
+/// | 2 | [`Status::state`] |
+/// | 3-4 | [`Status::rejected`], u16 little-endian |
+/// | 5-6 | [`Status::tick16`], u16 little-endian |
+/// | 7 | reserved 0 |
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Status {
+    /// Sender's state. Board: 0 amplifiers under command, 1 amplifiers off
+    /// (command watchdog). Controller: 0 idle, 1 levitate, 2 run, 3 land,
+    /// 4 fault, 5 safe state (the plant silent).
+    pub state: u8,
+    /// Four flag bits: the sample flags (board) or command flags
+    /// (controller) of the moment.
+    pub flags: u8,
+    /// Frames the sender rejected so far (saturating).
+    pub rejected: u16,
+    /// Low 16 bits of the sender's tick (board) or of the last tick it
+    /// answered (controller).
+    pub tick16: u16,
+}
+
+/// Encodes a status frame of the sender of `kind` with `tx`'s counter.
+pub fn encode_status(
+    layout: &CanLayout,
+    kind: MessageKind,
+    tx: &mut e2e::E2eTx,
+    st: &Status,
+) -> WireFrame {
+    let mut f = WireFrame::EMPTY;
+    f.id = layout.status_id(kind);
+    f.fd = layout.fd;
+    f.brs = layout.fd && layout.fd_brs;
+    f.len = STATUS_LEN as u8;
+    f.data[1] = (st.flags & 0x0F) << 4;
+    f.data[2] = st.state;
+    f.data[3..5].copy_from_slice(&st.rejected.to_le_bytes());
+    f.data[5..7].copy_from_slice(&st.tick16.to_le_bytes());
+    tx.protect(&mut f.data[..STATUS_LEN]);
+    f
+}
+
+/// Receiver of the peer's status frames.
+#[derive(Clone, Copy, Debug)]
+pub struct StatusRx {
+    id: CanId,
+    rx: E2eRx,
+    /// The last status accepted.
+    pub last: Option<Status>,
+    /// Status frames accepted.
+    pub received: u64,
+    /// Status frames rejected (length, CRC, counter).
+    pub rejected: u64,
+}
+
+impl StatusRx {
+    /// A receiver for the status frames of `kind`'s sender.
+    pub fn new(layout: &CanLayout, kind: MessageKind) -> Self {
+        Self {
+            id: layout.status_id(kind),
+            rx: E2eRx::new(layout.status_data_id(kind)).with_max_delta(e2e::MAX_COUNTER),
+            last: None,
+            received: 0,
+            rejected: 0,
+        }
+    }
+
+    /// True if `id` is the status id this receiver listens to.
+    pub fn owns(&self, id: CanId) -> bool {
+        id == self.id
+    }
+
+    /// Takes one frame of the status id; returns the status if accepted.
+    pub fn feed(&mut self, data: &[u8]) -> Option<Status> {
+        if data.len() != STATUS_LEN || !self.rx.check(data).is_accepted() {
+            self.rejected += 1;
+            return None;
+        }
+        let st = Status {
+            state: data[2],
+            flags: data[1] >> 4,
+            rejected: u16::from_le_bytes([data[3], data[4]]),
+            tick16: u16::from_le_bytes([data[5], data[6]]),
+        };
+        self.received += 1;
+        self.last = Some(st);
+        Some(st)
     }
 }
 
@@ -1362,6 +1477,50 @@ mod tests {
     }
 
     #[test]
+    fn status_frames_round_trip_and_reject_corruption() {
+        for layout in [CanLayout::CLASSIC, CanLayout::FD] {
+            assert_eq!(layout.validate(), Ok(()));
+            let mut tx = e2e::E2eTx::new(layout.status_data_id(MessageKind::Sensor));
+            let mut rx = StatusRx::new(&layout, MessageKind::Sensor);
+            let st = Status {
+                state: 1,
+                flags: sample_flags::AMP_OFF as u8,
+                rejected: 513,
+                tick16: 0xBEEF,
+            };
+            let f = encode_status(&layout, MessageKind::Sensor, &mut tx, &st);
+            assert_eq!(f.id, layout.status_id(MessageKind::Sensor));
+            assert!(rx.owns(f.id));
+            // Not one of the message ids of either direction.
+            let dec = Decoder::<SensorSample>::new(&layout).unwrap();
+            assert!(!dec.owns(f.id));
+            assert_eq!(rx.feed(f.payload()), Some(st));
+            for bit in 0..64 {
+                let mut g = encode_status(&layout, MessageKind::Sensor, &mut tx, &st);
+                g.data[bit / 8] ^= 1 << (bit % 8);
+                assert_eq!(rx.feed(g.payload()), None, "bit {bit}");
+            }
+            assert_eq!(rx.received, 1);
+            assert_eq!(rx.rejected, 64);
+            assert_eq!(rx.feed(&[0; 7]), None);
+        }
+        assert_eq!(
+            CanLayout::CLASSIC.status_id(MessageKind::Sensor),
+            CanId::Standard(0x102)
+        );
+        assert_eq!(
+            CanLayout::CLASSIC.status_id(MessageKind::Command),
+            CanId::Standard(0x204)
+        );
+        // Commands right behind the sensors' status frame would collide.
+        let bad = CanLayout {
+            command_base_id: CanId::Standard(0x102),
+            ..CanLayout::CLASSIC
+        };
+        assert!(bad.validate().is_err());
+    }
+
+    #[test]
     fn flags_beyond_the_nibble_do_not_travel() {
         let mut enc = Encoder::<SensorSample>::new(&CanLayout::FD).unwrap();
         let mut dec = Decoder::<SensorSample>::new(&CanLayout::FD).unwrap();
@@ -1393,24 +1552,31 @@ mod tests {
             ..CanLayout::CLASSIC
         });
         assert!(matches!(e, LayoutError::IdsOverlap { .. }), "{e}");
-        // Touching, not overlapping, is fine; an FD layout needs one id each.
+        // Touching, not overlapping, is fine (each direction's status
+        // frame follows its message frames); an FD layout needs two ids
+        // each.
         let ok = CanLayout {
-            command_base_id: CanId::Standard(0x102),
+            command_base_id: CanId::Standard(0x103),
             ..CanLayout::CLASSIC
         };
         assert_eq!(ok.validate(), Ok(()));
+        let e = bad(CanLayout {
+            command_base_id: CanId::Standard(0x102),
+            ..CanLayout::CLASSIC
+        });
+        assert!(matches!(e, LayoutError::IdsOverlap { .. }), "{e}");
         let ok = CanLayout {
-            command_base_id: CanId::Standard(0x111),
+            command_base_id: CanId::Standard(0x112),
             ..CanLayout::FD
         };
         assert_eq!(ok.validate(), Ok(()));
         let e = bad(CanLayout {
-            command_base_id: CanId::Standard(0x7FD),
+            command_base_id: CanId::Standard(0x7FC),
             ..CanLayout::CLASSIC
         });
         assert!(matches!(e, LayoutError::IdOutOfRange { .. }), "{e}");
         let ok = CanLayout {
-            command_base_id: CanId::Standard(0x7FC),
+            command_base_id: CanId::Standard(0x7FB),
             ..CanLayout::CLASSIC
         };
         assert_eq!(ok.validate(), Ok(()));
