@@ -48,7 +48,8 @@ fn amb_modal_refuses_a_rigid_rig() {
         .current_dir(root())
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    // A rig the command cannot use is a usage error: exit code 2.
+    assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("zhang2023-rigid.toml") && err.contains("[shaft]"),

@@ -6,7 +6,7 @@
 use amb_hil::analysis::{decimate, dominant_hz, lowpass_zero_phase, peak_to_peak};
 use amb_hil::trace::TraceRow;
 use amb_signals::{AXES, AXIS_NAMES};
-use anyhow::{bail, Result};
+use anyhow::Result;
 use serde_json::{json, Map, Value};
 use std::path::Path;
 
@@ -40,7 +40,7 @@ impl Series {
         Ok(match lowpass_hz {
             Some(f) => {
                 if f >= 0.5 / dt_s {
-                    bail!("--lowpass-hz {f} is out of range (allowed: below half the exchange rate, {} Hz)", 0.5 / dt_s);
+                    crate::refuse!("--lowpass-hz {f} is out of range (allowed: below half the exchange rate, {} Hz)", 0.5 / dt_s);
                 }
                 lowpass_zero_phase(&self.disp_m[k], dt_s, f)
             }

@@ -2,7 +2,10 @@
 //! real-time run, and opening the SocketCAN ends from the command line.
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::Result;
+
+use crate::refuse;
+use crate::usage::refused;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
@@ -87,7 +90,7 @@ fn checked_timing(
     what: &dyn Fn(&str) -> String,
 ) -> Result<CanTiming> {
     if !NOMINAL_BITRATE_RANGE.contains(&nominal) {
-        bail!(
+        refuse!(
             "{} = {nominal} is out of range (allowed {} ..= {} bit/s)",
             what("nominal_bitrate_bps"),
             NOMINAL_BITRATE_RANGE.start(),
@@ -95,13 +98,13 @@ fn checked_timing(
         );
     }
     if !(nominal..=MAX_DATA_BITRATE).contains(&data) {
-        bail!(
+        refuse!(
             "{} = {data} is out of range (allowed {nominal} ..= {MAX_DATA_BITRATE} bit/s: at least the nominal bit rate)",
             what("data_bitrate_bps")
         );
     }
     if !(limit.is_finite() && limit > 0.0 && limit <= 100.0) {
-        bail!(
+        refuse!(
             "{} = {limit} is out of range (allowed > 0 ..= 100 %)",
             what("max_bus_load_percent")
         );
@@ -120,8 +123,7 @@ fn checked_timing(
 /// [`CanTiming::default`] values). Errors name the file, the key, the value
 /// and the allowed range.
 pub fn parse_timing(text: &str, origin: &str) -> Result<CanTiming> {
-    let raw: RawCanFile =
-        toml::from_str(text).map_err(|e| anyhow!("{origin}: {}", e.to_string().trim_end()))?;
+    let raw: RawCanFile = amb_config::parse_toml(text, origin)?;
     let d = CanTiming::default();
     checked_timing(
         raw.nominal_bitrate_bps.unwrap_or(d.bitrates.nominal_bps),
@@ -286,8 +288,12 @@ pub fn check_load(
 /// Reads the link file: (text, path for messages).
 fn read_link_file(path: &Path) -> Result<(String, String)> {
     let path = crate::resolve(path);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| anyhow!("cannot read CAN link file {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        refused(format!(
+            "{}: cannot read the CAN link file: {e}",
+            path.display()
+        ))
+    })?;
     Ok((text, path.display().to_string()))
 }
 
@@ -338,7 +344,7 @@ pub fn load_report(
     overrides: &TimingOverrides,
 ) -> Result<Value> {
     if !(rate_hz.is_finite() && (10.0..=1e6).contains(&rate_hz)) {
-        bail!("--rate {rate_hz} is out of range (allowed 10 ..= 1000000 Hz)");
+        refuse!("--rate {rate_hz} is out of range (allowed 10 ..= 1000000 Hz)");
     }
     let (text, origin) = read_link_file(link_file)?;
     let layout = parse_layout(&text, &origin, fd)?;
@@ -382,10 +388,9 @@ pub fn load_report(
 /// Parses a CAN link file into the layout for classic (`fd = false`) or FD.
 /// Errors name the file, the key, the value and the allowed range.
 pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout> {
-    let raw: RawCanFile =
-        toml::from_str(text).map_err(|e| anyhow!("{origin}: {}", e.to_string().trim_end()))?;
+    let raw: RawCanFile = amb_config::parse_toml(text, origin)?;
     if !(1..=14).contains(&raw.max_delta_counter) {
-        bail!(
+        refuse!(
             "{origin}: max_delta_counter = {} is out of range (allowed 1 ..= 14)",
             raw.max_delta_counter
         );
@@ -398,7 +403,7 @@ pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout> {
     let max = if raw.extended_ids { 0x1FFF_FFFF } else { 0x7FF };
     let id = |key: &str, v: u32| -> Result<CanId> {
         if v > max {
-            bail!(
+            refuse!(
                 "{origin}: {section}.{key} = {v:#x} is out of range (allowed 0x0 ..= {max:#x} with extended_ids = {})",
                 raw.extended_ids
             );
@@ -410,7 +415,7 @@ pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout> {
         })
     };
     if !fd && ids.bit_rate_switch.is_some() {
-        bail!(
+        refuse!(
             "{origin}: classic.bit_rate_switch is not allowed (bit rate switching is CAN FD only)"
         );
     }
@@ -423,7 +428,7 @@ pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout> {
     };
     layout
         .validate()
-        .map_err(|e| anyhow!("{origin}: [{section}]: {e}"))?;
+        .map_err(|e| refused(format!("{origin}: [{section}]: {e}")))?;
     Ok(layout)
 }
 

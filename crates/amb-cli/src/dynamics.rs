@@ -228,8 +228,8 @@ impl System {
                 let (Some(rig_path), Some(ctrl_path)) = (&a.rig, &a.ctrl) else {
                     return Err(usage("--system rig needs --rig FILE and --ctrl FILE"));
                 };
-                let rig = amb_config::load_rig(&crate::resolve(rig_path))
-                    .map_err(|e| usage(e.to_string()))?;
+                let rig_file = crate::resolve(rig_path);
+                let rig = amb_config::load_rig(&rig_file).map_err(|e| usage(e.to_string()))?;
                 if rig.flexible.is_none() {
                     return Err(usage(format!(
                         "--rig {}: the nonlinear analysis needs a finite-element rotor ([shaft])",
@@ -257,6 +257,7 @@ impl System {
                     rig,
                     ctrl_text,
                     ctrl_origin: ctrl_file.display().to_string(),
+                    rig_origin: rig_file.display().to_string(),
                     speed_rpm,
                     nominal_rate_hz,
                 };

@@ -138,7 +138,7 @@ pub struct JitterPlan {
 /// baseline histograms (for the plot).
 pub fn run(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
     if !(p.rounds >= 1 && p.rounds <= 100) {
-        bail!("--rounds {} is out of range (allowed 1 ..= 100)", p.rounds);
+        crate::refuse!("--rounds {} is out of range (allowed 1 ..= 100)", p.rounds);
     }
     let part_s = p.duration_s / p.rounds as f64;
     let interval_us = (1e6 / p.rate_hz).round() as u64;

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use serde_json::Value;
 
@@ -111,15 +111,16 @@ pub struct CtrlArgs {
     pub mode: Mode,
 }
 
-/// Exit code of a configuration refused before anything started (a
-/// real-time CAN run over its bus-load limit, [`can::BusOverload`]): 2, the
+/// Exit code of a configuration refused before anything started (a file
+/// that does not load or does not fit the others, an out-of-range
+/// command-line value, a real-time CAN run over its bus-load limit): 2, the
 /// usage-error code.
 pub const EXIT_CONFIG_REFUSED: u8 = 2;
 
 /// The exit code for an error: [`EXIT_CONFIG_REFUSED`] for a refused
-/// configuration ([`can::BusOverload`]), 1 for anything else.
+/// configuration ([`usage::is_refusal`]), 1 for anything else.
 pub fn exit_code_of(e: &anyhow::Error) -> u8 {
-    if e.downcast_ref::<can::BusOverload>().is_some() {
+    if usage::is_refusal(e) {
         EXIT_CONFIG_REFUSED
     } else {
         1
@@ -177,25 +178,31 @@ pub fn resolve(path: &Path) -> PathBuf {
 
 /// Loads the rig, applying a rate override.
 pub fn load_rig(args: &CommonArgs) -> Result<RigParams> {
-    let mut rig = amb_config::load_rig(&resolve(&args.rig))?;
+    let path = resolve(&args.rig);
+    let mut rig = amb_config::load_rig(&path)?;
     if let Some(r) = args.rate_hz {
         if !(10.0..=1e6).contains(&r) || !r.is_finite() {
-            bail!("--rate {r} is out of range (allowed 10 ..= 1000000 Hz)");
+            refuse!("--rate {r} is out of range (allowed 10 ..= 1000000 Hz)");
         }
         rig.exchange_rate_hz = r;
+        amb_config::check_rig(&rig, &path.display().to_string())
+            .map_err(|e| usage::refused(format!("{e} (with --rate {r})")))?;
     }
     Ok(rig)
 }
 
 /// Builds the plant the rig describes, with the base motion of `--motion`.
 pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plant> {
-    let mut plant =
-        amb_plant::Plant::new(rig).map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
+    let origin = resolve(&args.rig).display().to_string();
+    let mut plant = amb_plant::Plant::new(rig).map_err(|e| amb_config::rig_error(&origin, &e))?;
     if let Some(m) = &args.motion {
-        let motion = amb_motion::Motion::load(&resolve(m)).map_err(|e| anyhow::anyhow!("{e}"))?;
-        plant
-            .set_motion(Some(motion))
-            .map_err(|e| anyhow::anyhow!("{}: {e}", args.rig.display()))?;
+        let motion = amb_motion::Motion::load(&resolve(m)).or_refused()?;
+        motion
+            .check_sampling(rig.exchange_rate_hz)
+            .map_err(|e| usage::refused(format!("{}: {e}", resolve(m).display())))?;
+        plant.set_motion(Some(motion)).map_err(|_| {
+            usage::refused(format!("--motion {}: base motion needs a finite-element rotor ([shaft] in the rig file); {origin} has a rigid [rotor]", m.display()))
+        })?;
     }
     Ok(plant)
 }
@@ -203,7 +210,8 @@ pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plan
 /// Loads the controller for `rig`.
 pub fn load_ctrl(args: &CommonArgs, rig: &RigParams) -> Result<amb_control::Controller> {
     let p = amb_config::load_controller(&resolve(&args.ctrl), rig)?;
-    amb_control::Controller::new(&p).map_err(|e| anyhow::anyhow!("{}: {e}", args.ctrl.display()))
+    amb_control::Controller::new(&p)
+        .map_err(|e| usage::refused(format!("{}: {e}", args.ctrl.display())))
 }
 
 /// The levitation band of each sensor axis: half the touchdown clearance
@@ -268,7 +276,7 @@ fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
 /// Opens the plant end.
 pub fn open_plant_link(args: &CommonArgs) -> Result<PlantLink> {
     Ok(match args.link {
-        LinkKind::Inproc => bail!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
+        LinkKind::Inproc => refuse!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
         LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxPlantEnd::plant(&iox_settings(args))?),
         LinkKind::Can => Box::new(crate::can::open_plant(args)?),
     })
@@ -277,7 +285,7 @@ pub fn open_plant_link(args: &CommonArgs) -> Result<PlantLink> {
 /// Opens the controller end.
 pub fn open_ctrl_link(args: &CommonArgs) -> Result<CtrlLink> {
     Ok(match args.link {
-        LinkKind::Inproc => bail!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
+        LinkKind::Inproc => refuse!("the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`"),
         LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxCtrlEnd::ctrl(&iox_settings(args))?),
         LinkKind::Can => Box::new(crate::can::open_ctrl(args)?),
     })
@@ -287,6 +295,8 @@ pub mod analysis;
 pub mod can;
 pub mod dynamics;
 pub mod rigflow;
+pub mod usage;
+use usage::OrRefused;
 
 /// The real-time setup a loop thread asks for in `mode` (`None` in
 /// lockstep: normal scheduling), pinned to `cpu`.
@@ -338,7 +348,7 @@ pub fn plant_loop_config(
     busy_tail_us: u64,
 ) -> Result<PlantLoopConfig> {
     if !(duration_s > 0.0 && duration_s <= 86_400.0) {
-        bail!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
+        refuse!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
     }
     let period_ns = (rig.period_s() * 1e9).round() as u64;
     Ok(PlantLoopConfig {

@@ -66,6 +66,8 @@ pub struct RigSpec {
     pub ctrl_text: String,
     /// The controller file's name, for errors.
     pub ctrl_origin: String,
+    /// The rig file's name, for errors.
+    pub rig_origin: String,
     /// Spin speed, r/min; 60 ..= 1e6 in magnitude.
     pub speed_rpm: f64,
     /// Exchange rate the steps per revolution are rounded from, Hz
@@ -137,7 +139,8 @@ impl RigSpec {
             ramp_s: 0.0,
         };
         rig.exchange_rate_hz = steps_per_rev as f64 * f_rev;
-        let plant = FlexPlant::new(&rig).map_err(|e| e.to_string())?;
+        let plant = FlexPlant::new(&rig)
+            .map_err(|e| amb_config::rig_error(&self.rig_origin, &e).to_string())?;
         let cp = amb_config::parse_controller(&self.ctrl_text, &self.ctrl_origin, &rig)
             .map_err(|e| e.to_string())?;
         let ctrl = Controller::new(&cp).map_err(|e| format!("{}: {e}", self.ctrl_origin))?;

@@ -43,6 +43,52 @@
 //! `landing_target_y_m` (y1, y2; default 0) and `landing_target_z_m`
 //! (default 0). The exchange period and the scaling come from the rig. The
 //! controller's coil current limit must not exceed the rig amplifier's.
+//!
+//! # Consistency checks
+//!
+//! Beyond each key's range (documented on the fields of
+//! [`amb_plant::RigParams`] and [`amb_control::AxisParams`]), values are
+//! checked against each other; each error names the key, its value and the
+//! limit with the key it comes from, e.g. `touchdown.radial_clearance_m =
+//! 0.0006 must be smaller than the smallest radial AMB air gap 0.0005
+//! (amb1.air_gap_m)`.
+//!
+//! Rig ([`amb_plant::validate_rig`]):
+//! - the radial TDB clearance is below every radial AMB air gap, and a
+//!   rotor tilted within it (touching TDB1 and TDB2 on opposite sides)
+//!   stays clear of the poles of an AMB outboard of the TDBs: clearance <
+//!   gap / (1 + 2 d / L), `d` the AMB's distance outboard of the TDB span
+//!   `L`; the axial TDB clearance is below the axial AMB air gap; TDB2 lies
+//!   beyond TDB1 (as AMB2 beyond AMB1);
+//! - "sensor beyond the clearance": the sensors must see the rotor wherever
+//!   the TDBs let it be, so their full scale (32767 counts x
+//!   `sensor_resolution_m_per_count`) covers the axial TDB clearance and the
+//!   rotor's radial reach at each sensor plane (the radial clearance between
+//!   the TDBs, times the tilt lever `1 + 2 d / L` at a plane `d` outboard of
+//!   them); the sensor planes themselves lie on the rotor;
+//! - the command range (65535 counts x `current_resolution_a_per_count`)
+//!   reaches the amplifier's `max_current_a`;
+//! - rate and sub-steps: the sub-step is `1 / (exchange_rate_hz x
+//!   substeps)` exactly (the period is a whole number of sub-steps by
+//!   construction); a rigid rotor's RK4 sub-step must resolve the fastest
+//!   lag (`2 pi f h <= 1`, sensor or amplifier cut-off); the
+//!   finite-element plant integrates the lags exactly and adds contact
+//!   sub-steps itself, so it has no such rule. A `--rate` override is
+//!   checked the same way. A motion file's harmonic periods must span at
+//!   least 10 exchange periods, its half-sine pulses 5
+//!   (`amb_motion::Motion::check_sampling`): the plant interpolates the
+//!   base state linearly over each period. Replays (cubic splines) and
+//!   planned moves (piecewise-constant jerk) have no sampling relation;
+//!   controller files give no period (it is the rig's).
+//!
+//! Controller against its rig ([`parse_controller`]): each trip limit above
+//! the rotor's reach at that axis' sensor inside the TDBs (else a rotor
+//! resting on its TDBs trips the controller, e.g. at a lift-off) and below
+//! the sensors' full scale (a saturated reading never exceeds it); the
+//! setpoints inside the TDB clearance (the rotor line through the x1/x2 and
+//! y1/y2 setpoints, at both TDB planes; z within the axial clearance); the
+//! landing targets within the clearances; coil current limits at most the
+//! amplifier's.
 #![forbid(unsafe_code)]
 
 use amb_control::{AxisParams, ControlError, ControllerParams, LevitationParams, StartMode};
@@ -79,14 +125,7 @@ impl std::error::Error for ConfigError {}
 /// Format a number as an operator would write it: plain decimals in the
 /// usual range, exponent notation for very small or large magnitudes.
 fn num(v: f64) -> String {
-    // 12 significant digits: hides binary noise such as 0.6799999999999999.
-    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
-    let a = v.abs();
-    if v == 0.0 || (1e-4..1e7).contains(&a) || !v.is_finite() {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
+    amb_plant::format_number(v)
 }
 
 fn range_error(file: &str, key: String, value: f64, min: f64, max: f64) -> ConfigError {
@@ -195,7 +234,8 @@ fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
     }
 }
 
-fn read(path: &Path) -> Result<String, ConfigError> {
+/// Read a configuration file; the error names it.
+pub fn read(path: &Path) -> Result<String, ConfigError> {
     std::fs::read_to_string(path).map_err(|e| ConfigError {
         file: path.display().to_string(),
         key: String::new(),
@@ -203,7 +243,41 @@ fn read(path: &Path) -> Result<String, ConfigError> {
     })
 }
 
-fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, ConfigError> {
+/// Parse a TOML file's text into `T` (a `deny_unknown_fields` serde form);
+/// errors on one line naming the file, the line and the dotted key
+/// (unknown key, missing key, wrong type, TOML syntax), as for rig and
+/// controller files. For other configuration files of the rig (the CAN
+/// link file).
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+) -> Result<T, ConfigError> {
+    // Syntax first: a syntax error is reported as one, not as a bad value
+    // of the key on its line.
+    if let Err(e) = text.parse::<toml::Table>() {
+        let msg = e.message().trim().replace('\n', "; ");
+        let (message, key) = match e.span() {
+            Some(span) => {
+                let (line, col) = line_col(text, span.start);
+                let key = key_at(text, span.start);
+                let at = if key.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({key})")
+                };
+                (
+                    format!("TOML syntax error at line {line}, column {col}{at}: {msg}"),
+                    key,
+                )
+            }
+            None => (format!("TOML syntax error: {msg}"), String::new()),
+        };
+        return Err(ConfigError {
+            file: origin.to_string(),
+            key,
+            message,
+        });
+    }
     toml::from_str(text).map_err(|e| toml_error(origin, text, &e))
 }
 
@@ -588,6 +662,21 @@ impl RawSpin {
     }
 }
 
+/// The rig-file key of a material property in an `amb_rotor` field path
+/// (`sections[0].material.density_kg_m3` is
+/// `shaft.materials.<name>.density_kg_m3`), `None` for other fields.
+fn material_key(model: &amb_rotor::RotorModel, field: &str) -> Option<String> {
+    let (part, prop) = field.split_once(".material.")?;
+    let (list, index) = part.split_once('[')?;
+    let i: usize = index.strip_suffix(']')?.parse().ok()?;
+    let name = match list {
+        "sections" => &model.sections.get(i)?.material.name,
+        "sleeves" => &model.sleeves.get(i)?.material.name,
+        _ => return None,
+    };
+    Some(format!("shaft.materials.{name}.{prop}"))
+}
+
 /// Map an `amb_rotor` field path to its rig-file key.
 fn shaft_key(field: &str) -> String {
     format!(
@@ -621,7 +710,7 @@ impl RawRig {
                 let max_hz = sh.reduction_max_freq_hz;
                 let model = sh.into_model(origin)?;
                 let asm = model.assemble().map_err(|e| {
-                    let key = shaft_key(&e.field);
+                    let key = material_key(&model, &e.field).unwrap_or_else(|| shaft_key(&e.field));
                     cfg_err(origin, &key, e.message)
                 })?;
                 (
@@ -769,27 +858,30 @@ fn rig_key(field: &str) -> String {
     field.to_string()
 }
 
+/// A plant's refusal of the rig loaded from `origin`, in the rig file's
+/// keys: `origin: key = value is out of range (allowed ...)` and the like
+/// (for errors of [`amb_plant::Plant::new`] after [`load_rig`], e.g. the
+/// finite-element reduction, or a rig changed after loading).
+pub fn rig_error(origin: &str, e: &PlantError) -> ConfigError {
+    ConfigError {
+        file: origin.to_string(),
+        key: rig_key(e.field()),
+        message: e.message_with(&rig_key),
+    }
+}
+
+/// [`amb_plant::validate_rig`] with errors in the rig file's keys (for a
+/// rig changed after loading, e.g. by a rate override).
+pub fn check_rig(rig: &RigParams, origin: &str) -> Result<(), ConfigError> {
+    amb_plant::validate_rig(rig).map_err(|e| rig_error(origin, &e))
+}
+
 /// Parse and validate a rig file's text. `origin` names the file in errors
 /// (and gives the default rig name: its stem).
 pub fn parse_rig(text: &str, origin: &str) -> Result<RigParams, ConfigError> {
     let raw: RawRig = parse_toml(text, origin)?;
     let rig = raw.into_params(origin)?;
-    amb_plant::validate_rig(&rig).map_err(|e| match e {
-        PlantError::OutOfRange {
-            field,
-            value,
-            min,
-            max,
-        } => range_error(origin, rig_key(&field), value, min, max),
-        PlantError::Inconsistent { field, reason } => {
-            let key = rig_key(&field);
-            ConfigError {
-                file: origin.to_string(),
-                message: format!("{key}: {reason}"),
-                key,
-            }
-        }
-    })?;
+    check_rig(&rig, origin)?;
     Ok(rig)
 }
 
@@ -1077,13 +1169,12 @@ pub fn parse_controller(
     for (k, a) in axes.iter().enumerate() {
         let v = a.max_coil_current_a;
         if !(v.is_finite() && v > 0.0 && v <= amp_max) {
-            return Err(range_error(
-                origin,
-                key_of(k, "max_coil_current_a"),
-                v,
-                1e-6,
-                amp_max,
-            ));
+            let mut e = range_error(origin, key_of(k, "max_coil_current_a"), v, 1e-6, amp_max);
+            if v.is_finite() && v > amp_max {
+                e.message.pop();
+                e.message += ": the rig's amplifier.max_current_a)";
+            }
+            return Err(e);
         }
     }
     let params = ControllerParams {
@@ -1093,6 +1184,9 @@ pub fn parse_controller(
         start,
         levitation: raw.levitation.into_params(rig),
     };
+    // Before the controller's own ranges: a limit set by the rig is the
+    // one to report (a NaN passes here and is refused there).
+    check_against_rig(&params, rig, origin, &key_of)?;
     amb_control::validate(&params).map_err(|e| match e {
         ControlError::OutOfRange { axis: Some(k), field, value, min, max } => {
             let mut e = range_error(origin, key_of(k, field), value, min, max);
@@ -1114,6 +1208,149 @@ pub fn parse_controller(
         },
     })?;
     Ok(params)
+}
+
+/// The controller's limits against the rig's geometry: each trip limit
+/// above the rotor's reach inside its touchdown bearings at that sensor
+/// (else the rotor resting on them trips the controller) and below the
+/// sensors' full scale (else it can never fire); the setpoints and landing
+/// targets inside the touchdown clearances.
+fn check_against_rig(
+    p: &ControllerParams,
+    rig: &RigParams,
+    origin: &str,
+    key_of: &dyn Fn(usize, &str) -> String,
+) -> Result<(), ConfigError> {
+    let td = &rig.touchdown;
+    let c = td.radial_clearance_m;
+    let of_rig = format!("of the rig \"{}\"", rig.name);
+    let full_scale = amb_plant::SENSOR_FULL_SCALE_COUNTS * rig.scaling.sensor_m_per_count;
+    let err = |k: usize, field: &str, tail: String| -> ConfigError {
+        let key = key_of(k, field);
+        ConfigError {
+            file: origin.to_string(),
+            message: format!("{key} = {tail}"),
+            key,
+        }
+    };
+    for (k, a) in p.axes.iter().enumerate() {
+        // The rotor's reach at this axis' sensor inside the TDBs.
+        let (reach, what) = if k < 4 {
+            let plane = k / 2;
+            let f = amb_plant::tdb_reach_factor(td.z_m, rig.sensors.plane_z_m[plane]);
+            if f == 1.0 {
+                (c, format!("touchdown.radial_clearance_m {of_rig}"))
+            } else {
+                (
+                    c * f,
+                    format!(
+                        "{} x touchdown.radial_clearance_m {of_rig}: sensor plane {} lies outboard of the touchdown bearings",
+                        num(amb_plant::round_significant(f, 4, true)),
+                        plane + 1
+                    ),
+                )
+            }
+        } else {
+            (
+                td.axial_clearance_m,
+                format!("touchdown.axial_clearance_m {of_rig}"),
+            )
+        };
+        let trip = a.trip_displacement_m;
+        if trip <= reach {
+            return Err(err(
+                k,
+                "trip_displacement_m",
+                format!(
+                    "{} must be larger than {}, the rotor's reach at the sensor inside its touchdown bearings ({what}): the rotor resting on them would trip the controller",
+                    num(trip),
+                    num(amb_plant::round_significant(reach, 4, true))
+                ),
+            ));
+        }
+        if trip >= full_scale {
+            return Err(err(
+                k,
+                "trip_displacement_m",
+                format!(
+                    "{} must be smaller than the sensors' full scale {} ({} counts x interface.sensor_resolution_m_per_count {of_rig}): a reading saturates there, so the trip could never fire",
+                    num(trip),
+                    num(full_scale),
+                    amb_plant::SENSOR_FULL_SCALE_COUNTS
+                ),
+            ));
+        }
+    }
+    // Setpoints: the rotor line through the radial setpoints (at the sensor
+    // planes) must lie strictly inside the clearance at both TDBs.
+    let zs = rig.sensors.plane_z_m;
+    for pair in [[0usize, 2], [1, 3]] {
+        let (v1, v2) = (p.axes[pair[0]].setpoint_m, p.axes[pair[1]].setpoint_m);
+        for (j, &zt) in td.z_m.iter().enumerate() {
+            let x = if (zs[1] - zs[0]).abs() < 1e-12 {
+                v1.abs().max(v2.abs())
+            } else {
+                v1 + (v2 - v1) * (zt - zs[0]) / (zs[1] - zs[0])
+            };
+            if x.abs() >= c {
+                let k = if v2.abs() > v1.abs() {
+                    pair[1]
+                } else {
+                    pair[0]
+                };
+                return Err(err(
+                    k,
+                    "setpoint_m",
+                    format!(
+                        "{} puts the rotor outside its touchdown clearance: through the setpoints at both sensor planes it would sit at {} m at TDB{}; allowed strictly within +-{} m there (touchdown.radial_clearance_m {of_rig})",
+                        num(p.axes[k].setpoint_m),
+                        num(x),
+                        j + 1,
+                        num(c)
+                    ),
+                ));
+            }
+        }
+    }
+    let sz = p.axes[4].setpoint_m;
+    if sz.abs() >= td.axial_clearance_m {
+        return Err(err(
+            4,
+            "setpoint_m",
+            format!(
+                "{} puts the rotor outside its axial touchdown clearance; allowed strictly within +-{} m (touchdown.axial_clearance_m {of_rig})",
+                num(sz),
+                num(td.axial_clearance_m)
+            ),
+        ));
+    }
+    // Landing targets: where the rotor can be, on the TDBs at most.
+    for (k, (lim, what)) in [
+        (c, "radial"),
+        (c, "radial"),
+        (c, "radial"),
+        (c, "radial"),
+        (td.axial_clearance_m, "axial"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let v = p.levitation.landing_target_m[k];
+        if v.abs() > lim {
+            let key = key_of(k, "levitation.landing_target_m");
+            return Err(ConfigError {
+                file: origin.to_string(),
+                message: format!(
+                    "{key} = {} is out of range (allowed {} ..= {}: within touchdown.{what}_clearance_m {of_rig})",
+                    num(v),
+                    num(-lim),
+                    num(lim)
+                ),
+                key,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Read, parse and validate a controller file for `rig`.

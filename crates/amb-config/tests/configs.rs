@@ -102,10 +102,9 @@ fn bad_value_names_file_key_value_and_range() {
         "0.4e-3",
     ));
     assert_eq!(e.key, "touchdown.radial_clearance_m");
-    assert!(
-        e.message
-            .contains("0.0004 is out of range (allowed 1e-6 ..= 0.0003)"),
-        "{e}"
+    assert_eq!(
+        e.message,
+        "touchdown.radial_clearance_m = 0.0004 must be smaller than the smallest radial AMB air gap 0.0003 (amb1.air_gap_m)"
     );
 
     let e = rig_err(&set(
@@ -121,7 +120,11 @@ fn bad_value_names_file_key_value_and_range() {
 fn inconsistent_values_name_the_key_and_the_fix() {
     let e = rig_err(&set(&seed_rig_text(), "[interface]", "substeps", "1"));
     assert_eq!(e.key, "interface.substeps");
-    assert!(e.message.contains("use at least 4"), "{e}");
+    assert!(
+        e.message
+            .starts_with("interface.substeps = 1 must be at least 4: "),
+        "{e}"
+    );
     let e = rig_err(&set(&seed_rig_text(), "[amb2]", "z_m", "-0.1"));
     assert_eq!(e.key, "amb2.z_m");
     assert!(e.message.contains("AMB2 must lie beyond AMB1"), "{e}");
@@ -235,7 +238,7 @@ fn controller_values_are_checked_against_their_key_and_the_rig() {
     let e = parse_controller(&t, "c.toml", &rig).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "c.toml: radial.max_coil_current_a = 5 is out of range (allowed 1e-6 ..= 3)"
+        "c.toml: radial.max_coil_current_a = 5 is out of range (allowed 1e-6 ..= 3: the rig's amplifier.max_current_a)"
     );
 
     // The controller file names a different rig.

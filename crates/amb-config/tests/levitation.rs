@@ -135,29 +135,30 @@ fn bad_levitation_values_name_file_key_value_and_range() {
         e.to_string(),
         "c.toml: levitation.settle_s = -1 is out of range (allowed 0 ..= 60)"
     );
-    // The landing targets are bounded by the trip limits of their axes
-    // (radial 0.2 mm, axial 0.3 mm).
+    // The landing targets are bounded by the touchdown clearances of their
+    // axes (radial 0.125 mm, axial 0.2 mm): the rotor cannot go further.
     let e = err(&with("", "[levitation]\nlanding_target_x_m = -0.25e-3"));
     assert_eq!(
         e.to_string(),
-        "c.toml: levitation.landing_target_x_m = -0.00025 is out of range (allowed -0.0002 ..= 0.0002)"
+        "c.toml: levitation.landing_target_x_m = -0.00025 is out of range (allowed -0.000125 ..= 0.000125: within touchdown.radial_clearance_m of the rig \"zhang2023-rigid\")"
     );
     let e = err(&with("", "[levitation]\nlanding_target_y_m = 0.3e-3"));
     assert_eq!(e.key, "levitation.landing_target_y_m");
-    let e = err(&with("", "[levitation]\nlanding_target_z_m = 0.31e-3"));
+    let e = err(&with("", "[levitation]\nlanding_target_z_m = 0.21e-3"));
     assert_eq!(e.key, "levitation.landing_target_z_m");
     assert!(
-        e.message.contains("allowed -0.0003 ..= 0.0003"),
+        e.message.contains("allowed -0.0002 ..= 0.0002"),
         "{}",
         e.message
     );
-    // A defaulted target that does not fit says where it came from.
+    // A trip limit inside the clearance (where the defaulted landing
+    // target, on the TDBs, would not fit either) is refused first.
     let t = with("", "").replace(
         "trip_displacement_m = 0.2e-3",
         "trip_displacement_m = 0.1e-3",
     );
     let e = err(&t);
-    assert_eq!(e.key, "levitation.landing_target_x_m");
+    assert_eq!(e.key, "radial.trip_displacement_m");
     assert!(e.message.contains("radial_clearance_m"), "{}", e.message);
 }
 

@@ -167,12 +167,34 @@ impl<'a> Tab<'a> {
     }
 }
 
+/// 1-based line and column of a byte offset of `text`.
+pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// A TOML syntax error on one line: `TOML syntax error at line L, column
+/// C: what`.
+pub(crate) fn toml_syntax_message(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().replace('\n', "; ");
+    match e.span() {
+        Some(span) => {
+            let (line, col) = line_col(text, span.start);
+            format!("TOML syntax error at line {line}, column {col}: {msg}")
+        }
+        None => format!("TOML syntax error: {msg}"),
+    }
+}
+
 const TOP_KEYS: &str = "name, description, rest_origin_i_m, platform_centre_i_m, duration_s, and one of [zhang2023], [[component]], [move], [replay]";
 
 pub(crate) fn parse(text: &str, origin: &str) -> R<Motion> {
-    let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        err(origin, "", format!("not valid TOML: {}", e.message()))
-    })?;
+    let root: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| err(origin, "", toml_syntax_message(text, &e)))?;
     let mut top = Tab::new(origin, String::new(), &root);
     let stem = std::path::Path::new(origin)
         .file_stem()

@@ -32,6 +32,12 @@ use math::{add, cross, mul_m, mul_tv, mul_v, rot, scale, sub, IDENTITY, M3, V3};
 /// Gravity in the inertial frame, m/s^2: x is up (physics.md section 1).
 pub const GRAVITY_I_M_S2: [f64; 3] = [-9.81, 0.0, 0.0];
 
+/// Exchange periods a harmonic motion's period must span at least (half
+/// as many for a half-sine pulse's duration, half a sine period): the plant
+/// takes the base state once per exchange period and interpolates it
+/// linearly, with a relative error of about `(2 pi / N)^2 / 8`, 5 % at 10.
+pub const MIN_EXCHANGE_PERIODS_PER_MOTION_PERIOD: f64 = 10.0;
+
 /// The base's kinematic state at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BaseState {
@@ -190,6 +196,38 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// Whether an exchange rate resolves this motion: every harmonic period
+    /// spans at least [`MIN_EXCHANGE_PERIODS_PER_MOTION_PERIOD`] exchange
+    /// periods, every half-sine pulse half as many. The error names the
+    /// component (`component[i]`, in the order of the file), its value and
+    /// the allowed range.
+    pub fn check_sampling(&self, exchange_rate_hz: f64) -> Result<(), String> {
+        let t = 1.0 / exchange_rate_hz;
+        let n = MIN_EXCHANGE_PERIODS_PER_MOTION_PERIOD;
+        for (i, c) in self.components.iter().enumerate() {
+            let p = match c {
+                Component::Rotation { angle: p, .. } => p,
+                Component::Translation {
+                    displacement: p, ..
+                } => p,
+            };
+            let (what, value, need) = match *p {
+                Profile::Harmonic { omega_rad_s, .. } => {
+                    ("period", 2.0 * std::f64::consts::PI / omega_rad_s, n)
+                }
+                Profile::HalfSine { duration_s, .. } => ("pulse duration", duration_s, n / 2.0),
+                _ => continue,
+            };
+            if value < need * t * (1.0 - 1e-12) {
+                return Err(format!(
+                    "component[{i}] {what} = {value} s must be at least {} s, {need} exchange periods at {exchange_rate_hz} Hz (the rig's interface.exchange_rate_hz or --rate): the plant takes the base state once per period and interpolates it linearly",
+                    need * t
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The base never moves.
     pub fn stationary() -> Self {
         Self {
@@ -269,7 +307,11 @@ pub struct MotionError {
 
 impl std::fmt::Display for MotionError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}: {}", self.file, self.key, self.message)
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.file, self.message)
+        } else {
+            write!(f, "{}: {}: {}", self.file, self.key, self.message)
+        }
     }
 }
 

@@ -82,8 +82,31 @@ fn circle(r: f64, deg: f64) -> V3 {
 impl Platform {
     /// Parse a platform file's text (`origin` names it in errors).
     pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let cfg: PlatformConfig =
-            toml::from_str(text).map_err(|e| format!("{origin}: {}", e.message()))?;
+        if let Err(e) = text.parse::<toml::Table>() {
+            return Err(format!(
+                "{origin}: {}",
+                crate::file::toml_syntax_message(text, &e)
+            ));
+        }
+        let cfg: PlatformConfig = toml::from_str(text).map_err(|e| {
+            let msg = e.message().trim().replace('\n', "; ");
+            let Some(span) = e.span() else {
+                return format!("{origin}: {msg}");
+            };
+            let (line, _) = crate::file::line_col(text, span.start);
+            // The file is flat: the key is the one on the error's line.
+            let row = text.lines().nth(line - 1).unwrap_or("");
+            let key = row.split_once('=').map_or("", |(k, _)| k.trim());
+            if let Some(field) = msg.strip_prefix("missing field ") {
+                format!("{origin}: missing key {}", field.trim())
+            } else if msg.starts_with("unknown field") {
+                format!("{origin}: line {line}: unknown key `{key}` ({msg})")
+            } else if key.is_empty() {
+                format!("{origin}: line {line}: {msg}")
+            } else {
+                format!("{origin}: line {line}: {key}: {msg}")
+            }
+        })?;
         let chk = |k: &str, v: f64, lo: f64, hi: f64| -> Result<(), String> {
             if v.is_finite() && v > lo && v < hi {
                 Ok(())
@@ -160,7 +183,7 @@ impl Platform {
     /// Read and parse a platform file.
     pub fn load(path: &std::path::Path) -> Result<Self, String> {
         let t = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+            .map_err(|e| format!("{}: cannot read the file: {e}", path.display()))?;
         Self::parse(&t, &path.display().to_string())
     }
 

@@ -24,7 +24,10 @@ pub mod tdb;
 
 pub use flex::FlexPlant;
 pub use plant::Plant;
-pub use rigid::{validate_rig, RigidPlant, RigidState};
+pub use rigid::{
+    tdb_reach_factor, validate_rig, RigidPlant, RigidState, CURRENT_FULL_SCALE_COUNTS,
+    SENSOR_FULL_SCALE_COUNTS,
+};
 pub use tdb::{ContactParams, TouchdownStats};
 
 /// Vacuum permeability used by the force law, H/m (the classical
@@ -133,9 +136,13 @@ pub struct AmplifierParams {
 /// their contact law ([`tdb`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TouchdownParams {
-    /// Axial positions of TDB1 (AMB1 side) and TDB2, m; within the rotor.
+    /// Axial positions of TDB1 (AMB1 side) and TDB2, m; within the rotor,
+    /// TDB2 beyond TDB1 along +z.
     pub z_m: [f64; 2],
-    /// Radial clearance `C_TDB`, m; 1e-6..=0.01, below the AMB air gaps.
+    /// Radial clearance `C_TDB`, m; 1e-6..=0.01, and a rotor tilted within
+    /// it must stay clear of the radial AMBs' poles: below every radial AMB
+    /// air gap (divided by the tilt lever `1 + 2 d / L` for an AMB `d`
+    /// outboard of the TDB span `L`).
     pub radial_clearance_m: f64,
     /// Axial clearance, m; 1e-6..=0.01, below the axial AMB air gap.
     pub axial_clearance_m: f64,
@@ -382,6 +389,119 @@ pub enum PlantError {
         /// What is wrong and what to change.
         reason: String,
     },
+    /// A parameter outside the bound other parameters set (a clearance
+    /// not below a gap, a sensor range that does not cover a clearance):
+    /// `{field} = {value} {relation} {limit}{note}`.
+    Bound {
+        /// Field path of the offending parameter.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// How the value must relate to the limit, e.g. `must be smaller
+        /// than the smallest radial AMB air gap`.
+        relation: String,
+        /// The limit the other parameters give.
+        limit: f64,
+        /// Where the limit comes from, e.g. ` ({radial_amb[0].air_gap_m})`.
+        /// Field paths in braces are [`PlantError::message_with`]'s to
+        /// rename.
+        note: String,
+    },
+}
+
+/// Format a number as an operator would write it: plain decimals in the
+/// usual range, exponent notation for very small or large magnitudes, 12
+/// significant digits at most (`0.0003`, `1e-5`, `3.14`, `1e7`).
+pub fn format_number(v: f64) -> String {
+    // 12 significant digits: hides binary noise such as 0.6799999999999999.
+    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+    let a = v.abs();
+    if v == 0.0 || (1e-4..1e7).contains(&a) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// `v` (> 0) rounded to `digits` significant digits, up or down: a limit
+/// derived from other values, shown in a message rounded to the side that
+/// keeps the message true for every rejected value.
+pub fn round_significant(v: f64, digits: i32, up: bool) -> f64 {
+    if !(v.is_finite() && v > 0.0) {
+        return v;
+    }
+    let e = 10f64.powi(v.log10().floor() as i32 - (digits - 1));
+    // The division's rounding must not move an exact value a step.
+    let m = if up {
+        (v / e * (1.0 - 1e-12)).ceil()
+    } else {
+        (v / e * (1.0 + 1e-12)).floor()
+    };
+    format!("{:.*e}", (digits - 1).max(0) as usize, m * e)
+        .parse()
+        .unwrap_or(v)
+}
+
+/// `text` with every `{field path}` replaced by `key(field path)`.
+fn fill_fields(text: &str, key: &dyn Fn(&str) -> String) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(a) = rest.find('{') {
+        let Some(b) = rest[a..].find('}') else { break };
+        out.push_str(&rest[..a]);
+        out.push_str(&key(&rest[a + 1..a + b]));
+        rest = &rest[a + b + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+impl PlantError {
+    /// The field path of the offending parameter.
+    pub fn field(&self) -> &str {
+        match self {
+            PlantError::OutOfRange { field, .. }
+            | PlantError::Inconsistent { field, .. }
+            | PlantError::Bound { field, .. } => field,
+        }
+    }
+
+    /// The message with every field path renamed by `key` (a rig file's
+    /// loader gives its own keys): `key = value is out of range (allowed
+    /// min ..= max)`, `key: reason`, or `key = value relation limit note`.
+    pub fn message_with(&self, key: &dyn Fn(&str) -> String) -> String {
+        match self {
+            PlantError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            } => format!(
+                "{} = {} is out of range (allowed {} ..= {})",
+                key(field),
+                format_number(*value),
+                format_number(*min),
+                format_number(*max)
+            ),
+            PlantError::Inconsistent { field, reason } => {
+                format!("{}: {}", key(field), fill_fields(reason, key))
+            }
+            PlantError::Bound {
+                field,
+                value,
+                relation,
+                limit,
+                note,
+            } => format!(
+                "{} = {} {} {}{}",
+                key(field),
+                format_number(*value),
+                fill_fields(relation, key),
+                format_number(*limit),
+                fill_fields(note, key)
+            ),
+        }
+    }
 }
 
 impl fmt::Display for PlantError {
@@ -395,8 +515,8 @@ impl fmt::Display for PlantError {
             } => {
                 write!(f, "rig parameter {field} = {value:e} is out of range (allowed {min:e} ..= {max:e})")
             }
-            PlantError::Inconsistent { field, reason } => {
-                write!(f, "rig parameter {field}: {reason}")
+            PlantError::Inconsistent { .. } | PlantError::Bound { .. } => {
+                write!(f, "rig parameter {}", self.message_with(&|k| k.to_string()))
             }
         }
     }

@@ -178,8 +178,11 @@ impl Check<'_> {
 }
 
 /// Check every rig parameter (ranges as documented on the fields, plus
-/// consistency: positions on the rotor, AMB1 before AMB2, clearances below
-/// the gaps, integrator resolving the lags).
+/// consistency: positions on the rotor, AMB1 before AMB2 and TDB1 before
+/// TDB2; the rotor inside its TDB clearances clear of the AMB poles
+/// (radial, with the tilt lever of an AMB outboard of the TDBs, and axial)
+/// and within the sensors' full scale; the command range reaching the
+/// amplifier's limit; the rigid plant's integrator resolving the lags).
 pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
     let c = Check { r };
     c.range(
@@ -279,19 +282,28 @@ pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
     )?;
     c.on_rotor("touchdown.z_m[0]", r.touchdown.z_m[0])?;
     c.on_rotor("touchdown.z_m[1]", r.touchdown.z_m[1])?;
-    let min_gap = r.radial_amb[0].air_gap_m.min(r.radial_amb[1].air_gap_m);
+    if r.touchdown.z_m[1] <= r.touchdown.z_m[0] {
+        return Err(PlantError::Inconsistent {
+            field: "touchdown.z_m[1]".into(),
+            reason: format!(
+                "TDB2 must lie beyond TDB1 along +z (TDB1 at {} m, TDB2 at {} m)",
+                r.touchdown.z_m[0], r.touchdown.z_m[1]
+            ),
+        });
+    }
     c.range(
         "touchdown.radial_clearance_m",
         r.touchdown.radial_clearance_m,
         1e-6,
-        min_gap,
+        0.01,
     )?;
     c.range(
         "touchdown.axial_clearance_m",
         r.touchdown.axial_clearance_m,
         1e-6,
-        ax.air_gap_m,
+        0.01,
     )?;
+    check_clearances(r)?;
     r.touchdown.contact.validate("touchdown.contact")?;
     for (k, g) in r.gravity_b_m_s2.iter().enumerate() {
         c.range(&format!("gravity_b_m_s2[{k}]"), *g, -1000.0, 1000.0)?;
@@ -325,17 +337,161 @@ pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
     // The RK4 of the rigid plant must resolve the lags; the FE plant
     // integrates them exactly.
     let h = 1.0 / (r.exchange_rate_hz * r.substeps as f64);
-    let w = 2.0 * PI * r.amplifier.cutoff_hz.max(r.sensors.cutoff_hz);
+    let (f_lag, lag_field) = if r.amplifier.cutoff_hz >= r.sensors.cutoff_hz {
+        (r.amplifier.cutoff_hz, "amplifier.cutoff_hz")
+    } else {
+        (r.sensors.cutoff_hz, "sensors.cutoff_hz")
+    };
+    let w = 2.0 * PI * f_lag;
     if r.flexible.is_none() && w * h > 1.0 {
-        return Err(PlantError::Inconsistent {
+        return Err(PlantError::Bound {
             field: "substeps".into(),
-            reason: format!(
-                "{} integrator sub-steps per period (h = {:.3e} s) do not resolve the fastest lag ({:.0} Hz): 2 pi f h = {:.2} > 1; use at least {}",
-                r.substeps,
-                h,
-                w / (2.0 * PI),
-                w * h,
-                (w / r.exchange_rate_hz).ceil() as u64
+            value: r.substeps as f64,
+            relation: "must be at least".into(),
+            limit: (w / r.exchange_rate_hz).ceil(),
+            note: format!(
+                ": the rigid plant's RK4 sub-step h = 1 / ({{exchange_rate_hz}} x {{substeps}}) = {} s must resolve the fastest lag, {} Hz ({{{lag_field}}}), with 2 pi f h <= 1 (it is {:.2})",
+                crate::format_number(h),
+                crate::format_number(f_lag),
+                w * h
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The largest sensor reading in magnitude, counts (an ADC saturates at
+/// the i16 range): the sensors' full scale is this times
+/// `scaling.sensor_m_per_count`.
+pub const SENSOR_FULL_SCALE_COUNTS: f64 = i16::MAX as f64;
+/// The largest coil-current command, counts (u16).
+pub const CURRENT_FULL_SCALE_COUNTS: f64 = u16::MAX as f64;
+
+/// How far a rigid rotor held within the radial clearance `c` of both TDBs
+/// (at `z_m`) can move at axial position `z`, as a multiple of `c`: 1
+/// between the TDBs, `1 + 2 d / L` at a distance `d` outboard of the TDB
+/// span `L` (tilted, touching one TDB on each side).
+pub fn tdb_reach_factor(tdb_z_m: [f64; 2], z: f64) -> f64 {
+    let span = tdb_z_m[1] - tdb_z_m[0];
+    let d = (tdb_z_m[0] - z).max(z - tdb_z_m[1]).max(0.0);
+    1.0 + 2.0 * d / span
+}
+
+/// Clearances and ranges against each other: the rotor inside its TDB
+/// clearances must stay clear of the AMB poles and within the sensors'
+/// range, and the command range must reach the amplifier's limit.
+fn check_clearances(r: &RigParams) -> Result<(), PlantError> {
+    let td = &r.touchdown;
+    let c = td.radial_clearance_m;
+    // Radial: a rotor tilted within the TDB clearance must not reach an
+    // AMB's poles.
+    let mut worst: Option<(usize, f64, f64)> = None;
+    for (j, a) in r.radial_amb.iter().enumerate() {
+        let f = tdb_reach_factor(td.z_m, a.z_m);
+        let allowed = a.air_gap_m / f;
+        if worst.is_none_or(|(_, w, _)| allowed < w) {
+            worst = Some((j, allowed, f));
+        }
+    }
+    if let Some((j, allowed, f)) = worst {
+        if c >= allowed {
+            let (relation, note) = if f == 1.0 {
+                (
+                    "must be smaller than the smallest radial AMB air gap".to_string(),
+                    format!(" ({{radial_amb[{j}].air_gap_m}})"),
+                )
+            } else {
+                (
+                    "must be smaller than".to_string(),
+                    format!(
+                        ": AMB{} ({{radial_amb[{j}].z_m}}) lies {} m outboard of the touchdown bearings, where a rotor tilted within their clearance moves {} times as far, and its air gap is {} ({{radial_amb[{j}].air_gap_m}})",
+                        j + 1,
+                        crate::format_number((td.z_m[0] - r.radial_amb[j].z_m).max(r.radial_amb[j].z_m - td.z_m[1])),
+                        crate::format_number(crate::round_significant(f, 4, true)),
+                        crate::format_number(r.radial_amb[j].air_gap_m)
+                    ),
+                )
+            };
+            return Err(PlantError::Bound {
+                field: "touchdown.radial_clearance_m".into(),
+                value: c,
+                relation,
+                // Shown rounded down: the message stays true.
+                limit: if f == 1.0 {
+                    allowed
+                } else {
+                    crate::round_significant(allowed, 4, false)
+                },
+                note,
+            });
+        }
+    }
+    if td.axial_clearance_m >= r.axial_amb.air_gap_m {
+        return Err(PlantError::Bound {
+            field: "touchdown.axial_clearance_m".into(),
+            value: td.axial_clearance_m,
+            relation: "must be smaller than the axial AMB air gap".into(),
+            limit: r.axial_amb.air_gap_m,
+            note: " ({axial_amb.air_gap_m})".into(),
+        });
+    }
+    // Sensors: the controller must see the rotor wherever the TDBs let it
+    // be, at both radial sensor planes and axially.
+    let mut reach = (
+        td.axial_clearance_m,
+        "the axial touchdown clearance".to_string(),
+        "touchdown.axial_clearance_m".to_string(),
+    );
+    for (j, &z) in r.sensors.plane_z_m.iter().enumerate() {
+        let f = tdb_reach_factor(td.z_m, z);
+        if c * f > reach.0 {
+            let what = if f == 1.0 {
+                "the radial touchdown clearance".to_string()
+            } else {
+                format!(
+                    "the rotor's reach at sensor plane {} ({{sensors.plane_z_m[{j}]}}), outboard of the touchdown bearings: {} times the radial touchdown clearance",
+                    j + 1,
+                    crate::format_number(crate::round_significant(f, 4, true))
+                )
+            };
+            reach = (c * f, what, "touchdown.radial_clearance_m".to_string());
+        }
+    }
+    let res = r.scaling.sensor_m_per_count;
+    let min_res = crate::round_significant(reach.0 / SENSOR_FULL_SCALE_COUNTS, 3, true);
+    if res < min_res {
+        return Err(PlantError::Bound {
+            field: "scaling.sensor_m_per_count".into(),
+            value: res,
+            relation: "must be at least".into(),
+            limit: min_res,
+            note: format!(
+                ": the sensors' full scale, {} counts x the resolution = {} m, must cover {}, {} m ({{{}}}), or the controller cannot see the rotor on its touchdown bearings",
+                SENSOR_FULL_SCALE_COUNTS,
+                crate::format_number(res * SENSOR_FULL_SCALE_COUNTS),
+                reach.1,
+                crate::format_number(crate::round_significant(reach.0, 4, true)),
+                reach.2
+            ),
+        });
+    }
+    let ires = r.scaling.current_a_per_count;
+    let min_ires = crate::round_significant(
+        r.amplifier.max_current_a / CURRENT_FULL_SCALE_COUNTS,
+        3,
+        true,
+    );
+    if ires < min_ires {
+        return Err(PlantError::Bound {
+            field: "scaling.current_a_per_count".into(),
+            value: ires,
+            relation: "must be at least".into(),
+            limit: min_ires,
+            note: format!(
+                ": the current command's full scale, {} counts x the resolution = {} A, must reach the amplifier's largest current, {} A ({{amplifier.max_current_a}})",
+                CURRENT_FULL_SCALE_COUNTS,
+                crate::format_number(ires * CURRENT_FULL_SCALE_COUNTS),
+                crate::format_number(r.amplifier.max_current_a)
             ),
         });
     }

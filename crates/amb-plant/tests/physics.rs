@@ -447,7 +447,7 @@ fn invalid_rigs_are_rejected_with_the_field() {
     assert!(RigidPlant::new(&rig)
         .unwrap_err()
         .to_string()
-        .contains("use at least 4"));
+        .starts_with("rig parameter substeps = 2 must be at least 4: "));
     let mut rig = seed_rig();
     rig.rotor.mass_kg = f64::NAN;
     assert!(RigidPlant::new(&rig).is_err());

@@ -16,8 +16,8 @@ use clap::{Parser, Subcommand};
 use serde_json::{json, Value};
 
 use amb_cli::{
-    levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, CommonArgs, CtrlArgs,
-    LinkKind, PlantArgs,
+    levitation_check, load_ctrl, load_rig, plant_loop_config, print_json, refuse, CommonArgs,
+    CtrlArgs, LinkKind, PlantArgs,
 };
 use amb_hil::trace::{Recorder, TraceSink};
 
@@ -264,7 +264,7 @@ fn main() -> std::process::ExitCode {
                     }
                     Ok(())
                 }
-                Err(e) => Err(anyhow::Error::msg(e)),
+                Err(e) => Err(amb_cli::usage::refused(e)),
             }
         }
         Cmd::Plant(a) => {
@@ -278,7 +278,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("amb: error: {e:#}");
-            std::process::ExitCode::from(1)
+            std::process::ExitCode::from(amb_cli::exit_code_of(&e))
         }
     }
 }
@@ -319,9 +319,15 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         busy_tail_us: 0,
         motion: a.motion.clone(),
     };
+    if !(a.duration > 0.0 && a.duration <= 86_400.0) {
+        refuse!(
+            "--duration {} is out of range (allowed > 0 ..= 86400 s)",
+            a.duration
+        );
+    }
     if let Some(f) = a.lowpass_hz {
         if !(f.is_finite() && f > 0.0) {
-            bail!(
+            refuse!(
                 "--lowpass-hz {f} is out of range (allowed: > 0 Hz, below half the exchange rate)"
             );
         }
@@ -330,7 +336,7 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         .analyse_from_s
         .unwrap_or(if a.duration > 4.0 { 2.0 } else { 0.0 });
     if !(from_s.is_finite() && from_s >= 0.0 && from_s < a.duration) {
-        bail!(
+        refuse!(
             "--analyse-from-s {from_s} is out of range (allowed 0 ..< --duration {})",
             a.duration
         );
@@ -338,7 +344,7 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
     for (flag, v) in [("--drop-at", a.drop_at_s), ("--liftoff-at", a.liftoff_at_s)] {
         if let Some(t) = v {
             if !(t.is_finite() && t >= 0.0 && t < a.duration) {
-                bail!(
+                refuse!(
                     "{flag} {t} is out of range (allowed 0 ..< --duration {})",
                     a.duration
                 );
@@ -347,19 +353,27 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
     }
     if let (Some(d), Some(l)) = (a.drop_at_s, a.liftoff_at_s) {
         if l <= d {
-            bail!("--liftoff-at {l} must come after --drop-at {d}");
+            refuse!("--liftoff-at {l} must come after --drop-at {d}");
         }
     }
     let mut rig = load_rig(&common)?;
     if let Some(rpm) = a.speed_rpm {
         if !(rpm.is_finite() && rpm.abs() <= 1e6) {
-            bail!("--speed-rpm {rpm} is out of range (allowed -1e6 ..= 1e6 r/min)");
+            refuse!("--speed-rpm {rpm} is out of range (allowed -1e6 ..= 1e6 r/min)");
         }
         rig.spin = amb_plant::SpinProfile {
             start_rpm: rpm,
             end_rpm: rpm,
             ramp_s: 0.0,
         };
+    }
+    if let Some(f) = a.lowpass_hz {
+        if f >= 0.5 * rig.exchange_rate_hz {
+            refuse!(
+                "--lowpass-hz {f} is out of range (allowed: below half the exchange rate, {} Hz)",
+                0.5 * rig.exchange_rate_hz
+            );
+        }
     }
     let mut ctrl = load_ctrl(&common, &rig)?;
     let mut plant = amb_cli::build_plant(&common, &rig)?;
@@ -444,10 +458,18 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
 
 fn jitter_cmd(a: JitterArgs) -> Result<()> {
     if !(a.duration.is_finite() && a.duration > 0.0) {
-        bail!("--duration {} is out of range (allowed > 0 s)", a.duration);
+        refuse!("--duration {} is out of range (allowed > 0 s)", a.duration);
     }
     let rig = load_rig(&a.common)?;
     load_ctrl(&a.common, &rig)?;
+    amb_cli::build_plant(&a.common, &rig)?;
+    if !(1..=100).contains(&a.rounds) {
+        refuse!("--rounds {} is out of range (allowed 1 ..= 100)", a.rounds);
+    }
+    amb_cli::can::check_bus_load(&a.common, Mode::Realtime, rig.exchange_rate_hz)?;
+    if a.common.link == LinkKind::Can {
+        amb_cli::can::layout(&a.common)?;
+    }
     let (pcpu, _) = amb_cli::pair_cpus(&a.common);
     let mut hil_args = common_args(&a.common, Mode::Realtime, "default");
     // `common_args` carries the mode for the children; `amb hil` sets it.
@@ -499,14 +521,16 @@ fn jitter_cmd(a: JitterArgs) -> Result<()> {
 }
 
 fn modal_cmd(a: ModalArgs) -> Result<()> {
-    let rig = amb_config::load_rig(&amb_cli::resolve(&a.rig))?;
+    let rig_file = amb_cli::resolve(&a.rig);
+    let rig = amb_config::load_rig(&rig_file)?;
     let Some(fx) = &rig.flexible else {
-        bail!(
+        refuse!(
             "{}: this rig has a rigid rotor ([rotor]); modal analysis needs a finite-element rotor ([shaft])",
             a.rig.display()
         );
     };
-    let plant = amb_plant::FlexPlant::new(&rig)?;
+    let plant = amb_plant::FlexPlant::new(&rig)
+        .map_err(|e| amb_config::rig_error(&rig_file.display().to_string(), &e))?;
     let mut model = fx.rotor.clone();
     model.stations_z_m.extend(rig.planes_z_m());
     let asm = model
@@ -712,7 +736,11 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     // Check the configs here first: one clear error instead of one per child.
     let rig = load_rig(&a.run.common)?;
     load_ctrl(&a.run.common, &rig)?;
+    amb_cli::build_plant(&a.run.common, &rig)?;
     plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
+    if a.run.common.link == LinkKind::Can {
+        amb_cli::can::layout(&a.run.common)?;
+    }
     amb_cli::exit_on_refusal(
         "amb",
         amb_cli::can::check_bus_load(&a.run.common, a.run.mode, rig.exchange_rate_hz),
