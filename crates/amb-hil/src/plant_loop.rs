@@ -470,7 +470,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         }
         if !muted {
             link.send(&sample)?;
-            if cfg.status_interval > 0 && k % cfg.status_interval == 0 {
+            if cfg.status_interval > 0 && k.is_multiple_of(cfg.status_interval) {
                 let rejected = link.stats().rejected() + rep.rejected_range;
                 link.send_status(&Status {
                     state: amps_off as u8,
