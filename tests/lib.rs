@@ -86,3 +86,12 @@ pub fn guest() -> Option<PathBuf> {
     assert!(g.exists(), "{} missing", g.display());
     Some(g)
 }
+
+/// `hil/vcan-guest amb ARGS...`: `amb` run inside the vcan guest, its last
+/// JSON line; `None` when the guest is skipped.
+pub fn guest_amb(args: &[&str]) -> Option<Value> {
+    let g = guest()?;
+    Some(run_json(
+        Command::new(g).arg(bin_dir().join("amb")).args(args),
+    ))
+}

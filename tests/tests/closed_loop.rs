@@ -3,7 +3,7 @@
 //! must be bit-identical across every link.
 use std::sync::OnceLock;
 
-use amb_integration_tests::{bin_dir, guest, hil, run_json, serial};
+use amb_integration_tests::{bin_dir, guest_amb, hil, run_json, serial};
 use serde_json::Value;
 
 const DURATION: &str = "0.5";
@@ -99,9 +99,7 @@ fn standalone_processes_with_an_explicit_instance_close_the_loop() {
 /// `amb hil` over CAN (or CAN FD) in lockstep inside the vcan guest, with
 /// `extra` arguments; `None` when the guest is skipped.
 fn guest_hil_with(fd: bool, extra: &[&str]) -> Option<Value> {
-    let g = guest()?;
-    let mut cmd = std::process::Command::new(g);
-    cmd.arg(bin_dir().join("amb")).args([
+    let mut args = vec![
         "hil",
         "--link",
         "can",
@@ -112,12 +110,12 @@ fn guest_hil_with(fd: bool, extra: &[&str]) -> Option<Value> {
         "--duration",
         DURATION,
         "--json",
-    ]);
-    cmd.args(extra);
+    ];
+    args.extend_from_slice(extra);
     if fd {
-        cmd.arg("--can-fd");
+        args.push("--can-fd");
     }
-    Some(run_json(&mut cmd))
+    guest_amb(&args)
 }
 
 fn guest_hil(fd: bool) -> Option<Value> {

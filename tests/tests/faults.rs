@@ -4,7 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use amb_integration_tests::{amb_json, bin_dir, guest, hil, root, run_json, serial};
+use amb_integration_tests::{amb_json, bin_dir, guest_amb, hil, root, serial};
 use serde_json::Value;
 
 fn fault<'a>(v: &'a Value, kind: &str) -> &'a Value {
@@ -131,9 +131,8 @@ fn lost_and_corrupted_frames_over_iceoryx2_are_rejected_and_change_nothing() {
 #[test]
 fn corrupted_can_frames_in_the_guest_are_all_rejected_and_none_is_applied() {
     let _serial = serial();
-    let Some(g) = guest() else { return };
     let clean = hil("inproc", "lockstep", "1", &[]);
-    let v = run_json(Command::new(g).arg(bin_dir().join("amb")).args([
+    let Some(v) = guest_amb(&[
         "hil",
         "--link",
         "can",
@@ -146,7 +145,9 @@ fn corrupted_can_frames_in_the_guest_are_all_rejected_and_none_is_applied() {
         "--fault",
         "corrupt-frames=0.01",
         "--json",
-    ]));
+    ]) else {
+        return;
+    };
     let f = fault(&v, "corrupt-frames");
     let injected = f["injected"].as_u64().unwrap();
     // 4 frames per classic command, 1 %: about 400 in 10000 periods.
