@@ -169,9 +169,26 @@ impl<'a> Tab<'a> {
 
 const TOP_KEYS: &str = "name, description, rest_origin_i_m, platform_centre_i_m, duration_s, and one of [zhang2023], [[component]], [move], [replay]";
 
+/// What a TOML error says: its message, or (the toml crate leaves the
+/// message empty for some syntax errors, e.g. a control character in a
+/// comment) the first line of its report, which gives the position.
+pub(crate) fn toml_message(e: &toml::de::Error) -> String {
+    let m = e.message().trim();
+    if m.is_empty() {
+        let s = e.to_string();
+        s.lines()
+            .next()
+            .unwrap_or("invalid TOML")
+            .trim()
+            .to_string()
+    } else {
+        m.to_string()
+    }
+}
+
 pub(crate) fn parse(text: &str, origin: &str) -> R<Motion> {
     let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        err(origin, "", format!("not valid TOML: {}", e.message()))
+        err(origin, "", format!("not valid TOML: {}", toml_message(&e)))
     })?;
     let mut top = Tab::new(origin, String::new(), &root);
     let stem = std::path::Path::new(origin)

@@ -82,8 +82,8 @@ fn circle(r: f64, deg: f64) -> V3 {
 impl Platform {
     /// Parse a platform file's text (`origin` names it in errors).
     pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let cfg: PlatformConfig =
-            toml::from_str(text).map_err(|e| format!("{origin}: {}", e.message()))?;
+        let cfg: PlatformConfig = toml::from_str(text)
+            .map_err(|e| format!("{origin}: {}", crate::file::toml_message(&e)))?;
         let chk = |k: &str, v: f64, lo: f64, hi: f64| -> Result<(), String> {
             if v.is_finite() && v > lo && v < hi {
                 Ok(())
