@@ -182,11 +182,17 @@ fn key_at(text: &str, offset: usize) -> String {
         .rev()
         .find_map(header_of)
         .unwrap_or_default();
-    let key = line
+    // A comment line has no key, whatever it holds.
+    let code = if line.trim_start().starts_with('#') {
+        ""
+    } else {
+        line
+    };
+    let key = code
         .split('=')
         .next()
         .map(str::trim)
-        .filter(|k| !k.is_empty() && line.contains('='))
+        .filter(|k| !k.is_empty() && code.contains('='))
         .unwrap_or("");
     match (table.is_empty(), key.is_empty()) {
         (_, true) => table,
@@ -202,8 +208,20 @@ fn quoted(msg: &str) -> Option<&str> {
     Some(&msg[a..b])
 }
 
-fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+/// A TOML error's message on one line; the toml crate says nothing for
+/// some lexer errors (a control character in a comment): then
+/// `unexpected character`.
+fn toml_message(e: &toml::de::Error) -> String {
     let msg = e.message().trim().replace('\n', "; ");
+    if msg.is_empty() {
+        "unexpected character".into()
+    } else {
+        msg
+    }
+}
+
+fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+    let msg = toml_message(e);
     let Some(span) = e.span() else {
         return ConfigError {
             file: file.to_string(),
@@ -259,7 +277,7 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
     // Syntax first: a syntax error is reported as one, not as a bad value
     // of the key on its line.
     if let Err(e) = text.parse::<toml::Table>() {
-        let msg = e.message().trim().replace('\n', "; ");
+        let msg = toml_message(&e);
         let (message, key) = match e.span() {
             Some(span) => {
                 let (line, col) = line_col(text, span.start);

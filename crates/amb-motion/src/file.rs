@@ -179,7 +179,12 @@ pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
 /// A TOML syntax error on one line: `TOML syntax error at line L, column
 /// C: what`.
 pub(crate) fn toml_syntax_message(text: &str, e: &toml::de::Error) -> String {
-    let msg = e.message().trim().replace('\n', "; ");
+    let mut msg = e.message().trim().replace('\n', "; ");
+    if msg.is_empty() {
+        // The toml crate says nothing for some lexer errors, e.g. a
+        // control character in a comment.
+        msg = "unexpected character".into();
+    }
     match e.span() {
         Some(span) => {
             let (line, col) = line_col(text, span.start);
