@@ -448,7 +448,7 @@ fn fault_agent(
     events: std::sync::Arc<crossbeam::queue::ArrayQueue<(FaultKind, u64)>>,
     pid: std::sync::Arc<std::sync::atomic::AtomicI32>,
     done: std::sync::Arc<std::sync::atomic::AtomicBool>,
-) {
+) -> std::thread::JoinHandle<()> {
     use std::io::{BufRead, Write};
     use std::sync::atomic::Ordering;
     let p = pid.clone();
@@ -462,16 +462,19 @@ fn fault_agent(
         }
     });
     std::thread::spawn(move || loop {
+        // Read the flag first: what was queued before it was set is
+        // printed by the drain that follows.
+        let finished = done.load(Ordering::Acquire);
         while let Some((kind, tick)) = events.pop() {
             let mut out = std::io::stdout().lock();
             let _ = writeln!(out, "{{\"event\":\"{}\",\"tick\":{tick}}}", kind.name());
             let _ = out.flush();
         }
-        if done.load(Ordering::Relaxed) {
+        if finished {
             break;
         }
         std::thread::sleep(Duration::from_millis(1));
-    });
+    })
 }
 
 /// The body of the plant process: opens the link, waits for the controller,
@@ -496,10 +499,11 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
         std::sync::atomic::Ordering::Relaxed,
     );
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut agent = None;
     if process_faults {
         let q = std::sync::Arc::new(crossbeam::queue::ArrayQueue::new(64));
         cfg.events = Some(q.clone());
-        fault_agent(q, cfg.ctrl_pid.clone(), done.clone());
+        agent = Some(fault_agent(q, cfg.ctrl_pid.clone(), done.clone()));
     }
     can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
     let mut link = open_plant_link(args)?;
@@ -517,9 +521,11 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     plant_loop::handshake(&mut link, cfg.handshake_timeout)?;
     let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
     let trace = rec.finish().context("writing the trace")?;
-    // Let the agent print what is left, then stop it.
-    std::thread::sleep(Duration::from_millis(if process_faults { 5 } else { 0 }));
-    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    // The agent prints what is left, then stops.
+    done.store(true, std::sync::atomic::Ordering::Release);
+    if let Some(a) = agent {
+        let _ = a.join();
+    }
     let rep = rep?;
     let mut v = summary::plant(&rep, &trace, &rt);
     v["touchdown_stats"] = touchdown_json(&rig, &plant.touchdown());

@@ -96,18 +96,14 @@ impl FaultKind {
         )
     }
 
-    /// True if the controller process applies it (its sender's frames,
-    /// its receiver's delay); else the plant process does.
-    pub fn applied_by_ctrl(self) -> bool {
-        matches!(
-            self,
-            FaultKind::DropFrames | FaultKind::CorruptFrames | FaultKind::DelaySamplesUs
-        )
-    }
-
     /// True if it needs two processes.
     pub fn needs_processes(self) -> bool {
         matches!(self, FaultKind::KillCtrl | FaultKind::RestartCtrl)
+    }
+
+    /// True if it acts on a link between processes (a receiver's delay).
+    pub fn needs_link(self) -> bool {
+        matches!(self, FaultKind::DelayUs | FaultKind::DelaySamplesUs)
     }
 
     /// True if it needs a link with wire frames (iceoryx2, CAN).
@@ -235,6 +231,11 @@ pub fn check(faults: &[FaultSpec], duration_s: f64, link: &str) -> Result<(), Fa
         if f.kind.needs_processes() && link == "inproc" {
             return Err(FaultSpecError(format!(
                 "--fault {f}: needs the controller as its own process (--link iceoryx2 or can)"
+            )));
+        }
+        if f.kind.needs_link() && link == "inproc" {
+            return Err(FaultSpecError(format!(
+                "--fault {f}: delays act on a link between processes (use --link iceoryx2 or can)"
             )));
         }
         if f.kind.needs_wire() && link == "inproc" {
@@ -394,7 +395,9 @@ mod tests {
             .unwrap_err()
             .0;
         assert!(e.contains("twice"), "{e}");
-        assert!(check(&[f("delay-us=5"), f("nan@1")], 4.0, "inproc").is_ok());
+        assert!(check(&[f("mute-plant@1:0.5"), f("nan@2")], 4.0, "inproc").is_ok());
+        let e = check(&[f("delay-us=5")], 4.0, "inproc").unwrap_err().0;
+        assert!(e.contains("between processes"), "{e}");
     }
 
     #[test]

@@ -222,9 +222,6 @@ pub fn handshake<L: PlantEnd>(link: &mut L, timeout: Duration) -> Result<(), Pla
     Ok(())
 }
 
-/// Size of the ring of sample send times (ticks).
-const SENT_RING: usize = 1024;
-
 /// True if every value of the observation is finite.
 fn finite(o: &Observation) -> bool {
     o.sensor_displacement_m
@@ -278,7 +275,6 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut armed = false;
     let mut amps_off = false;
     let mut off_since = 0u64;
-    let mut sent_ns = [0u64; SENT_RING];
     let mut next_fault = 0usize;
     let mut mute_until = 0u64;
     let mut prev_obs = plant.observe();
@@ -481,7 +477,6 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             }
         }
         let sent_at_ns = monotonic_ns();
-        sent_ns[(k as usize) % SENT_RING] = sent_at_ns;
         prev_sample = (!muted).then_some(sample);
         if last {
             end_sample = Some(sample);

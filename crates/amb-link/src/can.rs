@@ -316,30 +316,23 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
     }
 
     fn feed(&mut self, frame: &CanAnyFrame) -> Option<Rx> {
-        // The peer's status frames are its own id, not one of the messages.
-        if let CanAnyFrame::Normal(f) = frame {
-            if self.status_rx.owns(from_socketcan_id(f.id())) && !self.layout.fd {
-                self.status_rx.feed(f.data());
-                return None;
-            }
-        }
-        if let CanAnyFrame::Fd(f) = frame {
-            if self.status_rx.owns(from_socketcan_id(f.id())) && self.layout.fd {
-                self.status_rx.feed(f.data());
-                return None;
-            }
-        }
-        match frame {
-            CanAnyFrame::Normal(f) => self.dec.feed(from_socketcan_id(f.id()), f.data(), false),
-            CanAnyFrame::Fd(f) => self.dec.feed(from_socketcan_id(f.id()), f.data(), true),
+        let (id, data, fd): (CanId, &[u8], bool) = match frame {
+            CanAnyFrame::Normal(f) => (from_socketcan_id(f.id()), f.data(), false),
+            CanAnyFrame::Fd(f) => (from_socketcan_id(f.id()), f.data(), true),
             // A remote frame on one of our ids has the wrong kind; elsewhere
             // it is foreign.
-            CanAnyFrame::Remote(f) => self.dec.feed(from_socketcan_id(f.id()), &[], false),
+            CanAnyFrame::Remote(f) => (from_socketcan_id(f.id()), &[], false),
             // Not subscribed (error mask 0); if one comes anyway, its id is
             // an error class, not ours.
-            CanAnyFrame::Error(_) => self.dec.feed(CanId::Extended(u32::MAX), &[], false),
+            CanAnyFrame::Error(_) => (CanId::Extended(u32::MAX), &[], false),
+        };
+        // The peer's status frames are its own id, not one of the messages.
+        let data_frame = matches!(frame, CanAnyFrame::Normal(_) | CanAnyFrame::Fd(_));
+        if data_frame && fd == self.layout.fd && self.status_rx.owns(id) {
+            self.status_rx.feed(data);
+            return None;
         }
-        .message()
+        self.dec.feed(id, data, fd).message()
     }
 
     /// Waits until the socket is readable or `deadline` passes.

@@ -675,18 +675,6 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let mut plant = amb_cli::build_plant(&a.run.common, &rig)?;
     let mut pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
     amb_cli::check_faults(&a.run.common, a.run.duration)?;
-    if let Some(f) = a
-        .run
-        .common
-        .faults
-        .iter()
-        .find(|f| matches!(f.kind, FaultKind::DelayUs | FaultKind::DelaySamplesUs))
-    {
-        return Err(amb_hil::faults::FaultSpecError(format!(
-            "--fault {f}: delays act on a link between processes (use --link iceoryx2 or can)"
-        ))
-        .into());
-    }
     pcfg.faults = amb_hil::faults::plant_schedule(&a.run.common.faults, rig.period_s());
     let ccfg = amb_cli::ctrl_loop_config(a.run.mode, &rig, &ctrl);
     let sink = TraceSink::new(levitation_check(&rig), a.run.trace.as_deref())?;
