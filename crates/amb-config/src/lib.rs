@@ -95,7 +95,10 @@
 //! amplifier's.
 #![forbid(unsafe_code)]
 
-use amb_control::{AxisParams, ControlError, ControllerParams, LevitationParams, StartMode};
+use amb_control::{
+    AxisParams, CogParams, ControlError, ControllerParams, Coordinates, GainSchedule,
+    LevitationParams, PidGains, StartMode,
+};
 use amb_plant::{
     AmplifierParams, AxialAmbParams, FlexParams, PlantError, RadialAmbParams, RigParams,
     RotorParams, SensorParams, SpinProfile, TouchdownParams, Unbalance,
@@ -943,6 +946,168 @@ struct RawController {
     #[serde(default)]
     levitation: RawLevitation,
     plant_timeout_periods: Option<i64>,
+    coordinates: Option<String>,
+    cog: Option<RawCog>,
+    #[serde(default)]
+    schedule: Vec<RawSchedulePoint>,
+}
+
+/// `[cog]`: `[cog.translation]` and `[cog.tilt]` gain sets.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCog {
+    translation: RawGains,
+    tilt: RawGains,
+}
+
+/// A COG coordinate's gains (`d_filter_hz` optional: the radial one).
+#[derive(Deserialize, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct RawGains {
+    kp_a_per_m: f64,
+    ki_a_per_m_s: f64,
+    kd_a_s_per_m: f64,
+    d_filter_hz: Option<f64>,
+}
+
+/// One `[[schedule]]` point.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSchedulePoint {
+    speed_rpm: f64,
+    #[serde(default)]
+    radial: RawScale,
+    #[serde(default)]
+    axial: RawScale,
+}
+
+/// Gain multipliers of a group at a schedule point; each default 1.
+#[derive(Deserialize, Default, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct RawScale {
+    kp_scale: Option<f64>,
+    ki_scale: Option<f64>,
+    kd_scale: Option<f64>,
+}
+
+/// `coordinates` and `[cog]`: the COG geometry comes from the rig (sensor
+/// planes, AMB planes, centre of mass).
+fn coordinates_of(
+    raw: &RawController,
+    rig: &RigParams,
+    origin: &str,
+) -> Result<Coordinates, ConfigError> {
+    let cog = match raw.coordinates.as_deref() {
+        None | Some("bearing") => {
+            if raw.cog.is_some() {
+                return Err(cfg_err(
+                    origin,
+                    "cog",
+                    "[cog] gains are given but coordinates is \"bearing\" (the default); set coordinates = \"cog\" or drop [cog]".into(),
+                ));
+            }
+            return Ok(Coordinates::Bearing);
+        }
+        Some("cog") => match &raw.cog {
+            Some(c) => c,
+            None => {
+                return Err(cfg_err(
+                    origin,
+                    "cog",
+                    "coordinates = \"cog\" needs [cog.translation] and [cog.tilt] gain tables"
+                        .into(),
+                ))
+            }
+        },
+        Some(other) => {
+            return Err(cfg_err(
+                origin,
+                "coordinates",
+                format!("\"{other}\" is not a coordinate choice (allowed: \"bearing\", \"cog\")"),
+            ))
+        }
+    };
+    let gains = |g: &RawGains| PidGains {
+        kp_a_per_m: g.kp_a_per_m,
+        ki_a_per_m_s: g.ki_a_per_m_s,
+        kd_a_s_per_m: g.kd_a_s_per_m,
+        d_filter_hz: g.d_filter_hz.unwrap_or(raw.radial.d_filter_hz),
+    };
+    Ok(Coordinates::Cog(CogParams {
+        sensor_z_m: rig.sensors.plane_z_m,
+        bearing_z_m: [rig.radial_amb[0].z_m, rig.radial_amb[1].z_m],
+        cog_z_m: rig.rotor.center_of_mass_z_m,
+        translation: gains(&cog.translation),
+        tilt: gains(&cog.tilt),
+    }))
+}
+
+/// `[[schedule]]`: at most `MAX_SCHEDULE_POINTS` points by strictly
+/// increasing `speed_rpm` (0..=1e6), multipliers 0..=10 (default 1).
+fn schedule_of(raw: &RawController, origin: &str) -> Result<GainSchedule, ConfigError> {
+    use amb_control::{GainScale, SchedulePoint, MAX_SCHEDULE_POINTS};
+    let n = raw.schedule.len();
+    if n > MAX_SCHEDULE_POINTS {
+        return Err(cfg_err(
+            origin,
+            "schedule",
+            format!("{n} schedule points given; at most {MAX_SCHEDULE_POINTS}"),
+        ));
+    }
+    let mut out = GainSchedule::NONE;
+    out.len = n;
+    for (i, p) in raw.schedule.iter().enumerate() {
+        let key = format!("schedule[{i}].speed_rpm");
+        let v = p.speed_rpm;
+        if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
+            return Err(range_error(origin, key, v, 0.0, 1e6));
+        }
+        if i > 0 && v <= raw.schedule[i - 1].speed_rpm {
+            return Err(cfg_err(
+                origin,
+                &key,
+                format!(
+                    "{} must be larger than schedule[{}].speed_rpm = {} (points by strictly increasing speed)",
+                    num(v),
+                    i - 1,
+                    num(raw.schedule[i - 1].speed_rpm)
+                ),
+            ));
+        }
+        let mut scales = [GainScale::ONE; 2];
+        for (g, (group, r)) in [("radial", &p.radial), ("axial", &p.axial)]
+            .into_iter()
+            .enumerate()
+        {
+            for (name, val, slot) in [
+                ("kp_scale", r.kp_scale, 0),
+                ("ki_scale", r.ki_scale, 1),
+                ("kd_scale", r.kd_scale, 2),
+            ] {
+                let x = val.unwrap_or(1.0);
+                if !(x.is_finite() && (0.0..=10.0).contains(&x)) {
+                    return Err(range_error(
+                        origin,
+                        format!("schedule[{i}].{group}.{name}"),
+                        x,
+                        0.0,
+                        10.0,
+                    ));
+                }
+                match slot {
+                    0 => scales[g].kp = x,
+                    1 => scales[g].ki = x,
+                    _ => scales[g].kd = x,
+                }
+            }
+        }
+        out.points[i] = SchedulePoint {
+            speed_rpm: v,
+            radial: scales[0],
+            axial: scales[1],
+        };
+    }
+    Ok(out)
 }
 
 /// `[levitation]`: every key optional.
@@ -1027,9 +1192,11 @@ struct RawAxis {
 #[serde(deny_unknown_fields)]
 struct RawFilter {
     kind: String,
-    freq_hz: f64,
-    damping: f64,
+    freq_hz: Option<f64>,
+    damping: Option<f64>,
     depth: Option<f64>,
+    zero_hz: Option<f64>,
+    pole_hz: Option<f64>,
 }
 
 /// The measurement filters of a group (`radial` or `axial`).
@@ -1051,28 +1218,69 @@ fn filters_of(
     }
     let mut out = [Filter::None; MAX_FILTERS];
     for (k, f) in raw.filter.iter().enumerate() {
+        let at = |key: &str| format!("{group}.filter[{k}].{key}");
+        // A key the kind does not have, or one it needs and lacks.
+        let extra = |key: &str, kind: &str, keys: &str| {
+            cfg_err(
+                origin,
+                &at(key),
+                format!("a {kind} has no {key} (its keys: kind, {keys})"),
+            )
+        };
+        let need = |v: Option<f64>, key: &str, kind: &str| {
+            v.ok_or_else(|| cfg_err(origin, &at(key), format!("a {kind} needs {key}")))
+        };
         out[k] = match f.kind.as_str() {
-            "notch" => Filter::Notch {
-                freq_hz: f.freq_hz,
-                damping: f.damping,
-                depth: f.depth.unwrap_or(0.0),
-            },
-            "lowpass2" if f.depth.is_none() => Filter::LowPass2 {
-                freq_hz: f.freq_hz,
-                damping: f.damping,
-            },
-            "lowpass2" => {
-                return Err(cfg_err(
-                    origin,
-                    &format!("{group}.filter[{k}].depth"),
-                    "a lowpass2 has no depth (only notches do)".into(),
-                ))
+            "notch" | "lowpass2" => {
+                let keys = if f.kind == "notch" {
+                    "freq_hz, damping, depth"
+                } else {
+                    "freq_hz, damping"
+                };
+                if f.zero_hz.is_some() {
+                    return Err(extra("zero_hz", &f.kind, keys));
+                }
+                if f.pole_hz.is_some() {
+                    return Err(extra("pole_hz", &f.kind, keys));
+                }
+                let freq_hz = need(f.freq_hz, "freq_hz", &f.kind)?;
+                let damping = need(f.damping, "damping", &f.kind)?;
+                if f.kind == "notch" {
+                    Filter::Notch {
+                        freq_hz,
+                        damping,
+                        depth: f.depth.unwrap_or(0.0),
+                    }
+                } else if f.depth.is_none() {
+                    Filter::LowPass2 { freq_hz, damping }
+                } else {
+                    return Err(cfg_err(
+                        origin,
+                        &at("depth"),
+                        "a lowpass2 has no depth (only notches do)".into(),
+                    ));
+                }
+            }
+            "lead_lag" => {
+                for (key, v) in [
+                    ("freq_hz", f.freq_hz),
+                    ("damping", f.damping),
+                    ("depth", f.depth),
+                ] {
+                    if v.is_some() {
+                        return Err(extra(key, "lead_lag", "zero_hz, pole_hz"));
+                    }
+                }
+                Filter::LeadLag {
+                    zero_hz: need(f.zero_hz, "zero_hz", "lead_lag")?,
+                    pole_hz: need(f.pole_hz, "pole_hz", "lead_lag")?,
+                }
             }
             other => {
                 return Err(cfg_err(
                     origin,
-                    &format!("{group}.filter[{k}].kind"),
-                    format!("\"{other}\" is not a filter kind (allowed: \"notch\", \"lowpass2\")"),
+                    &at("kind"),
+                    format!("\"{other}\" is not a filter kind (allowed: \"notch\", \"lowpass2\", \"lead_lag\")"),
                 ))
             }
         };
@@ -1228,6 +1436,8 @@ pub fn parse_controller(
             1e5,
         ));
     }
+    let coordinates = coordinates_of(&raw, rig, origin)?;
+    let schedule = schedule_of(&raw, origin)?;
     let params = ControllerParams {
         period_s: rig.period_s(),
         scaling: rig.scaling,
@@ -1235,6 +1445,8 @@ pub fn parse_controller(
         start,
         levitation: raw.levitation.into_params(rig),
         plant_timeout_periods: timeout as u32,
+        coordinates,
+        schedule,
     };
     // Before the controller's own ranges: a limit set by the rig is the
     // one to report (a NaN passes here and is refused there).
@@ -1247,7 +1459,7 @@ pub fn parse_controller(
             }
             e
         }
-        ControlError::OutOfRange { axis: None, field, value, min, max } if field.starts_with("levitation.") => range_error(origin, field.to_string(), value, min, max),
+        ControlError::OutOfRange { axis: None, field, value, min, max } if field.starts_with("levitation.") || field.starts_with("cog.") || field.starts_with("schedule") => range_error(origin, field.to_string(), value, min, max),
         ControlError::OutOfRange { axis: None, field, value, min, max } => ConfigError {
             file: origin.to_string(),
             key: field.to_string(),

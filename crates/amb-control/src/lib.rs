@@ -88,6 +88,75 @@
 //! [`Controller::levitate`] (the ramp) or [`Controller::enable`] (straight to
 //! `Run`, a setpoint step); [`Controller::disable`] drops to `Idle` from
 //! `Levitate`, `Run` or `Land` at once.
+//!
+//! # Float type, `no_std`, no allocation
+//!
+//! The core is generic over [`Real`] (`f64`, the default, and `f32`):
+//! `Controller::new(&params)` is the `f64` controller,
+//! `Controller::<f32>::build(&params)` the single-precision one for a
+//! firmware FPU. The parameters stay `f64` (the configuration domain); every
+//! coefficient is computed in `f64` once in `new` (and in
+//! [`Controller::set_speed_rpm`]) and rounded to `R`; the per-sample
+//! arithmetic (filters, PID, coordinate transform, differential currents,
+//! count conversion in [`Controller::step`]) is in `R`. The one `f64`
+//! evaluation per sample left is the ramp fraction during a lift or a
+//! landing ([`Ramp::fraction`], a cubic in `t`). The crate is `no_std`
+//! without `extern crate std` (its dependency amb-signals with its `std`
+//! feature off, `libm` for the functions `core` lacks); all state is
+//! fixed-size, nothing allocates.
+//!
+//! The filters are realised in the state-variable (trapezoidal) form, not
+//! direct form: see [`filter`](crate::Filter) and the module docs of
+//! `filter.rs` for why (single-precision low-frequency biquads).
+//!
+//! # Centre-of-gravity coordinates
+//!
+//! With [`Coordinates::Cog`] the radial pairs (x1, x2) and (y1, y2) are
+//! controlled in translation at the centre of gravity and tilt instead of
+//! per bearing. With the sensor planes at `s1`, `s2`, the COG at `zc` and
+//! the bearings (AMB1, AMB2) at `b1`, `b2` (m, along the rotor axis),
+//! `l = (zc - s1)/(s2 - s1)`, `a_i = b_i - zc`:
+//!
+//! ```text
+//! q_t = (1 - l) y1 + l y2          translation at the COG, m
+//! q_r = (y2 - y1) / 2              tilt as displacement at the lever h = (s2 - s1)/2, m
+//!                                  (the tilt angle is q_r / h rad)
+//! u_t = PID_t(q_t), u_r = PID_r(q_r)   A (the setpoints go through the same transform)
+//! ic1 = 2 a2/(a2 - a1) u_t - u_r,   ic2 = -2 a1/(a2 - a1) u_t + u_r
+//! ```
+//!
+//! so `ic1 + ic2 = 2 u_t` (the net force demand, with equal current gains of
+//! the two AMBs) and `a1 ic1 + a2 ic2 = u_r (a2 - a1)` (the moment demand
+//! about the COG): a pure translation (`q_r = 0`) has no moment demand, a
+//! pure tilt (`q_t = 0`) no net force. `u_t` is the mean control current of
+//! the two bearings, `u_r` half their difference (for symmetric bearings);
+//! gains in A/m of `q_t` and of `q_r`. With the sensors at the bearings,
+//! symmetric about the COG, and the translation and tilt gains equal to the
+//! bearing gains, this is the bearing-coordinate controller (to rounding,
+//! while no output limit is reached). Each coordinate PID is limited to the
+//! smaller `max_control_current_a` of its pair, each bearing's `ic` to its
+//! own. The measurement filters act per sensor axis before the transform;
+//! the supervisor's ramps are in the sensor axes' setpoints and are
+//! transformed like the measurement. The axial axis z stays as it is.
+//!
+//! # Gain scheduling
+//!
+//! [`GainSchedule`]: up to [`MAX_SCHEDULE_POINTS`] points of spin speed
+//! (r/min, `|speed|` is used) with multipliers of `kp`, `ki`, `kd` for the
+//! radial group (x1..y2, or both COG coordinates) and the axial one (z);
+//! linear interpolation between points, the end values outside.
+//! [`Controller::set_speed_rpm`] recomputes the gains (allocation-free).
+//! The integrator stores `I` in amperes (the sum of `Ki T e`), the
+//! derivative filter its output in amperes: a gain change changes what is
+//! added from the next sample on, never the stored terms, so the output
+//! moves at the change only by `dKp e + dKi T e + d(c) dy` (`c` the
+//! derivative's input gain, `dy` the measurement's change of that sample).
+//!
+//! # Bias current
+//!
+//! [`Controller::set_bias_current_a`] changes an axis' bias at run time
+//! (0..=`max_coil_current_a`); it acts from the next sample on, both coil
+//! references still clamped to `0..=max_coil_current_a`.
 #![no_std]
 #![forbid(unsafe_code)]
 // Per-axis loops index several parallel fixed-size arrays at once.
@@ -99,133 +168,18 @@ use amb_signals::{
 use core::f64::consts::PI;
 use core::fmt;
 
+mod filter;
 mod ramp;
+mod real;
+pub use filter::{Biquad, BiquadOf, Filter};
 pub use ramp::Ramp;
+pub use real::Real;
 
 /// Most filters in one axis' measurement path.
 pub const MAX_FILTERS: usize = 4;
 
-/// A second-order filter section in the measurement path (before the PID),
-/// designed as the analog prototype below and discretised by the bilinear
-/// transform pre-warped at its characteristic frequency, so the discrete
-/// filter has exactly the prototype's response there (the notch's null lands
-/// on the mode).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub enum Filter {
-    /// No filter (a pass-through slot).
-    #[default]
-    None,
-    /// Notch for a flexible mode:
-    /// `(s^2 + 2 depth zeta w s + w^2) / (s^2 + 2 zeta w s + w^2)`,
-    /// `w = 2 pi freq_hz`: unity gain far from `freq_hz`, gain `depth` at it.
-    Notch {
-        /// Centre frequency, Hz; 1 ..< Nyquist.
-        freq_hz: f64,
-        /// Width: damping of the poles, 0.01..=2 (0.2: about +-20 % wide).
-        damping: f64,
-        /// Gain at the centre, 0..=1 (0: a full null).
-        depth: f64,
-    },
-    /// Second-order low-pass `w^2 / (s^2 + 2 zeta w s + w^2)` (gain
-    /// roll-off of the high modes).
-    LowPass2 {
-        /// Corner frequency, Hz; 1 ..< Nyquist.
-        freq_hz: f64,
-        /// Damping, 0.05..=2 (0.707: Butterworth).
-        damping: f64,
-    },
-}
-
-/// A discrete biquad (direct form II transposed).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Biquad {
-    b: [f64; 3],
-    a: [f64; 2],
-    z: [f64; 2],
-    active: bool,
-}
-
-impl Biquad {
-    /// Discretise `f` for sampling period `period_s` (bilinear transform
-    /// pre-warped at the filter's frequency).
-    pub fn new(f: &Filter, period_s: f64) -> Self {
-        // Prototype num/den as (s^2, s, 1) coefficients.
-        let (num, den, w) = match *f {
-            Filter::None => return Self::default(),
-            Filter::Notch {
-                freq_hz,
-                damping,
-                depth,
-            } => {
-                let w = 2.0 * PI * freq_hz;
-                (
-                    [1.0, 2.0 * depth * damping * w, w * w],
-                    [1.0, 2.0 * damping * w, w * w],
-                    w,
-                )
-            }
-            Filter::LowPass2 { freq_hz, damping } => {
-                let w = 2.0 * PI * freq_hz;
-                ([0.0, 0.0, w * w], [1.0, 2.0 * damping * w, w * w], w)
-            }
-        };
-        let k = w / libm::tan(0.5 * w * period_s);
-        let bil = |c: [f64; 3]| {
-            [
-                c[0] * k * k + c[1] * k + c[2],
-                -2.0 * c[0] * k * k + 2.0 * c[2],
-                c[0] * k * k - c[1] * k + c[2],
-            ]
-        };
-        let (n, d) = (bil(num), bil(den));
-        Self {
-            b: [n[0] / d[0], n[1] / d[0], n[2] / d[0]],
-            a: [d[1] / d[0], d[2] / d[0]],
-            z: [0.0; 2],
-            active: true,
-        }
-    }
-
-    /// Start from steady state at input `x` (no transient on the first sample).
-    pub fn prime(&mut self, x: f64) {
-        if self.active {
-            // Steady state of DF-II-T with constant input x and output g x.
-            let g = (self.b[0] + self.b[1] + self.b[2]) / (1.0 + self.a[0] + self.a[1]);
-            let y = g * x;
-            self.z[1] = self.b[2] * x - self.a[1] * y;
-            self.z[0] = self.b[1] * x - self.a[0] * y + self.z[1];
-        }
-    }
-
-    /// One sample.
-    #[inline]
-    pub fn update(&mut self, x: f64) -> f64 {
-        if !self.active {
-            return x;
-        }
-        let y = self.b[0] * x + self.z[0];
-        self.z[0] = self.b[1] * x - self.a[0] * y + self.z[1];
-        self.z[1] = self.b[2] * x - self.a[1] * y;
-        y
-    }
-
-    /// Frequency response at `freq_hz` as (magnitude, phase in rad).
-    pub fn response(&self, freq_hz: f64, period_s: f64) -> (f64, f64) {
-        if !self.active {
-            return (1.0, 0.0);
-        }
-        let th = 2.0 * PI * freq_hz * period_s;
-        // z^-1 = e^{-j th}
-        let (c1, s1) = (libm::cos(th), -libm::sin(th));
-        let (c2, s2) = (libm::cos(2.0 * th), -libm::sin(2.0 * th));
-        let nr = self.b[0] + self.b[1] * c1 + self.b[2] * c2;
-        let ni = self.b[1] * s1 + self.b[2] * s2;
-        let dr = 1.0 + self.a[0] * c1 + self.a[1] * c2;
-        let di = self.a[0] * s1 + self.a[1] * s2;
-        let mag = libm::sqrt((nr * nr + ni * ni) / (dr * dr + di * di));
-        (mag, libm::atan2(ni, nr) - libm::atan2(di, dr))
-    }
-}
+/// Most points of a [`GainSchedule`].
+pub const MAX_SCHEDULE_POINTS: usize = 8;
 
 /// Tuning and limits of one axis. Units in every name.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -250,9 +204,175 @@ pub struct AxisParams {
     /// Supervisor trip limit on the measured displacement `|y|`, m; > 0.
     pub trip_displacement_m: f64,
     /// Filters on the measurement before the PID (notches for flexible
-    /// modes, roll-off), applied in order; unused slots are
+    /// modes, roll-off, lead-lag), applied in order; unused slots are
     /// [`Filter::None`].
     pub filters: [Filter; MAX_FILTERS],
+}
+
+/// The PID gains of one coordinate of the centre-of-gravity controller
+/// ([`CogParams`]). Units: the coordinate is a displacement in metres (the
+/// translation at the COG, or the tilt as displacement at the lever
+/// `h = (s2 - s1)/2`), the output a current in amperes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PidGains {
+    /// Proportional gain, A/m; 0..=1e7.
+    pub kp_a_per_m: f64,
+    /// Integral gain, A/(m s); 0..=1e10.
+    pub ki_a_per_m_s: f64,
+    /// Derivative gain, A s/m; 0..=1e4.
+    pub kd_a_s_per_m: f64,
+    /// Cut-off of the derivative filter, Hz; as [`AxisParams::d_filter_hz`].
+    pub d_filter_hz: f64,
+}
+
+impl PidGains {
+    /// The gains of an axis.
+    pub fn of_axis(a: &AxisParams) -> Self {
+        Self {
+            kp_a_per_m: a.kp_a_per_m,
+            ki_a_per_m_s: a.ki_a_per_m_s,
+            kd_a_s_per_m: a.kd_a_s_per_m,
+            d_filter_hz: a.d_filter_hz,
+        }
+    }
+}
+
+/// Geometry and gains of the centre-of-gravity controller (see the crate
+/// docs). Positions along the rotor axis `z` in the rig's frame, m,
+/// -20..=20 (amb-config takes them from the rig file).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CogParams {
+    /// Sensor planes of x1/y1 and x2/y2, m; at least 1 mm apart.
+    pub sensor_z_m: [f64; 2],
+    /// AMB1 (drives x1/y1) and AMB2 (x2/y2), m; at least 1 mm apart.
+    pub bearing_z_m: [f64; 2],
+    /// Centre of gravity, m.
+    pub cog_z_m: f64,
+    /// Translation at the COG (x and y alike).
+    pub translation: PidGains,
+    /// Tilt, as displacement at the lever `h = (s2 - s1)/2` (x and y
+    /// alike); `kp` in A/m there is `kp h` in A/rad.
+    pub tilt: PidGains,
+}
+
+/// Which coordinates the radial axes are controlled in.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Coordinates {
+    /// Per bearing axis x1, y1, x2, y2 (decentralised).
+    #[default]
+    Bearing,
+    /// Translation at the centre of gravity and tilt ([`CogParams`]).
+    Cog(CogParams),
+}
+
+/// Multipliers of a group's gains at one speed; dimensionless, 0..=10.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GainScale {
+    /// Multiplier of `kp`.
+    pub kp: f64,
+    /// Multiplier of `ki`.
+    pub ki: f64,
+    /// Multiplier of `kd`.
+    pub kd: f64,
+}
+
+impl GainScale {
+    /// All gains as given.
+    pub const ONE: Self = Self {
+        kp: 1.0,
+        ki: 1.0,
+        kd: 1.0,
+    };
+
+    fn lerp(a: &Self, b: &Self, t: f64) -> Self {
+        let l = |x: f64, y: f64| x + (y - x) * t;
+        Self {
+            kp: l(a.kp, b.kp),
+            ki: l(a.ki, b.ki),
+            kd: l(a.kd, b.kd),
+        }
+    }
+}
+
+impl Default for GainScale {
+    fn default() -> Self {
+        Self::ONE
+    }
+}
+
+/// One point of a [`GainSchedule`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SchedulePoint {
+    /// Spin speed, r/min; 0..=1e6, strictly increasing along the schedule.
+    pub speed_rpm: f64,
+    /// Multipliers of the radial gains (x1..y2, or both COG coordinates).
+    pub radial: GainScale,
+    /// Multipliers of the axial gains (z).
+    pub axial: GainScale,
+}
+
+impl SchedulePoint {
+    /// A point with every multiplier 1.
+    pub const ONE: Self = Self {
+        speed_rpm: 0.0,
+        radial: GainScale::ONE,
+        axial: GainScale::ONE,
+    };
+}
+
+/// Gains against spin speed: the first `len` of `points` (see the crate
+/// docs). `len = 0`: no schedule (the gains as given at every speed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GainSchedule {
+    /// The points, by increasing speed; slots from `len` on are unused.
+    pub points: [SchedulePoint; MAX_SCHEDULE_POINTS],
+    /// Points in use, 0..=[`MAX_SCHEDULE_POINTS`].
+    pub len: usize,
+}
+
+impl GainSchedule {
+    /// No schedule.
+    pub const NONE: Self = Self {
+        points: [SchedulePoint::ONE; MAX_SCHEDULE_POINTS],
+        len: 0,
+    };
+
+    /// The multipliers `(radial, axial)` at `speed_rpm` (its magnitude):
+    /// linear between points, the end points' outside, 1 without points
+    /// (and for a NaN speed).
+    pub fn scales_at(&self, speed_rpm: f64) -> (GainScale, GainScale) {
+        let n = self.len.min(MAX_SCHEDULE_POINTS);
+        if n == 0 || speed_rpm.is_nan() {
+            return (GainScale::ONE, GainScale::ONE);
+        }
+        let w = libm::fabs(speed_rpm);
+        let p = &self.points[..n];
+        if w <= p[0].speed_rpm {
+            return (p[0].radial, p[0].axial);
+        }
+        for i in 1..n {
+            if w <= p[i].speed_rpm {
+                let (a, b) = (&p[i - 1], &p[i]);
+                let span = b.speed_rpm - a.speed_rpm;
+                let t = if span > 0.0 {
+                    (w - a.speed_rpm) / span
+                } else {
+                    1.0
+                };
+                return (
+                    GainScale::lerp(&a.radial, &b.radial, t),
+                    GainScale::lerp(&a.axial, &b.axial, t),
+                );
+            }
+        }
+        (p[n - 1].radial, p[n - 1].axial)
+    }
+}
+
+impl Default for GainSchedule {
+    fn default() -> Self {
+        Self::NONE
+    }
 }
 
 /// Everything the controller needs. `period_s` and `scaling` come from the
@@ -273,6 +393,11 @@ pub struct ControllerParams {
     /// periods the controller enters its safe state
     /// ([`Controller::plant_silent`]) and says so; 1..=100000. Default 20 (2 ms at 10 kHz: shorter stalls of a shared machine are ridden through).
     pub plant_timeout_periods: u32,
+    /// Coordinates of the radial control: per bearing (default) or at the
+    /// centre of gravity.
+    pub coordinates: Coordinates,
+    /// Gains against spin speed ([`GainSchedule::NONE`]: none).
+    pub schedule: GainSchedule,
 }
 
 /// The supervisor state a controller starts in (and returns to on
@@ -404,6 +529,8 @@ pub fn seed_controller(period_s: f64, scaling: Scaling) -> ControllerParams {
             ..LevitationParams::DEFAULT
         },
         plant_timeout_periods: 20,
+        coordinates: Coordinates::Bearing,
+        schedule: GainSchedule::NONE,
     }
 }
 
@@ -470,6 +597,19 @@ fn check(
     }
 }
 
+fn check_gains(
+    axis: Option<usize>,
+    prefix: [&'static str; 4],
+    g: &PidGains,
+    period_s: f64,
+) -> Result<(), ControlError> {
+    let f_d_max = 1.0 / (PI * period_s) * (1.0 - 1e-9);
+    check(axis, prefix[0], g.kp_a_per_m, 0.0, 1e7)?;
+    check(axis, prefix[1], g.ki_a_per_m_s, 0.0, 1e10)?;
+    check(axis, prefix[2], g.kd_a_s_per_m, 0.0, 1e4)?;
+    check(axis, prefix[3], g.d_filter_hz, 1e-3, f_d_max)
+}
+
 /// Validate a parameter set (ranges as documented on the fields).
 pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
     check(None, "period_s", p.period_s, 1e-6, 0.1)?;
@@ -487,13 +627,14 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
         1e-7,
         1.0,
     )?;
-    let f_d_max = 1.0 / (PI * p.period_s) * (1.0 - 1e-9);
     for (k, a) in p.axes.iter().enumerate() {
         let ax = Some(k);
-        check(ax, "kp_a_per_m", a.kp_a_per_m, 0.0, 1e7)?;
-        check(ax, "ki_a_per_m_s", a.ki_a_per_m_s, 0.0, 1e10)?;
-        check(ax, "kd_a_s_per_m", a.kd_a_s_per_m, 0.0, 1e4)?;
-        check(ax, "d_filter_hz", a.d_filter_hz, 1e-3, f_d_max)?;
+        check_gains(
+            ax,
+            ["kp_a_per_m", "ki_a_per_m_s", "kd_a_s_per_m", "d_filter_hz"],
+            &PidGains::of_axis(a),
+            p.period_s,
+        )?;
         check(ax, "max_coil_current_a", a.max_coil_current_a, 1e-6, 1e3)?;
         check(
             ax,
@@ -541,6 +682,10 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
                     check(ax, "filter.freq_hz", freq_hz, 1.0, nyquist)?;
                     check(ax, "filter.damping", damping, 0.05, 2.0)?;
                 }
+                Filter::LeadLag { zero_hz, pole_hz } => {
+                    check(ax, "filter.zero_hz", zero_hz, 1.0, nyquist)?;
+                    check(ax, "filter.pole_hz", pole_hz, 1.0, nyquist)?;
+                }
             }
         }
     }
@@ -581,68 +726,205 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
         0.0,
         60.0,
     )?;
+    if let Coordinates::Cog(c) = &p.coordinates {
+        for (field, v) in [
+            ("cog.sensor_z_m", c.sensor_z_m[0]),
+            ("cog.sensor_z_m", c.sensor_z_m[1]),
+            ("cog.bearing_z_m", c.bearing_z_m[0]),
+            ("cog.bearing_z_m", c.bearing_z_m[1]),
+            ("cog.cog_z_m", c.cog_z_m),
+        ] {
+            check(None, field, v, -20.0, 20.0)?;
+        }
+        check(
+            None,
+            "cog.sensor_span_m",
+            libm::fabs(c.sensor_z_m[1] - c.sensor_z_m[0]),
+            1e-3,
+            40.0,
+        )?;
+        check(
+            None,
+            "cog.bearing_span_m",
+            libm::fabs(c.bearing_z_m[1] - c.bearing_z_m[0]),
+            1e-3,
+            40.0,
+        )?;
+        check_gains(
+            None,
+            [
+                "cog.translation.kp_a_per_m",
+                "cog.translation.ki_a_per_m_s",
+                "cog.translation.kd_a_s_per_m",
+                "cog.translation.d_filter_hz",
+            ],
+            &c.translation,
+            p.period_s,
+        )?;
+        check_gains(
+            None,
+            [
+                "cog.tilt.kp_a_per_m",
+                "cog.tilt.ki_a_per_m_s",
+                "cog.tilt.kd_a_s_per_m",
+                "cog.tilt.d_filter_hz",
+            ],
+            &c.tilt,
+            p.period_s,
+        )?;
+    }
+    let s = &p.schedule;
+    check(
+        None,
+        "schedule.len",
+        s.len as f64,
+        0.0,
+        MAX_SCHEDULE_POINTS as f64,
+    )?;
+    let mut prev = -1.0;
+    for pt in &s.points[..s.len.min(MAX_SCHEDULE_POINTS)] {
+        // Strictly increasing: the next allowed speed is above the last.
+        let min = if prev < 0.0 { 0.0 } else { prev + 1e-9 };
+        check(None, "schedule.speed_rpm", pt.speed_rpm, min, 1e6)?;
+        prev = pt.speed_rpm;
+        for (field, v) in [
+            ("schedule.radial.kp_scale", pt.radial.kp),
+            ("schedule.radial.ki_scale", pt.radial.ki),
+            ("schedule.radial.kd_scale", pt.radial.kd),
+            ("schedule.axial.kp_scale", pt.axial.kp),
+            ("schedule.axial.ki_scale", pt.axial.ki),
+            ("schedule.axial.kd_scale", pt.axial.kd),
+        ] {
+            check(None, field, v, 0.0, 10.0)?;
+        }
+    }
     Ok(())
 }
 
-/// One axis' PID: filtered derivative on the measurement, conditional
-/// integration, output limit. See the crate docs for the equations.
+/// One axis' (or one COG coordinate's) PID: filtered derivative on the
+/// measurement, conditional integration, output limit, in float type `R`.
+/// See the crate docs for the equations. Use it as [`AxisPid`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AxisPid {
-    kp: f64,
-    ki_t: f64,
-    d_pole: f64,
-    d_gain: f64,
-    limit: f64,
-    setpoint: f64,
-    integral_a: f64,
-    derivative_a: f64,
-    prev_meas_m: f64,
+pub struct AxisPidOf<R: Real> {
+    kp: R,
+    ki_t: R,
+    d_pole: R,
+    d_gain: R,
+    limit: R,
+    setpoint: R,
+    integral_a: R,
+    derivative_a: R,
+    prev_meas_m: R,
     primed: bool,
-    chain: [Biquad; MAX_FILTERS],
+    filters_primed: bool,
+    chain: [BiquadOf<R>; MAX_FILTERS],
+    /// The unscheduled gains (f64, the design domain) and the period.
+    gains: PidGains,
+    period_s: f64,
 }
 
-impl AxisPid {
+/// One axis' PID; `AxisPid` is the `f64` one.
+pub type AxisPid<R = f64> = AxisPidOf<R>;
+
+impl AxisPidOf<f64> {
+    /// The `f64` PID of axis `a` for period `period_s` (see
+    /// [`AxisPidOf::build`]).
+    pub fn new(a: &AxisParams, period_s: f64) -> Self {
+        Self::build(a, period_s)
+    }
+}
+
+impl<R: Real> AxisPidOf<R> {
     /// Precompute the discrete coefficients for period `period_s`.
     /// Parameters are assumed validated ([`validate`]).
-    pub fn new(a: &AxisParams, period_s: f64) -> Self {
-        let tau = 1.0 / (2.0 * PI * a.d_filter_hz);
-        Self {
-            kp: a.kp_a_per_m,
-            ki_t: a.ki_a_per_m_s * period_s,
-            d_pole: (2.0 * tau - period_s) / (2.0 * tau + period_s),
-            d_gain: 2.0 * a.kd_a_s_per_m / (2.0 * tau + period_s),
-            limit: a.max_control_current_a,
-            setpoint: a.setpoint_m,
-            integral_a: 0.0,
-            derivative_a: 0.0,
-            prev_meas_m: 0.0,
-            primed: false,
-            chain: a.filters.map(|f| Biquad::new(&f, period_s)),
-        }
+    pub fn build(a: &AxisParams, period_s: f64) -> Self {
+        Self::with_gains(
+            &PidGains::of_axis(a),
+            a.max_control_current_a,
+            a.setpoint_m,
+            &a.filters,
+            period_s,
+        )
     }
 
-    /// Clear the integral, the derivative filter and the previous sample.
+    /// A PID with `gains`, output limit `limit_a` (A), setpoint
+    /// `setpoint_m` (m) and measurement `filters`.
+    pub fn with_gains(
+        gains: &PidGains,
+        limit_a: f64,
+        setpoint_m: f64,
+        filters: &[Filter; MAX_FILTERS],
+        period_s: f64,
+    ) -> Self {
+        let tau = 1.0 / (2.0 * PI * gains.d_filter_hz);
+        let mut pid = Self {
+            kp: R::ZERO,
+            ki_t: R::ZERO,
+            d_pole: R::from_f64((2.0 * tau - period_s) / (2.0 * tau + period_s)),
+            d_gain: R::ZERO,
+            limit: R::from_f64(limit_a),
+            setpoint: R::from_f64(setpoint_m),
+            integral_a: R::ZERO,
+            derivative_a: R::ZERO,
+            prev_meas_m: R::ZERO,
+            primed: false,
+            filters_primed: false,
+            chain: filters.map(|f| BiquadOf::build(&f, period_s)),
+            gains: *gains,
+            period_s,
+        };
+        pid.scale_gains(&GainScale::ONE);
+        pid
+    }
+
+    /// Set the gains to the unscheduled ones times `s`; the integral and
+    /// derivative states (in amperes) are kept, so the output does not jump
+    /// by the stored terms (see the crate docs).
+    pub fn scale_gains(&mut self, s: &GainScale) {
+        let (g, t) = (&self.gains, self.period_s);
+        let tau = 1.0 / (2.0 * PI * g.d_filter_hz);
+        self.kp = R::from_f64(g.kp_a_per_m * s.kp);
+        self.ki_t = R::from_f64(g.ki_a_per_m_s * s.ki * t);
+        self.d_gain = R::from_f64(2.0 * (g.kd_a_s_per_m * s.kd) / (2.0 * tau + t));
+    }
+
+    /// Clear the integral, the derivative filter, the previous sample and
+    /// the measurement filters' priming.
     pub fn reset(&mut self) {
-        self.integral_a = 0.0;
-        self.derivative_a = 0.0;
-        self.prev_meas_m = 0.0;
+        self.integral_a = R::ZERO;
+        self.derivative_a = R::ZERO;
+        self.prev_meas_m = R::ZERO;
         self.primed = false;
+        self.filters_primed = false;
     }
 
     /// One sample: measured displacement in metres to control current `ic`
     /// in amperes, `|ic| <= max_control_current_a`.
-    pub fn update(&mut self, raw_measurement_m: f64) -> f64 {
-        if !self.primed {
+    pub fn update(&mut self, raw_measurement_m: R) -> R {
+        let m = self.filter(raw_measurement_m);
+        self.law(m)
+    }
+
+    /// The measurement filters alone (primed at steady state on their first
+    /// sample after a reset).
+    pub fn filter(&mut self, raw_measurement_m: R) -> R {
+        if !self.filters_primed {
             // Every section has unit DC gain: each starts in steady state at
             // the first measurement.
             for f in &mut self.chain {
                 f.prime(raw_measurement_m);
             }
+            self.filters_primed = true;
         }
         let mut measurement_m = raw_measurement_m;
         for f in &mut self.chain {
             measurement_m = f.update(measurement_m);
         }
+        measurement_m
+    }
+
+    /// The PID law alone on an (already filtered) measurement, m, to `ic`, A.
+    pub fn law(&mut self, measurement_m: R) -> R {
         if !self.primed {
             self.prev_meas_m = measurement_m;
             self.primed = true;
@@ -654,11 +936,11 @@ impl AxisPid {
         self.prev_meas_m = measurement_m;
         let candidate = self.integral_a + self.ki_t * e;
         let unclamped = p + candidate + self.derivative_a;
-        if unclamped > self.limit && e > 0.0 {
+        if unclamped > self.limit && e > R::ZERO {
             // Pushing further into the upper limit: integrate only up to the
             // headroom left by P + D, never downwards on a positive error.
             self.integral_a = self.integral_a.max(self.limit - p - self.derivative_a);
-        } else if unclamped < -self.limit && e < 0.0 {
+        } else if unclamped < -self.limit && e < R::ZERO {
             self.integral_a = self.integral_a.min(-self.limit - p - self.derivative_a);
         } else {
             self.integral_a = candidate;
@@ -669,21 +951,36 @@ impl AxisPid {
             .min(self.limit)
     }
 
+    /// Setpoint, m.
+    pub fn setpoint_m(&self) -> R {
+        self.setpoint
+    }
+
     /// Current integral term, A.
-    pub fn integral_a(&self) -> f64 {
+    pub fn integral_a(&self) -> R {
         self.integral_a
     }
 
     /// Current (filtered) derivative term, A.
-    pub fn derivative_a(&self) -> f64 {
+    pub fn derivative_a(&self) -> R {
         self.derivative_a
+    }
+
+    /// Proportional gain in use (scheduled), A/m.
+    pub fn kp_a_per_m(&self) -> R {
+        self.kp
+    }
+
+    /// The measurement filters.
+    pub fn filters(&self) -> &[BiquadOf<R>; MAX_FILTERS] {
+        &self.chain
     }
 }
 
 /// Coil references of one axis in the differential driving mode:
 /// `(i+, i-) = (clamp(i0 + ic), clamp(i0 - ic))`, each to `[0, i_max]`.
-pub fn differential_currents(bias_a: f64, control_a: f64, max_coil_a: f64) -> (f64, f64) {
-    let clamp = |i: f64| i.max(0.0).min(max_coil_a);
+pub fn differential_currents<R: Real>(bias_a: R, control_a: R, max_coil_a: R) -> (R, R) {
+    let clamp = |i: R| i.max(R::ZERO).min(max_coil_a);
     (clamp(bias_a + control_a), clamp(bias_a - control_a))
 }
 
@@ -720,12 +1017,12 @@ pub enum SupervisorState {
 /// A setpoint move in progress (lift or landing): sample counter and where
 /// it goes.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Move {
+struct Move<R: Real> {
     /// `false` until the first sample of a levitation (which records the
     /// resting position and builds the ramp).
     started: bool,
-    from_m: [f64; AXES],
-    to_m: [f64; AXES],
+    from_m: [R; AXES],
+    to_m: [R; AXES],
     ramp: Ramp,
     /// Samples of the ramp, `ceil(duration / T)`.
     ramp_samples: u64,
@@ -735,11 +1032,11 @@ struct Move {
     n: u64,
 }
 
-impl Move {
+impl<R: Real> Move<R> {
     const NONE: Self = Self {
         started: false,
-        from_m: [0.0; AXES],
-        to_m: [0.0; AXES],
+        from_m: [R::ZERO; AXES],
+        to_m: [R::ZERO; AXES],
         ramp: Ramp::ZERO,
         ramp_samples: 0,
         hold_samples: 0,
@@ -753,16 +1050,67 @@ fn samples(time_s: f64, period_s: f64) -> u64 {
     libm::ceil(time_s / period_s) as u64
 }
 
-/// Decentralised PID controller with bias currents and supervisor.
+/// The COG transform's coefficients in `R` (see the crate docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CogTransform<R: Real> {
+    /// Weights of y1 and y2 in the translation at the COG: `1 - l`, `l`.
+    w1: R,
+    w2: R,
+    /// Distribution of `u_t` to the bearings: `2 a2/(a2 - a1)`,
+    /// `-2 a1/(a2 - a1)`.
+    d1: R,
+    d2: R,
+}
+
+impl<R: Real> CogTransform<R> {
+    fn new(c: &CogParams) -> Self {
+        let [s1, s2] = c.sensor_z_m;
+        let l = (c.cog_z_m - s1) / (s2 - s1);
+        let a1 = c.bearing_z_m[0] - c.cog_z_m;
+        let a2 = c.bearing_z_m[1] - c.cog_z_m;
+        Self {
+            w1: R::from_f64(1.0 - l),
+            w2: R::from_f64(l),
+            d1: R::from_f64(2.0 * a2 / (a2 - a1)),
+            d2: R::from_f64(-2.0 * a1 / (a2 - a1)),
+        }
+    }
+
+    /// Sensor-axis pair to (translation at the COG, tilt at the lever), m.
+    #[inline]
+    fn to_cog(&self, v1: R, v2: R) -> (R, R) {
+        let half = R::from_f64(0.5);
+        (self.w1 * v1 + self.w2 * v2, half * (v2 - v1))
+    }
+
+    /// Coordinate currents to the bearings' control currents, A.
+    #[inline]
+    fn to_bearings(&self, u_t: R, u_r: R) -> (R, R) {
+        (self.d1 * u_t - u_r, self.d2 * u_t + u_r)
+    }
+}
+
+/// Decentralised (or centre-of-gravity) PID controller with bias currents
+/// and supervisor, in float type `R`. Use it as [`Controller`] (`f64`) or
+/// `Controller<f32>`.
 #[derive(Clone, Debug)]
-pub struct Controller {
+pub struct ControllerOf<R: Real> {
     params: ControllerParams,
-    pid: [AxisPid; AXES],
+    pid: [AxisPidOf<R>; AXES],
+    /// COG mode: translation x, tilt x, translation y, tilt y.
+    cog_pid: [AxisPidOf<R>; 4],
+    cog: Option<CogTransform<R>>,
+    bias_a: [R; AXES],
+    max_coil_a: [R; AXES],
+    trip_m: [R; AXES],
+    sensor_m_per_count: R,
+    current_a_per_count: R,
+    speed_rpm: f64,
     state: SupervisorState,
-    last_control_a: [f64; AXES],
-    setpoint_m: [f64; AXES],
-    rest_m: Option<[f64; AXES]>,
-    mv: Move,
+    last_control_a: [R; AXES],
+    setpoint_m: [R; AXES],
+    rest_m: Option<[R; AXES]>,
+    mv: Move<R>,
     /// No sample answered since the last reset.
     fresh: bool,
     /// The plant was silent ([`Controller::plant_silent`]) while in this
@@ -776,20 +1124,90 @@ pub struct Controller {
     recoveries: u64,
 }
 
-impl Controller {
-    /// Validate the parameters and build the controller (state reset).
+/// The controller; `Controller` (= `Controller<f64>`) is the simulation's,
+/// `Controller<f32>` the firmware's single-precision core.
+pub type Controller<R = f64> = ControllerOf<R>;
+
+fn widen<R: Real, const N: usize>(x: [R; N]) -> [f64; N] {
+    x.map(R::to_f64)
+}
+
+fn narrow<R: Real, const N: usize>(x: [f64; N]) -> [R; N] {
+    x.map(R::from_f64)
+}
+
+/// Coil current to command counts in `R`: round half away from zero,
+/// saturate at 0 and `u16::MAX`, NaN to 0 (as
+/// [`Scaling::current_to_counts`]).
+#[inline]
+fn current_to_counts<R: Real>(current_a: R, a_per_count: R) -> u16 {
+    let c = current_a / a_per_count;
+    if c != c {
+        0
+    } else {
+        c.max(R::ZERO)
+            .min(R::from_f64(u16::MAX as f64))
+            .round()
+            .to_f64() as u16
+    }
+}
+
+impl ControllerOf<f64> {
+    /// Validate the parameters and build the `f64` controller (state
+    /// reset; the gains at the schedule's speed 0). For another float type:
+    /// [`ControllerOf::build`], e.g. `Controller::<f32>::build(&params)`.
     pub fn new(p: &ControllerParams) -> Result<Self, ControlError> {
+        Self::build(p)
+    }
+}
+
+impl<R: Real> ControllerOf<R> {
+    /// Validate the parameters and build the controller in float type `R`
+    /// (state reset; the gains at the schedule's speed 0). Coefficients are
+    /// computed in `f64` and rounded to `R` once.
+    pub fn build(p: &ControllerParams) -> Result<Self, ControlError> {
         validate(p)?;
-        let mut pid = [AxisPid::new(&p.axes[0], p.period_s); AXES];
-        for (k, a) in p.axes.iter().enumerate() {
-            pid[k] = AxisPid::new(a, p.period_s);
-        }
+        let t = p.period_s;
+        let pid = p.axes.map(|a| AxisPidOf::build(&a, t));
+        let none = [Filter::None; MAX_FILTERS];
+        let (cog, cog_pid) = match &p.coordinates {
+            Coordinates::Bearing => {
+                let g = PidGains::of_axis(&p.axes[0]);
+                (None, [AxisPidOf::with_gains(&g, 1.0, 0.0, &none, t); 4])
+            }
+            Coordinates::Cog(c) => {
+                let lim_x = p.axes[0]
+                    .max_control_current_a
+                    .min(p.axes[2].max_control_current_a);
+                let lim_y = p.axes[1]
+                    .max_control_current_a
+                    .min(p.axes[3].max_control_current_a);
+                let mk = |g: &PidGains, lim: f64| AxisPidOf::with_gains(g, lim, 0.0, &none, t);
+                (
+                    Some(CogTransform::new(c)),
+                    [
+                        mk(&c.translation, lim_x),
+                        mk(&c.tilt, lim_x),
+                        mk(&c.translation, lim_y),
+                        mk(&c.tilt, lim_y),
+                    ],
+                )
+            }
+        };
         let mut c = Self {
             params: *p,
             pid,
+            cog_pid,
+            cog,
+            bias_a: narrow(p.axes.map(|a| a.bias_current_a)),
+            max_coil_a: narrow(p.axes.map(|a| a.max_coil_current_a)),
+            trip_m: narrow(p.axes.map(|a| a.trip_displacement_m)),
+            sensor_m_per_count: R::from_f64(p.scaling.sensor_m_per_count),
+            current_a_per_count: R::from_f64(p.scaling.current_a_per_count),
+            speed_rpm: 0.0,
             state: SupervisorState::Idle,
-            last_control_a: [0.0; AXES],
-            setpoint_m: [0.0; AXES],
+            last_control_a: [R::ZERO; AXES],
+            setpoint_m: [R::ZERO; AXES],
             rest_m: None,
             mv: Move::NONE,
             fresh: true,
@@ -797,35 +1215,99 @@ impl Controller {
             amp_off_samples: 0,
             recoveries: 0,
         };
+        c.set_speed_rpm(0.0);
         c.reset();
         Ok(c)
     }
 
-    /// The working setpoints of the parameters, m.
-    fn working_setpoints(&self) -> [f64; AXES] {
-        let mut r = [0.0; AXES];
-        for (rk, a) in r.iter_mut().zip(&self.params.axes) {
-            *rk = a.setpoint_m;
+    /// Spin speed for the gain schedule, r/min (its magnitude is used).
+    /// Recomputes the gains of every PID from the schedule (linear between
+    /// points, the end values outside); integral and derivative states are
+    /// kept (no bump, see the crate docs). Allocation-free; a NaN or
+    /// infinite speed is ignored. Without a schedule only the speed is
+    /// recorded.
+    pub fn set_speed_rpm(&mut self, speed_rpm: f64) {
+        if !speed_rpm.is_finite() {
+            return;
         }
-        r
+        self.speed_rpm = speed_rpm;
+        if self.params.schedule.len == 0 {
+            return;
+        }
+        let (radial, axial) = self.params.schedule.scales_at(speed_rpm);
+        for (k, pid) in self.pid.iter_mut().enumerate() {
+            pid.scale_gains(if k < 4 { &radial } else { &axial });
+        }
+        for pid in &mut self.cog_pid {
+            pid.scale_gains(&radial);
+        }
+    }
+
+    /// The speed last given to [`Controller::set_speed_rpm`], r/min (0
+    /// after construction).
+    pub fn speed_rpm(&self) -> f64 {
+        self.speed_rpm
+    }
+
+    /// Set the bias current of axis `axis` (0..5, order `x1, y1, x2, y2,
+    /// z`) to `bias_a` amperes, 0..=that axis' `max_coil_current_a`; from
+    /// the next sample on (a step of both coil references by the change;
+    /// both stay clamped to `0..=max_coil_current_a`). Kept over
+    /// [`Controller::reset`]; [`Controller::params`] reports it. An axis or
+    /// a value out of range is refused (nothing changes).
+    pub fn set_bias_current_a(&mut self, axis: usize, bias_a: f64) -> Result<(), ControlError> {
+        let Some(a) = self.params.axes.get_mut(axis) else {
+            return Err(ControlError::OutOfRange {
+                axis: None,
+                field: "axis",
+                value: axis as f64,
+                min: 0.0,
+                max: (AXES - 1) as f64,
+            });
+        };
+        check(
+            Some(axis),
+            "bias_current_a",
+            bias_a,
+            0.0,
+            a.max_coil_current_a,
+        )?;
+        a.bias_current_a = bias_a;
+        self.bias_a[axis] = R::from_f64(bias_a);
+        Ok(())
+    }
+
+    /// Bias currents in use, A (order `x1..z`).
+    pub fn bias_current_a(&self) -> [f64; AXES] {
+        widen(self.bias_a)
+    }
+
+    /// The working setpoints of the parameters, m.
+    fn working_setpoints(&self) -> [R; AXES] {
+        narrow(self.params.axes.map(|a| a.setpoint_m))
     }
 
     /// Set the PID setpoints (and the reported ones).
-    fn apply_setpoints(&mut self, r: [f64; AXES]) {
+    fn apply_setpoints(&mut self, r: [R; AXES]) {
         self.setpoint_m = r;
         for (pid, rk) in self.pid.iter_mut().zip(r) {
             pid.setpoint = rk;
         }
     }
 
+    fn reset_pids(&mut self) {
+        for pid in self.pid.iter_mut().chain(self.cog_pid.iter_mut()) {
+            pid.reset();
+        }
+    }
+
     /// Back to the initial state: filters and integrators cleared, no
     /// recorded resting position, setpoints at the working setpoints,
     /// supervisor as [`ControllerParams::start`] says (clears a fault).
+    /// Gains (speed) and bias currents stay as set.
     pub fn reset(&mut self) {
-        for pid in &mut self.pid {
-            pid.reset();
-        }
-        self.last_control_a = [0.0; AXES];
+        self.reset_pids();
+        self.last_control_a = [R::ZERO; AXES];
         self.rest_m = None;
         self.mv = Move::NONE;
         self.fresh = true;
@@ -844,9 +1326,7 @@ impl Controller {
     /// [`Controller::levitate`] for a ramp). No effect in other states.
     pub fn enable(&mut self) {
         if self.state == SupervisorState::Idle {
-            for pid in &mut self.pid {
-                pid.reset();
-            }
+            self.reset_pids();
             self.apply_setpoints(self.working_setpoints());
             self.state = SupervisorState::Run;
         }
@@ -871,7 +1351,7 @@ impl Controller {
             let from = self.setpoint_m;
             let to = self
                 .rest_m
-                .unwrap_or(self.params.levitation.landing_target_m);
+                .unwrap_or(narrow(self.params.levitation.landing_target_m));
             self.mv = self.plan(from, to, self.params.levitation.settle_s);
             self.state = SupervisorState::Land;
         }
@@ -934,10 +1414,10 @@ impl Controller {
 
     /// One ramp for the largest per-axis distance, so that all axes arrive
     /// together.
-    fn plan(&self, from_m: [f64; AXES], to_m: [f64; AXES], hold_s: f64) -> Move {
+    fn plan(&self, from_m: [R; AXES], to_m: [R; AXES], hold_s: f64) -> Move<R> {
         let mut d = 0.0_f64;
         for k in 0..AXES {
-            d = d.max(libm::fabs(to_m[k] - from_m[k]));
+            d = d.max(libm::fabs(to_m[k].to_f64() - from_m[k].to_f64()));
         }
         let l = &self.params.levitation;
         let ramp = Ramp::new(d, l.ramp_velocity_m_s, l.ramp_accel_m_s2, l.ramp_jerk_m_s3);
@@ -954,11 +1434,11 @@ impl Controller {
 
     /// The setpoints of the move's next sample; `true` when it was the
     /// move's last sample.
-    fn advance(&mut self) -> ([f64; AXES], bool) {
+    fn advance(&mut self) -> ([R; AXES], bool) {
         let m = &mut self.mv;
         let mut r = m.to_m;
         if m.n < m.ramp_samples {
-            let s = m.ramp.fraction(m.n as f64 * self.params.period_s);
+            let s = R::from_f64(m.ramp.fraction(m.n as f64 * self.params.period_s));
             for k in 0..AXES {
                 r[k] = m.from_m[k] + (m.to_m[k] - m.from_m[k]) * s;
             }
@@ -978,15 +1458,22 @@ impl Controller {
         &self.params
     }
 
-    /// Per-axis PID state (for tests and telemetry).
-    pub fn axis(&self, k: usize) -> &AxisPid {
+    /// Per-axis PID state (for tests and telemetry). In COG coordinates the
+    /// radial axes' PIDs only filter; see [`Controller::cog_pid`].
+    pub fn axis(&self, k: usize) -> &AxisPidOf<R> {
         &self.pid[k]
+    }
+
+    /// COG coordinates: the PID of coordinate `k` (0 translation x, 1 tilt
+    /// x, 2 translation y, 3 tilt y); `None` in bearing coordinates.
+    pub fn cog_pid(&self, k: usize) -> Option<&AxisPidOf<R>> {
+        self.cog.and(self.cog_pid.get(k))
     }
 
     /// Control currents `ic` of the last sample, A (0 outside `Levitate`,
     /// `Run` and `Land`).
     pub fn control_current_a(&self) -> [f64; AXES] {
-        self.last_control_a
+        widen(self.last_control_a)
     }
 
     /// Position setpoints of the last sample, m: ramped in `Levitate` and
@@ -994,23 +1481,23 @@ impl Controller {
     /// last ones used (the working setpoints after [`Controller::new`] and
     /// [`Controller::reset`]).
     pub fn setpoint_m(&self) -> [f64; AXES] {
-        self.setpoint_m
+        widen(self.setpoint_m)
     }
 
     /// Resting position recorded by the last levitation, m (`None` before
     /// one, and after [`Controller::reset`]).
     pub fn resting_position_m(&self) -> Option<[f64; AXES]> {
-        self.rest_m
+        self.rest_m.map(widen)
     }
 
     /// Answer one sample. `answers_tick = s.tick`; no allocation, no panic.
+    /// The count conversions are in `R`.
     pub fn step(&mut self, s: &SensorSample) -> CurrentCommand {
-        let sc = self.params.scaling;
-        let mut y = [0.0; AXES];
+        let mut y = [R::ZERO; AXES];
         for (k, yk) in y.iter_mut().enumerate() {
-            *yk = sc.counts_to_displacement_m(s.adc_counts[k]);
+            *yk = R::from_f64(s.adc_counts[k] as f64) * self.sensor_m_per_count;
         }
-        let (coils_a, flags) = self.step_flags(&y, s.flags);
+        let (coils_a, flags) = self.step_flags_r(&y, s.flags);
         let mut cmd = CurrentCommand {
             answers_tick: s.tick,
             flags,
@@ -1018,7 +1505,7 @@ impl Controller {
         };
         if flags & command_flags::ENABLE != 0 {
             for k in 0..COILS {
-                cmd.coil_counts[k] = sc.current_to_counts(coils_a[k]);
+                cmd.coil_counts[k] = current_to_counts(coils_a[k], self.current_a_per_count);
             }
         }
         cmd
@@ -1036,9 +1523,18 @@ impl Controller {
         self.step_flags(y, flags)
     }
 
-    /// [`Controller::step_m`] with the sample's whole flag set
-    /// ([`sample_flags`]): `FAULT` as there, and `AMP_OFF` (the board's
-    /// amplifiers are off after its command watchdog tripped):
+    /// [`Controller::step_flags_r`] with `f64` in and out (the values are
+    /// rounded to `R` and widened back).
+    pub fn step_flags(&mut self, y: &[f64; AXES], sample_flags_in: u16) -> ([f64; COILS], u16) {
+        let (coils, flags) = self.step_flags_r(&narrow(*y), sample_flags_in);
+        (widen(coils), flags)
+    }
+
+    /// One sample in the controller's own float type: the measured
+    /// displacements in metres (order `x1..z`) and the sample's whole flag
+    /// set ([`sample_flags`]) in, the coil references in amperes and the
+    /// command flags out. `FAULT` enters the fault state; `AMP_OFF` (the
+    /// board's amplifiers are off after its command watchdog tripped):
     /// - on the first sample after construction or [`Controller::reset`],
     ///   a controller that would start in `Run` levitates instead (it was
     ///   restarted onto a rotor that has fallen onto its TDBs);
@@ -1048,7 +1544,7 @@ impl Controller {
     /// - a lift does not start (record the resting position, ramp) while
     ///   `AMP_OFF` lasts: it sends the bias currents with ENABLE, which turn
     ///   the amplifiers on, and starts on the first sample without the flag.
-    pub fn step_flags(&mut self, y: &[f64; AXES], sample_flags_in: u16) -> ([f64; COILS], u16) {
+    pub fn step_flags_r(&mut self, y: &[R; AXES], sample_flags_in: u16) -> ([R; COILS], u16) {
         let y = *y;
         let amp_off = sample_flags_in & sample_flags::AMP_OFF != 0;
         if sample_flags_in & sample_flags::FAULT != 0 {
@@ -1090,7 +1586,7 @@ impl Controller {
             SupervisorState::Levitate | SupervisorState::Run | SupervisorState::Land
         ) {
             for (k, yk) in y.iter().enumerate() {
-                if libm::fabs(*yk) > self.params.axes[k].trip_displacement_m {
+                if yk.abs() > self.trip_m[k] {
                     self.state = SupervisorState::Fault(FaultCause::Trip { axis: k as u8 });
                     break;
                 }
@@ -1099,9 +1595,7 @@ impl Controller {
         let waiting = self.state == SupervisorState::Levitate && !self.mv.started && amp_off;
         if self.state == SupervisorState::Levitate && !self.mv.started && !amp_off {
             // The first sample of the lift: the rotor rests here.
-            for pid in &mut self.pid {
-                pid.reset();
-            }
+            self.reset_pids();
             self.rest_m = Some(y);
             self.mv = self.plan(y, self.working_setpoints(), 0.0);
         }
@@ -1110,9 +1604,7 @@ impl Controller {
             SupervisorState::Levitate if waiting => {
                 // The amplifiers are off: hold the bias where the rotor is
                 // (no integral, no error) until they are on again.
-                for pid in &mut self.pid {
-                    pid.reset();
-                }
+                self.reset_pids();
                 self.apply_setpoints(y);
             }
             SupervisorState::Levitate => {
@@ -1131,31 +1623,58 @@ impl Controller {
             }
             _ => {}
         }
-        let mut coils = [0.0; COILS];
+        let mut coils = [R::ZERO; COILS];
         let mut flags = 0;
         match self.state {
             SupervisorState::Levitate | SupervisorState::Run | SupervisorState::Land => {
                 flags = command_flags::ENABLE;
+                let ic = self.control(&y);
+                self.last_control_a = ic;
                 for k in 0..AXES {
-                    let a = &self.params.axes[k];
-                    let ic = self.pid[k].update(y[k]);
-                    self.last_control_a[k] = ic;
-                    let (ip, im) =
-                        differential_currents(a.bias_current_a, ic, a.max_coil_current_a);
+                    let (ip, im) = differential_currents(self.bias_a[k], ic[k], self.max_coil_a[k]);
                     coils[2 * k] = ip;
                     coils[2 * k + 1] = im;
                 }
             }
             SupervisorState::Idle => {
-                self.last_control_a = [0.0; AXES];
+                self.last_control_a = [R::ZERO; AXES];
             }
             SupervisorState::Fault(_) => {
                 flags = command_flags::FAULT;
-                self.last_control_a = [0.0; AXES];
+                self.last_control_a = [R::ZERO; AXES];
             }
         }
         self.state = next;
         (coils, flags)
+    }
+
+    /// The control currents of one sample (PIDs at their setpoints).
+    fn control(&mut self, y: &[R; AXES]) -> [R; AXES] {
+        let mut ic = [R::ZERO; AXES];
+        let Some(tf) = self.cog else {
+            for k in 0..AXES {
+                ic[k] = self.pid[k].update(y[k]);
+            }
+            return ic;
+        };
+        let mut f = [R::ZERO; AXES];
+        for k in 0..AXES {
+            f[k] = self.pid[k].filter(y[k]);
+        }
+        ic[4] = self.pid[4].law(f[4]);
+        for (j, (a, b)) in [(0usize, 2usize), (1, 3)].into_iter().enumerate() {
+            let (q_t, q_r) = tf.to_cog(f[a], f[b]);
+            let (r_t, r_r) = tf.to_cog(self.pid[a].setpoint, self.pid[b].setpoint);
+            self.cog_pid[2 * j].setpoint = r_t;
+            self.cog_pid[2 * j + 1].setpoint = r_r;
+            let u_t = self.cog_pid[2 * j].law(q_t);
+            let u_r = self.cog_pid[2 * j + 1].law(q_r);
+            let (i1, i2) = tf.to_bearings(u_t, u_r);
+            let (la, lb) = (self.pid[a].limit, self.pid[b].limit);
+            ic[a] = i1.max(-la).min(la);
+            ic[b] = i2.max(-lb).min(lb);
+        }
+        ic
     }
 }
 

@@ -30,6 +30,8 @@ fn params(a: AxisParams) -> ControllerParams {
         start: StartMode::Run,
         levitation: LevitationParams::DEFAULT,
         plant_timeout_periods: 10,
+        coordinates: Coordinates::Bearing,
+        schedule: GainSchedule::NONE,
     }
 }
 
