@@ -39,12 +39,23 @@ fn every_shipped_config_loads() {
         }
     }
     assert!(rigs >= 1);
-    // A controller file pairs with the rig file of the same name.
+    // A controller file pairs with the rig file of the same name, or else
+    // with the one its `rig_name` names (zhang2023-rigid-cog.toml).
     let mut ctrls = 0;
     for e in std::fs::read_dir(configs().join("controllers")).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            let rig = load_rig(&configs().join("rigs").join(p.file_name().unwrap())).unwrap();
+            let mut rig_path = configs().join("rigs").join(p.file_name().unwrap());
+            if !rig_path.exists() {
+                let text = std::fs::read_to_string(&p).unwrap();
+                let name = text
+                    .lines()
+                    .find_map(|l| l.strip_prefix("rig_name = \""))
+                    .and_then(|l| l.split('"').next())
+                    .unwrap_or_else(|| panic!("{}: no rig file and no rig_name", p.display()));
+                rig_path = configs().join("rigs").join(format!("{name}.toml"));
+            }
+            let rig = load_rig(&rig_path).unwrap();
             let c = load_controller(&p, &rig).unwrap_or_else(|e| panic!("{e}"));
             amb_control::Controller::new(&c).unwrap();
             ctrls += 1;

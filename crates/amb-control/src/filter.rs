@@ -13,15 +13,19 @@
 //! variable form (Zavalishin, *The Art of VA Filter Design*, 2018, ch. 3
 //! and 4; trapezoidal integrators) stores `g = tan(w T / 2)` directly:
 //! the pole frequency has the relative precision of `g` itself (one ulp,
-//! 6e-8 in `f32`), the damping that of `1 - a1 ~ g k`, 1e-4 in `f32` at 1 Hz.
+//! 6e-8 in `f32`); the damping is set by `b1 = 1 - a1 ~ g k`, which is
+//! stored as such (not `a1 ~ 1`, whose rounding would shift the damping of
+//! a 1 Hz, zeta 0.05 section by 2e-3), so it too has one ulp of relative
+//! precision.
 //! In exact arithmetic the two forms have the same transfer function: the
 //! analog prototype with `s -> (w / g) (z - 1)/(z + 1)`.
 //!
 //! Second order, input `x`, states `s1` (band), `s2` (low), coefficients
-//! `a1 = 1 / (1 + g (g + k))`, `a2 = g a1`, `a3 = g a2`, `k = 2 zeta`:
+//! `a1 = 1 / (1 + g (g + k))`, `b1 = 1 - a1 = g (g + k) a1`, `a2 = g a1`,
+//! `a3 = g a2`, `k = 2 zeta`:
 //!
 //! ```text
-//! v3 = x - s2;  v1 = a1 s1 + a2 v3;  v2 = s2 + a2 s1 + a3 v3
+//! v3 = x - s2;  v1 = (s1 - b1 s1) + a2 v3;  v2 = s2 + a2 s1 + a3 v3
 //! s1 <- 2 v1 - s1;  s2 <- 2 v2 - s2;  y = m0 x + m1 v1 + m2 v2
 //! notch:    m0 = 1, m1 = -(1 - depth) k, m2 = 0
 //! low-pass: m0 = 0, m1 = 0,              m2 = 1
@@ -106,7 +110,7 @@ enum Form<R: Real> {
     Pass,
     /// Second-order state-variable form.
     Svf {
-        a1: R,
+        b1: R,
         a2: R,
         a3: R,
         m0: R,
@@ -155,9 +159,9 @@ impl<R: Real> BiquadOf<R> {
                 damping,
                 depth,
             } => {
-                let (a1, a2, a3, k) = svf(freq_hz, damping, period_s);
+                let (b1, a2, a3, k) = svf(freq_hz, damping, period_s);
                 Form::Svf {
-                    a1: r(a1),
+                    b1: r(b1),
                     a2: r(a2),
                     a3: r(a3),
                     m0: R::ONE,
@@ -166,9 +170,9 @@ impl<R: Real> BiquadOf<R> {
                 }
             }
             Filter::LowPass2 { freq_hz, damping } => {
-                let (a1, a2, a3, _) = svf(freq_hz, damping, period_s);
+                let (b1, a2, a3, _) = svf(freq_hz, damping, period_s);
                 Form::Svf {
-                    a1: r(a1),
+                    b1: r(b1),
                     a2: r(a2),
                     a3: r(a3),
                     m0: R::ZERO,
@@ -215,7 +219,7 @@ impl<R: Real> BiquadOf<R> {
         match self.form {
             Form::Pass => x,
             Form::Svf {
-                a1,
+                b1,
                 a2,
                 a3,
                 m0,
@@ -224,7 +228,7 @@ impl<R: Real> BiquadOf<R> {
             } => {
                 let [s1, s2] = self.s;
                 let v3 = x - s2;
-                let v1 = a1 * s1 + a2 * v3;
+                let v1 = (s1 - b1 * s1) + a2 * v3;
                 let v2 = s2 + a2 * s1 + a3 * v3;
                 self.s = [v1 + v1 - s1, v2 + v2 - s2];
                 m0 * x + m1 * v1 + m2 * v2
@@ -250,17 +254,18 @@ impl<R: Real> BiquadOf<R> {
         match self.form {
             Form::Pass => ([[0.0; 2]; 2], [0.0; 2], [0.0; 2], 1.0),
             Form::Svf {
-                a1,
+                b1,
                 a2,
                 a3,
                 m0,
                 m1,
                 m2,
             } => {
-                let (a1, a2, a3) = (a1.to_f64(), a2.to_f64(), a3.to_f64());
+                let (b1, a2, a3) = (b1.to_f64(), a2.to_f64(), a3.to_f64());
+                let a1 = 1.0 - b1;
                 let (m0, m1, m2) = (m0.to_f64(), m1.to_f64(), m2.to_f64());
                 (
-                    [[2.0 * a1 - 1.0, -2.0 * a2], [2.0 * a2, 1.0 - 2.0 * a3]],
+                    [[1.0 - 2.0 * b1, -2.0 * a2], [2.0 * a2, 1.0 - 2.0 * a3]],
                     [2.0 * a2, 2.0 * a3],
                     [m1 * a1 + m2 * a2, m2 * (1.0 - a3) - m1 * a2],
                     m0 + m1 * a2 + m2 * a3,
@@ -316,13 +321,13 @@ impl<R: Real> BiquadOf<R> {
     }
 }
 
-/// `(a1, a2, a3, k)` of the second-order state-variable form.
+/// `(b1, a2, a3, k)` of the second-order state-variable form.
 fn svf(freq_hz: f64, damping: f64, period_s: f64) -> (f64, f64, f64, f64) {
     let g = libm::tan(PI * freq_hz * period_s);
     let k = 2.0 * damping;
     let a1 = 1.0 / (1.0 + g * (g + k));
     let a2 = g * a1;
-    (a1, a2, g * a2, k)
+    (g * (g + k) * a1, a2, g * a2, k)
 }
 
 type C = (f64, f64);
