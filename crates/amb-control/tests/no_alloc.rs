@@ -1,0 +1,149 @@
+//! Stepping never allocates: a counting global allocator around `System`
+//! counts every alloc and realloc while f64 and f32 controllers, with every
+//! filter kind, COG coordinates and a gain schedule, go through levitate,
+//! run (speed sweep, bias change), land, fault, reset, amplifier-off
+//! recovery and a silent plant. Construction may allocate (it does not
+//! either, but that is not the contract); stepping must not.
+mod common;
+use amb_control::{Controller, ControllerOf, Real, StartMode, SupervisorState};
+use amb_signals::{sample_flags, SensorSample, AXES};
+use common::*;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+/// Drive `c` through every state; returns the states seen (bit mask).
+fn exercise<R: Real>(c: &mut ControllerOf<R>, counts: bool) -> u32 {
+    let mut seen = 0u32;
+    let mut tick = 0u32;
+    let mut noise = Noise::new(5);
+    let rest = [-125e-6, 0.0, -120e-6, 0.0, 0.0];
+    let mut step = |c: &mut ControllerOf<R>, flags: u16, seen: &mut u32| {
+        let base = match c.state() {
+            SupervisorState::Idle | SupervisorState::Fault(_) => rest,
+            _ => c.setpoint_m(),
+        };
+        let mut y = [0.0; AXES];
+        for k in 0..AXES {
+            y[k] = base[k] + 2e-6 * noise.next();
+        }
+        if counts {
+            let s = SensorSample {
+                tick,
+                flags,
+                adc_counts: y.map(|v| SC.displacement_to_counts(v)),
+            };
+            std::hint::black_box(c.step(&s));
+        } else {
+            std::hint::black_box(c.step_flags_r(&y.map(R::from_f64), flags));
+        }
+        tick = tick.wrapping_add(1);
+        *seen |= 1
+            << match c.state() {
+                SupervisorState::Idle => 0,
+                SupervisorState::Levitate => 1,
+                SupervisorState::Run => 2,
+                SupervisorState::Land => 3,
+                SupervisorState::Fault(_) => 4,
+            };
+    };
+    for _ in 0..100 {
+        step(c, 0, &mut seen);
+    }
+    c.levitate();
+    for _ in 0..2000 {
+        step(c, 0, &mut seen);
+    }
+    for i in 0..2000 {
+        c.set_speed_rpm(i as f64 * 6.0);
+        step(c, 0, &mut seen);
+    }
+    c.set_bias_current_a(2, 1.0).unwrap();
+    assert!(c.set_bias_current_a(2, 99.0).is_err());
+    for _ in 0..200 {
+        step(c, 0, &mut seen);
+    }
+    c.land();
+    for _ in 0..3000 {
+        step(c, 0, &mut seen);
+    }
+    c.levitate();
+    for _ in 0..2000 {
+        step(c, 0, &mut seen);
+    }
+    for _ in 0..100 {
+        step(c, sample_flags::AMP_OFF, &mut seen);
+    }
+    for _ in 0..2000 {
+        step(c, 0, &mut seen);
+    }
+    c.plant_silent();
+    for _ in 0..10 {
+        step(c, sample_flags::AMP_OFF, &mut seen);
+    }
+    for _ in 0..2000 {
+        step(c, 0, &mut seen);
+    }
+    for _ in 0..10 {
+        step(c, sample_flags::FAULT, &mut seen);
+    }
+    c.reset();
+    c.enable();
+    for _ in 0..500 {
+        step(c, 0, &mut seen);
+    }
+    seen
+}
+
+#[test]
+fn stepping_allocates_nothing_in_f64_and_f32_in_every_state() {
+    let mut runs = 0;
+    for cog in [false, true] {
+        let p = full_params(StartMode::Idle, cog);
+        let mut c64 = Controller::new(&p).unwrap();
+        let mut c32 = Controller::<f32>::build(&p).unwrap();
+        for counts in [true, false] {
+            let before = ALLOCS.load(Ordering::SeqCst);
+            let s64 = exercise(&mut c64, counts);
+            let s32 = exercise(&mut c32, counts);
+            let after = ALLOCS.load(Ordering::SeqCst);
+            assert_eq!(
+                after - before,
+                0,
+                "cog {cog} counts {counts}: allocations while stepping"
+            );
+            assert_eq!(s64, 0b11111, "states seen {s64:b}");
+            assert_eq!(s32, 0b11111, "states seen {s32:b}");
+            assert!(c64.recoveries() >= 2 && c32.recoveries() >= 2);
+            runs += 1;
+        }
+    }
+    // The counter does count (the test can fail).
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert!(ALLOCS.load(Ordering::SeqCst) > before && v.len() == 16);
+    assert_eq!(runs, 4);
+}
