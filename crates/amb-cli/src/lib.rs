@@ -544,6 +544,7 @@ pub fn ctrl_loop_config(
     ctrl_loop::CtrlLoopConfig {
         expected_period: rt.then_some(period),
         plant_timeout: rt.then(|| period * ctrl.params().plant_timeout_periods),
+        speed_from_spin: Some((rig.spin, rig.period_s())),
         ..Default::default()
     }
 }

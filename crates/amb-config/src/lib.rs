@@ -48,6 +48,28 @@
 //! (default 0.005 s). The exchange period and the scaling come from the rig. The
 //! controller's coil current limit must not exceed the rig amplifier's.
 //!
+//! Filters (`[[radial.filter]]`, `[[axial.filter]]`, at most 4 per group):
+//! `kind = "notch"` (`freq_hz`, `damping`, optional `depth`, default 0),
+//! `"lowpass2"` (`freq_hz`, `damping`) or `"lead_lag"` (`zero_hz`,
+//! `pole_hz`, each 1 ..< Nyquist; first order `(1 + s/wz)/(1 + s/wp)`);
+//! a key the kind does not have is an error.
+//!
+//! Top-level optional `coordinates = "bearing" | "cog"` (default
+//! `"bearing"`). `"cog"` needs `[cog.translation]` and `[cog.tilt]`, each
+//! with `kp_a_per_m`, `ki_a_per_m_s`, `kd_a_s_per_m` and optional
+//! `d_filter_hz` (default the radial one), ranges as the `[radial]` gains:
+//! the translation at the centre of gravity in metres, the tilt as
+//! displacement at the lever of half the sensor span (A/m there); the
+//! geometry (sensor planes, AMB planes, centre of mass) comes from the rig
+//! ([`amb_control::CogParams`]). `[cog]` with `"bearing"` is an error.
+//!
+//! Optional `[[schedule]]` points (at most
+//! [`amb_control::MAX_SCHEDULE_POINTS`]): `speed_rpm` (0..=1e6, strictly
+//! increasing) and optional inline tables `radial = { kp_scale, ki_scale,
+//! kd_scale }` and `axial = { ... }`, multipliers 0..=10, each default 1
+//! ([`amb_control::GainSchedule`]); errors name the point,
+//! `schedule[2].radial.kd_scale`.
+//!
 //! # Consistency checks
 //!
 //! Beyond each key's range (documented on the fields of

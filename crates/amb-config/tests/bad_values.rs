@@ -135,6 +135,102 @@ const CTRL_ROWS: &[Row] = &[
     ),
 ];
 
+/// The COG, lead-lag and schedule keys, on the shipped COG example.
+const COG_ROWS: &[Row] = &[
+    (
+        &[("", "coordinates", "\"tilt\"")],
+        "c.toml: coordinates: \"tilt\" is not a coordinate choice (allowed: \"bearing\", \"cog\")",
+    ),
+    (
+        &[("", "coordinates", "\"bearing\"")],
+        "c.toml: cog: [cog] gains are given but coordinates is \"bearing\" (the default); set coordinates = \"cog\" or drop [cog]",
+    ),
+    (
+        &[("[cog.translation]", "kp_a_per_m", "-1.0")],
+        "c.toml: cog.translation.kp_a_per_m = -1 is out of range (allowed 0 ..= 1e7)",
+    ),
+    (
+        &[("[cog.tilt]", "ki_a_per_m_s", "2e10")],
+        "c.toml: cog.tilt.ki_a_per_m_s = 2e10 is out of range (allowed 0 ..= 1e10)",
+    ),
+    (
+        &[("[cog.translation]", "d_filter_hz", "4000.0")],
+        "c.toml: cog.translation.d_filter_hz = 4000 is out of range (allowed 0.001 ..= 3183.09885865)",
+    ),
+    (
+        &[("kind = \"lead_lag\"", "zero_hz", "0.5")],
+        "c.toml: radial.filter.zero_hz = 0.5 is out of range (allowed 1 ..= 4999.999995)",
+    ),
+    (
+        &[("kind = \"lead_lag\"", "pole_hz", "6000.0")],
+        "c.toml: radial.filter.pole_hz = 6000 is out of range (allowed 1 ..= 4999.999995)",
+    ),
+    (
+        &[("[[radial.filter]]", "kind", "\"notch\"")],
+        "c.toml: radial.filter[0].zero_hz: a notch has no zero_hz (its keys: kind, freq_hz, damping, depth)",
+    ),
+    (
+        &[("kind = \"lead_lag\"", "pole_hz", "800.0\ndamping = 0.7")],
+        "c.toml: radial.filter[0].damping: a lead_lag has no damping (its keys: kind, zero_hz, pole_hz)",
+    ),
+    (
+        &[("kind = \"lead_lag\"", "pole_hz", "800.0\nfreq_hz = 100.0")],
+        "c.toml: radial.filter[0].freq_hz: a lead_lag has no freq_hz (its keys: kind, zero_hz, pole_hz)",
+    ),
+    (
+        &[("[[schedule]]", "speed_rpm", "-1.0")],
+        "c.toml: schedule[0].speed_rpm = -1 is out of range (allowed 0 ..= 1000000)",
+    ),
+    (
+        &[("speed_rpm = 3000.0", "speed_rpm", "2000.0")],
+        "c.toml: schedule[2].speed_rpm: 2000 must be larger than schedule[1].speed_rpm = 3000 (points by strictly increasing speed)",
+    ),
+    (
+        &[("speed_rpm = 3000.0", "radial", "{ kd_scale = 11.0 }")],
+        "c.toml: schedule[1].radial.kd_scale = 11 is out of range (allowed 0 ..= 10)",
+    ),
+    (
+        &[("speed_rpm = 3000.0", "radial", "{ kp_scale = -0.5 }")],
+        "c.toml: schedule[1].radial.kp_scale = -0.5 is out of range (allowed 0 ..= 10)",
+    ),
+];
+
+#[test]
+fn each_bad_cog_lead_lag_or_schedule_value_gets_its_exact_message() {
+    let rig = parse_rig(&shipped("rigs/zhang2023-rigid.toml"), "x.toml").unwrap();
+    let base = shipped("controllers/zhang2023-rigid-cog.toml");
+    parse_controller(&base, "c.toml", &rig).unwrap();
+    let mut bad = Vec::new();
+    for (edits, expected) in COG_ROWS {
+        let e = parse_controller(&edited(&base, edits), "c.toml", &rig).unwrap_err();
+        if e.to_string() != *expected || !expected.contains(&e.key) {
+            bad.push(format!("{edits:?}\n  got  {}\n  want {expected}", e));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+    // Structural errors: too many points, coordinates = "cog" without [cog].
+    let mut many = base.clone();
+    for i in 0..7 {
+        many += &format!("\n[[schedule]]\nspeed_rpm = {}\n", 20000 + i);
+    }
+    let e = parse_controller(&many, "c.toml", &rig).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "c.toml: schedule: 10 schedule points given; at most 8"
+    );
+    let plain = set(
+        &shipped("controllers/zhang2023-rigid.toml"),
+        "",
+        "start",
+        "\"run\"\ncoordinates = \"cog\"",
+    );
+    let e = parse_controller(&plain, "c.toml", &rig).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "c.toml: cog: coordinates = \"cog\" needs [cog.translation] and [cog.tilt] gain tables"
+    );
+}
+
 fn edited(text: &str, edits: &[(&str, &str, &str)]) -> String {
     edits
         .iter()

@@ -276,3 +276,43 @@ fn optional_keys_take_their_defaults() {
     let c = parse_controller(&t, "c.toml", &rig).unwrap();
     assert_eq!(c.start, amb_control::StartMode::Run);
 }
+
+#[test]
+fn cog_example_maps_to_the_parameters() {
+    use amb_control::{Coordinates, Filter};
+    let rig = load_rig(&configs().join("rigs/zhang2023-rigid.toml")).unwrap();
+    let c = load_controller(
+        &configs().join("controllers/zhang2023-rigid-cog.toml"),
+        &rig,
+    )
+    .unwrap();
+    let Coordinates::Cog(g) = c.coordinates else {
+        panic!("not cog: {:?}", c.coordinates)
+    };
+    // Geometry from the rig file.
+    assert_eq!(g.sensor_z_m, rig.sensors.plane_z_m);
+    assert_eq!(
+        g.bearing_z_m,
+        [rig.radial_amb[0].z_m, rig.radial_amb[1].z_m]
+    );
+    assert_eq!(g.cog_z_m, rig.rotor.center_of_mass_z_m);
+    assert_eq!(g.translation.kp_a_per_m, 16000.0);
+    assert_eq!(g.tilt.kd_a_s_per_m, 35.0);
+    // d_filter_hz of the tilt defaults to the radial one.
+    assert_eq!(g.tilt.d_filter_hz, c.axes[0].d_filter_hz);
+    for k in 0..4 {
+        assert_eq!(
+            c.axes[k].filters[0],
+            Filter::LeadLag {
+                zero_hz: 400.0,
+                pole_hz: 800.0
+            }
+        );
+    }
+    assert_eq!(c.axes[4].filters[0], Filter::None);
+    assert_eq!(c.schedule.len, 3);
+    assert_eq!(c.schedule.points[2].speed_rpm, 12000.0);
+    assert_eq!(c.schedule.points[2].radial.kd, 1.2);
+    assert_eq!(c.schedule.points[2].axial.kd, 1.0);
+    assert_eq!(c.schedule.points[0].radial.kp, 1.0);
+}

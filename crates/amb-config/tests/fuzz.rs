@@ -55,7 +55,8 @@ fn rig_files() {
 
 #[test]
 fn controller_files() {
-    // Each controller pairs with the rig file of the same name.
+    // Each controller pairs with the rig file of the same name, or else
+    // with the one its `rig_name` names (zhang2023-rigid-cog.toml).
     let seeds = seeds_in(
         &configs().join("controllers"),
         ".toml",
@@ -65,7 +66,17 @@ fn controller_files() {
         .iter()
         .map(|s| {
             let name = s.origin.rsplit('/').next().unwrap();
-            let p = configs().join("rigs").join(name);
+            let mut p = configs().join("rigs").join(name);
+            if !p.exists() {
+                let text =
+                    std::fs::read_to_string(configs().join("controllers").join(name)).unwrap();
+                let rig_name = text
+                    .lines()
+                    .find_map(|l| l.strip_prefix("rig_name = \""))
+                    .and_then(|l| l.split('"').next())
+                    .unwrap_or_else(|| panic!("{name}: no rig file and no rig_name"));
+                p = configs().join("rigs").join(format!("{rig_name}.toml"));
+            }
             let rig = amb_config::load_rig(&p).unwrap_or_else(|e| panic!("{e}"));
             (s.origin.clone(), rig)
         })

@@ -1078,14 +1078,14 @@ impl<R: Real> CogTransform<R> {
 
     /// Sensor-axis pair to (translation at the COG, tilt at the lever), m.
     #[inline]
-    fn to_cog(&self, v1: R, v2: R) -> (R, R) {
+    fn cog_of(self, v1: R, v2: R) -> (R, R) {
         let half = R::from_f64(0.5);
         (self.w1 * v1 + self.w2 * v2, half * (v2 - v1))
     }
 
     /// Coordinate currents to the bearings' control currents, A.
     #[inline]
-    fn to_bearings(&self, u_t: R, u_r: R) -> (R, R) {
+    fn bearings_of(self, u_t: R, u_r: R) -> (R, R) {
         (self.d1 * u_t - u_r, self.d2 * u_t + u_r)
     }
 }
@@ -1142,7 +1142,7 @@ fn narrow<R: Real, const N: usize>(x: [f64; N]) -> [R; N] {
 #[inline]
 fn current_to_counts<R: Real>(current_a: R, a_per_count: R) -> u16 {
     let c = current_a / a_per_count;
-    if c != c {
+    if c.is_nan() {
         0
     } else {
         c.max(R::ZERO)
@@ -1663,13 +1663,13 @@ impl<R: Real> ControllerOf<R> {
         }
         ic[4] = self.pid[4].law(f[4]);
         for (j, (a, b)) in [(0usize, 2usize), (1, 3)].into_iter().enumerate() {
-            let (q_t, q_r) = tf.to_cog(f[a], f[b]);
-            let (r_t, r_r) = tf.to_cog(self.pid[a].setpoint, self.pid[b].setpoint);
+            let (q_t, q_r) = tf.cog_of(f[a], f[b]);
+            let (r_t, r_r) = tf.cog_of(self.pid[a].setpoint, self.pid[b].setpoint);
             self.cog_pid[2 * j].setpoint = r_t;
             self.cog_pid[2 * j + 1].setpoint = r_r;
             let u_t = self.cog_pid[2 * j].law(q_t);
             let u_r = self.cog_pid[2 * j + 1].law(q_r);
-            let (i1, i2) = tf.to_bearings(u_t, u_r);
+            let (i1, i2) = tf.bearings_of(u_t, u_r);
             let (la, lb) = (self.pid[a].limit, self.pid[b].limit);
             ic[a] = i1.max(-la).min(la);
             ic[b] = i2.max(-lb).min(lb);

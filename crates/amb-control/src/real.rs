@@ -46,24 +46,12 @@ pub trait Real:
     fn round(self) -> Self;
     /// Whether finite (not NaN, not infinite).
     fn is_finite(self) -> bool;
-    /// The larger of two; `self` if `other` is NaN, `other` if `self` is.
-    #[inline]
-    fn max(self, other: Self) -> Self {
-        if self >= other || other != other {
-            self
-        } else {
-            other
-        }
-    }
-    /// The smaller of two; `self` if `other` is NaN, `other` if `self` is.
-    #[inline]
-    fn min(self, other: Self) -> Self {
-        if self <= other || other != other {
-            self
-        } else {
-            other
-        }
-    }
+    /// Whether NaN.
+    fn is_nan(self) -> bool;
+    /// The larger of two (`f64::max`/`f32::max`: a NaN operand loses).
+    fn max(self, other: Self) -> Self;
+    /// The smaller of two (`f64::min`/`f32::min`: a NaN operand loses).
+    fn min(self, other: Self) -> Self;
 }
 
 impl Real for f64 {
@@ -96,6 +84,10 @@ impl Real for f64 {
     #[inline]
     fn is_finite(self) -> bool {
         f64::is_finite(self)
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
     }
     // `f64::max`/`min` as before this trait existed (bit-identical f64 path).
     #[inline]
@@ -138,6 +130,10 @@ impl Real for f32 {
     #[inline]
     fn is_finite(self) -> bool {
         f32::is_finite(self)
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f32::is_nan(self)
     }
     #[inline]
     fn max(self, other: Self) -> Self {

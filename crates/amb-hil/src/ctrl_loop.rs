@@ -41,6 +41,11 @@ pub struct CtrlLoopConfig {
     /// answered (and at once on entering the safe state), where the link
     /// carries one (CAN); 0: never.
     pub heartbeat_interval: u64,
+    /// The rig's spin profile and exchange period (s): before each sample
+    /// the controller's gain schedule is set to the profile's speed at the
+    /// sample's plant time `tick * period`
+    /// ([`Controller::set_speed_rpm`]); `None`: the speed stays 0.
+    pub speed_from_spin: Option<(amb_plant::SpinProfile, f64)>,
 }
 
 impl Default for CtrlLoopConfig {
@@ -54,8 +59,15 @@ impl Default for CtrlLoopConfig {
             plant_timeout: None,
             tx_faults: TxFaults::NONE,
             heartbeat_interval: 100,
+            speed_from_spin: None,
         }
     }
+}
+
+/// The spin speed of `spin` at the plant time of sample `tick`, r/min (the
+/// gain schedule's input; the same in every runner, so their traces agree).
+pub fn spin_rpm(spin: &amb_plant::SpinProfile, tick: u32, period_s: f64) -> f64 {
+    spin.at(tick as f64 * period_s).0 * 30.0 / std::f64::consts::PI
 }
 
 /// What the controller loop measured.
@@ -196,6 +208,9 @@ pub fn run<L: CtrlEnd>(
             rep.amp_off_samples += 1;
         }
         let t0 = monotonic_ns();
+        if let Some((spin, period_s)) = &cfg.speed_from_spin {
+            ctrl.set_speed_rpm(spin_rpm(spin, sample.tick, *period_s));
+        }
         let cmd = ctrl.step(&sample);
         rep.compute.record_ns(monotonic_ns() - t0);
         link.send(&cmd)?;

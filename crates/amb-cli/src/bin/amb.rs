@@ -392,6 +392,11 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         &mut sink,
         |row| series.push(row),
         |k, c| {
+            c.set_speed_rpm(amb_hil::ctrl_loop::spin_rpm(
+                &rig.spin,
+                k as u32,
+                rig.period_s(),
+            ));
             if Some(k) == drop_tick {
                 c.disable();
             }
