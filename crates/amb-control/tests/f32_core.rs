@@ -327,6 +327,30 @@ fn f32_filter_coefficients_are_stable_and_keep_the_response_at_the_worst_cases()
             // (The phase of a full null is undefined.)
             assert!(libm::fabs(ph - pa) <= 1e-7, "{f:?}: {ph} vs {pa}");
         }
+        // The f64 state-variable section has the direct-form design's
+        // response (what Biquad computed before the change of form), to
+        // 1e-9 relative; 1e-7 absolute at a null, whose depth in f64 is
+        // limited by the direct form's own rounding at 1 Hz (4e-8).
+        let (bd, ad) = direct_form(&f, T);
+        for fr in grid {
+            let th = 2.0 * PI * fr * T;
+            let z1 = (libm::cos(th), -libm::sin(th));
+            let z2 = (libm::cos(2.0 * th), -libm::sin(2.0 * th));
+            let n = (
+                bd[0] + bd[1] * z1.0 + bd[2] * z2.0,
+                bd[1] * z1.1 + bd[2] * z2.1,
+            );
+            let d = (
+                1.0 + ad[0] * z1.0 + ad[1] * z2.0,
+                ad[0] * z1.1 + ad[1] * z2.1,
+            );
+            let md = libm::hypot(n.0, n.1) / libm::hypot(d.0, d.1);
+            let (m, _) = b64.response(fr, T);
+            assert!(
+                libm::fabs(m - md) <= 1e-9 * md + 1e-7,
+                "{f:?} at {fr}: {m} vs {md}"
+            );
+        }
         // f32 against f64: the response changes by at most 1e-3 of the
         // gain (absolute 1e-4 where the gain is below 0.1, at a null), at
         // every frequency; 1e-5 away from a 1 Hz section's own band.
