@@ -155,7 +155,8 @@
 //! # Bias current
 //!
 //! [`Controller::set_bias_current_a`] changes an axis' bias at run time
-//! (0..=`max_coil_current_a`); it acts from the next sample on, both coil
+//! (0..=`max_coil_current_a`) as a step, [`Controller::ramp_bias_current_a`]
+//! as a rate-limited ramp; either acts from the next sample on, both coil
 //! references still clamped to `0..=max_coil_current_a`.
 #![no_std]
 #![forbid(unsafe_code)]
@@ -1101,6 +1102,9 @@ pub struct ControllerOf<R: Real> {
     cog_pid: [AxisPidOf<R>; 4],
     cog: Option<CogTransform<R>>,
     bias_a: [R; AXES],
+    /// Bias ramps in progress: target (A) and step per sample (A), `None`
+    /// when the bias is at its setting.
+    bias_ramp: [Option<(R, R)>; AXES],
     max_coil_a: [R; AXES],
     trip_m: [R; AXES],
     sensor_m_per_count: R,
@@ -1200,6 +1204,7 @@ impl<R: Real> ControllerOf<R> {
             cog_pid,
             cog,
             bias_a: narrow(p.axes.map(|a| a.bias_current_a)),
+            bias_ramp: [None; AXES],
             max_coil_a: narrow(p.axes.map(|a| a.max_coil_current_a)),
             trip_m: narrow(p.axes.map(|a| a.trip_displacement_m)),
             sensor_m_per_count: R::from_f64(p.scaling.sensor_m_per_count),
@@ -1274,7 +1279,49 @@ impl<R: Real> ControllerOf<R> {
         )?;
         a.bias_current_a = bias_a;
         self.bias_a[axis] = R::from_f64(bias_a);
+        self.bias_ramp[axis] = None;
         Ok(())
+    }
+
+    /// [`Controller::set_bias_current_a`] as a ramp: from the next sample
+    /// on the bias of `axis` moves towards `bias_a` (A, 0..=that axis'
+    /// `max_coil_current_a`) by `rate_a_per_s * T` per sample (A/s,
+    /// 1e-3..=1e4) and stops exactly at it (every sample, stepped or not,
+    /// advances it; both coils stay within `0..=max_coil_current_a`).
+    /// [`Controller::params`] reports the target at once. Refused, with no
+    /// change, for an axis, target or rate out of range.
+    pub fn ramp_bias_current_a(
+        &mut self,
+        axis: usize,
+        bias_a: f64,
+        rate_a_per_s: f64,
+    ) -> Result<(), ControlError> {
+        check(None, "bias_rate_a_per_s", rate_a_per_s, 1e-3, 1e4)?;
+        let now = self.bias_a.get(axis).copied();
+        self.set_bias_current_a(axis, bias_a)?;
+        if let Some(now) = now {
+            self.bias_a[axis] = now;
+            let per_sample = R::from_f64(rate_a_per_s * self.params.period_s);
+            self.bias_ramp[axis] = Some((R::from_f64(bias_a), per_sample));
+        }
+        Ok(())
+    }
+
+    /// Advance the bias ramps by one sample.
+    fn advance_bias(&mut self) {
+        for (b, ramp) in self.bias_a.iter_mut().zip(self.bias_ramp.iter_mut()) {
+            if let Some((target, d)) = *ramp {
+                let gap = target - *b;
+                if gap.abs() <= d {
+                    *b = target;
+                    *ramp = None;
+                } else if gap > R::ZERO {
+                    *b += d;
+                } else {
+                    *b -= d;
+                }
+            }
+        }
     }
 
     /// Bias currents in use, A (order `x1..z`).
@@ -1546,6 +1593,7 @@ impl<R: Real> ControllerOf<R> {
     ///   the amplifiers on, and starts on the first sample without the flag.
     pub fn step_flags_r(&mut self, y: &[R; AXES], sample_flags_in: u16) -> ([R; COILS], u16) {
         let y = *y;
+        self.advance_bias();
         let amp_off = sample_flags_in & sample_flags::AMP_OFF != 0;
         if sample_flags_in & sample_flags::FAULT != 0 {
             self.state = SupervisorState::Fault(FaultCause::PlantFault);

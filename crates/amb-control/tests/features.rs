@@ -434,3 +434,35 @@ fn validate_refuses_bad_new_parameters() {
     let _ = [AxisParams { ..base.axes[0] }; 1];
     let _ = MAX_FILTERS;
 }
+
+#[test]
+fn bias_ramp_moves_linearly_to_the_target_and_stops_exactly_there() {
+    let p = seed_controller(T, SC);
+    let mut c = Controller::new(&p).unwrap();
+    assert!(c.ramp_bias_current_a(0, 0.8, 0.0).is_err());
+    assert!(c.ramp_bias_current_a(0, 3.0, 10.0).is_err());
+    assert_eq!(c.bias_current_a()[0], 1.3);
+    // 10 A/s at 10 kHz: 1 mA per sample, 1.3 A -> 0.8 A in 500 samples.
+    c.ramp_bias_current_a(0, 0.8, 10.0).unwrap();
+    assert_eq!(c.params().axes[0].bias_current_a, 0.8);
+    let mut prev = 1.3;
+    for n in 1..=600 {
+        let (i, _) = c.step_m(&[2e-6, 0.0, 0.0, 0.0, 0.0], false);
+        let b = c.bias_current_a()[0];
+        let expect = if n < 500 { 1.3 - 1e-3 * n as f64 } else { 0.8 };
+        assert!(libm::fabs(b - expect) < 1e-12, "n {n}: {b} vs {expect}");
+        assert!(prev - b <= 1e-3 + 1e-12 && b <= prev);
+        let ic = c.control_current_a()[0];
+        assert!(libm::fabs(i[0] - (b + ic).clamp(0.0, 2.6)) < 1e-15);
+        assert!(libm::fabs(i[1] - (b - ic).clamp(0.0, 2.6)) < 1e-15);
+        prev = b;
+    }
+    assert_eq!(c.bias_current_a()[0], 0.8);
+    // Up again, and a set during a ramp ends it at once.
+    c.ramp_bias_current_a(0, 2.0, 10.0).unwrap();
+    c.step_m(&[0.0; AXES], false);
+    assert!(libm::fabs(c.bias_current_a()[0] - 0.801) < 1e-12);
+    c.set_bias_current_a(0, 1.0).unwrap();
+    c.step_m(&[0.0; AXES], false);
+    assert_eq!(c.bias_current_a()[0], 1.0);
+}

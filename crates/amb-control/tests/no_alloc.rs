@@ -82,6 +82,7 @@ fn exercise<R: Real>(c: &mut ControllerOf<R>, counts: bool) -> u32 {
         step(c, 0, &mut seen);
     }
     c.set_bias_current_a(2, 1.0).unwrap();
+    c.ramp_bias_current_a(0, 0.9, 5.0).unwrap();
     assert!(c.set_bias_current_a(2, 99.0).is_err());
     for _ in 0..200 {
         step(c, 0, &mut seen);
