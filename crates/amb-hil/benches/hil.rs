@@ -284,13 +284,50 @@ fn main() {
         flags: 0,
         adc_counts: plant.read_sensors(),
     };
-    report(
+    let ctrl_ns = report(
         "controller step (5 PID axes)",
         measure(200_000, |n| {
             for _ in 0..n {
                 black_box(ctrl.step(black_box(&sample)));
             }
         }),
+    );
+    // The same controller in single precision, the firmware path.
+    let mut ctrl32 =
+        amb_control::Controller::<f32>::build(&seed_controller(rig.period_s(), rig.scaling))
+            .unwrap();
+    let ctrl32_ns = report(
+        "controller step, f32 core (5 PID axes)",
+        measure(200_000, |n| {
+            for _ in 0..n {
+                black_box(ctrl32.step(black_box(&sample)));
+            }
+        }),
+    );
+    // The FE rig's controller: 4 notches per radial axis.
+    let mut fc64 = Controller::new(&fctrl_p).unwrap();
+    let fc64_ns = report(
+        "controller step, 4 notches/axis (f64)",
+        measure(200_000, |n| {
+            for _ in 0..n {
+                black_box(fc64.step(black_box(&sample)));
+            }
+        }),
+    );
+    let mut fc32 = amb_control::Controller::<f32>::build(&fctrl_p).unwrap();
+    let fc32_ns = report(
+        "controller step, 4 notches/axis (f32)",
+        measure(200_000, |n| {
+            for _ in 0..n {
+                black_box(fc32.step(black_box(&sample)));
+            }
+        }),
+    );
+    println!(
+        "ratio f32/f64 controller step: {:.2} (PID), {:.2} (4 notches); 4 notches/PID only (f64): {:.2}",
+        ctrl32_ns / ctrl_ns,
+        fc32_ns / fc64_ns,
+        fc64_ns / ctrl_ns
     );
     let steps = 20_000;
     let lock_inproc = batches(REPS, |_| {
