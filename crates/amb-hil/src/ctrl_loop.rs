@@ -41,6 +41,10 @@ pub struct CtrlLoopConfig {
     /// answered (and at once on entering the safe state), where the link
     /// carries one (CAN); 0: never.
     pub heartbeat_interval: u64,
+    /// A disturbance added to one axis' control current after
+    /// [`Controller::step`] (the sensitivity measurement,
+    /// [`crate::sens`]); `None`: off, and the loop is unchanged.
+    pub injection: Option<crate::sens::Injection>,
 }
 
 impl Default for CtrlLoopConfig {
@@ -54,6 +58,7 @@ impl Default for CtrlLoopConfig {
             plant_timeout: None,
             tx_faults: TxFaults::NONE,
             heartbeat_interval: 100,
+            injection: None,
         }
     }
 }
@@ -86,6 +91,11 @@ pub struct CtrlLoopReport {
     pub plant_silent: PlantSilentReport,
     /// The board's status frames (CAN), `None` on other links.
     pub peer: Option<PeerStatus>,
+    /// With an injection: commands where the controller's own control
+    /// current was at its limit or a coil reference with the disturbance
+    /// had to be clamped to `[0, max_coil_current_a]` (the loop was not
+    /// linear there).
+    pub injection_clamped: u64,
 }
 
 /// What the controller's plant watchdog saw.
@@ -164,6 +174,7 @@ pub fn run<L: CtrlEnd>(
     let mut last_tick: Option<u32> = None;
     let mut last_cmd = CurrentCommand::ready();
     let mut rx_ns = monotonic_ns();
+    let mut injection_cursor = 0usize;
     loop {
         let mut skip = sample.flags & !known != 0;
         if skip {
@@ -196,7 +207,15 @@ pub fn run<L: CtrlEnd>(
             rep.amp_off_samples += 1;
         }
         let t0 = monotonic_ns();
-        let cmd = ctrl.step(&sample);
+        let mut cmd = ctrl.step(&sample);
+        if let Some(inj) = &cfg.injection {
+            inj.apply(
+                ctrl,
+                &mut cmd,
+                &mut injection_cursor,
+                &mut rep.injection_clamped,
+            );
+        }
         rep.compute.record_ns(monotonic_ns() - t0);
         link.send(&cmd)?;
         last_cmd = cmd;

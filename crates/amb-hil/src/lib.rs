@@ -12,6 +12,7 @@ pub mod analysis;
 pub mod ctrl_loop;
 pub mod faults;
 pub mod plant_loop;
+pub mod sens;
 pub mod signal;
 pub mod sim;
 pub mod summary;

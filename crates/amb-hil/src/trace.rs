@@ -326,6 +326,14 @@ impl RecordTx {
     pub fn push(&self, r: TraceRow) -> bool {
         self.q.push(r).is_ok()
     }
+
+    /// A record queue of `capacity` rows and its receiving end, for a
+    /// consumer of the rows other than [`Recorder`] (the sensitivity
+    /// measurement's DFT).
+    pub fn queue(capacity: usize) -> (RecordTx, Arc<ArrayQueue<TraceRow>>) {
+        let q = Arc::new(ArrayQueue::new(capacity.max(16)));
+        (RecordTx { q: q.clone() }, q)
+    }
 }
 
 /// The recorder thread: drains the queue into a [`TraceSink`].
