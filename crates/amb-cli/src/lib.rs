@@ -321,6 +321,7 @@ pub mod analysis;
 pub mod can;
 pub mod dynamics;
 pub mod rigflow;
+pub mod sensitivity;
 pub mod usage;
 use usage::OrRefused;
 

@@ -175,9 +175,18 @@ pub struct MeasureConfig {
     pub amplitude_a: f64,
     /// Largest rate of `d`, A/s: a tone's amplitude is at most this over
     /// `2 pi f` (keeps the coil currents clear of the supply's slew
-    /// limit); `f64::INFINITY`: no cap. [`measure_axis`] sets 30 % of the
+    /// limit); `f64::INFINITY`: no cap. [`measure_axis`] sets 50 % of the
     /// slowest coil's slew limit `(V - R i_max) / L` when this is infinite.
     pub max_rate_a_per_s: f64,
+    /// Above this frequency, Hz, the amplitude rises in proportion to `f`
+    /// up to `boost_max` times `amplitude_a`: the rotor moves as `1/f^2`
+    /// there and the loop's part of `e` is read through a few ADC counts,
+    /// while at low frequency it moves tens of micrometres and a loaded
+    /// axis (unequal coil currents) shows the force law's quadratic term.
+    /// `f64::INFINITY`: constant amplitude.
+    pub boost_knee_hz: f64,
+    /// Largest boost factor; >= 1.
+    pub boost_max: f64,
     /// Before the first tone (the rotor settles after its start), s; >= 0.
     pub lead_in_s: f64,
     /// Settling time of each tone before its DFT window, s; >= 0.
@@ -188,8 +197,9 @@ pub struct MeasureConfig {
 }
 
 impl Default for MeasureConfig {
-    /// 1 Hz .. 2 kHz, 10 points per decade, 0.3 A (capped by the slew
-    /// rule above 1.1 kHz on the seed rigs), 0.3 s lead-in, 0.2 s
+    /// 1 Hz .. 2 kHz, 10 points per decade, 0.1 A up to 100 Hz rising to
+    /// 0.3 A at 300 Hz (capped by the slew rule, 50 % of the slew limit,
+    /// above 1.9 kHz on the seed rigs), 0.3 s lead-in (longer for a slow integrator), 0.2 s
     /// settling per tone (over ten times the slowest closed-loop time
     /// constant of the seed designs, ~17 ms), windows of 0.1 s at least.
     fn default() -> Self {
@@ -197,8 +207,10 @@ impl Default for MeasureConfig {
             f_min_hz: 1.0,
             f_max_hz: 2000.0,
             points_per_decade: 10.0,
-            amplitude_a: 0.3,
+            amplitude_a: 0.1,
             max_rate_a_per_s: f64::INFINITY,
+            boost_knee_hz: 100.0,
+            boost_max: 3.0,
             lead_in_s: 0.3,
             settle_s: 0.2,
             min_window_s: 0.1,
@@ -227,13 +239,26 @@ pub fn plan(cfg: &MeasureConfig, period_s: f64) -> Vec<Segment> {
             len_ticks: settle + measure,
             measure_ticks: measure,
             freq_hz,
-            amplitude_a: cfg
-                .amplitude_a
-                .min(cfg.max_rate_a_per_s / (2.0 * PI * freq_hz)),
+            amplitude_a: (cfg.amplitude_a
+                * (freq_hz / cfg.boost_knee_hz).clamp(1.0, cfg.boost_max))
+            .min(cfg.max_rate_a_per_s / (2.0 * PI * freq_hz)),
         });
         t += settle + measure;
     }
     out
+}
+
+/// Three integral time constants `kp / ki` of the slowest axis (at most
+/// 5 s), s: the static load moves from the proportional to the integral
+/// term with that time constant after the start, so the rotor is centred
+/// (the model's operating point) to a few per cent by then.
+pub fn lead_in_s(cp: &ControllerParams) -> f64 {
+    cp.axes
+        .iter()
+        .filter(|a| a.ki_a_per_m_s > 0.0)
+        .map(|a| 3.0 * a.kp_a_per_m / a.ki_a_per_m_s)
+        .fold(0.0, f64::max)
+        .min(5.0)
 }
 
 /// The slowest coil's slew limit at the amplifier's current limit,
@@ -248,6 +273,42 @@ pub fn slew_limit_a_per_s(rig: &RigParams) -> f64 {
             rig.axial_amb.coil_resistance_ohm,
             rig.axial_amb.coil_inductance_h,
         ))
+}
+
+/// Least-squares fit of one tone's window: `e` and `d` on
+/// `[cos th, sin th, 1, u, u^2]` (`u` the time in the window, -0.5..0.5):
+/// the single-frequency DFT over whole periods, with the offset and a slow
+/// drift (the tail of a slow closed-loop pole, e.g. an integrator's
+/// recovery from the tone switch) fitted out instead of leaking into it.
+#[derive(Clone, Copy, Debug, Default)]
+struct ToneFit {
+    xtx: [[f64; 5]; 5],
+    xte: [f64; 5],
+    xtd: [f64; 5],
+}
+
+impl ToneFit {
+    fn add(&mut self, phase_rad: f64, u: f64, e: f64, d: f64) {
+        let x = [phase_rad.cos(), phase_rad.sin(), 1.0, u, u * u];
+        for i in 0..5 {
+            for j in 0..5 {
+                self.xtx[i][j] += x[i] * x[j];
+            }
+            self.xte[i] += x[i] * e;
+            self.xtd[i] += x[i] * d;
+        }
+    }
+
+    /// `E / D`, the phasors `a - j b` of `a cos + b sin`.
+    fn ratio(&self) -> C64 {
+        let m = nalgebra::Matrix5::from_fn(|i, j| self.xtx[i][j]);
+        let lu = m.lu();
+        let fit = |v: &[f64; 5]| {
+            lu.solve(&nalgebra::Vector5::from_column_slice(v))
+                .map_or(C64::new(f64::NAN, f64::NAN), |b| C64::new(b[0], -b[1]))
+        };
+        fit(&self.xte) / fit(&self.xtd)
+    }
 }
 
 /// What the measurement of one axis found.
@@ -272,7 +333,9 @@ pub struct AxisMeasurement {
     pub slew_limited_rows: u64,
     /// Gaps clamped by the force law over the run.
     pub gap_clamped: u64,
-    /// Commands the plant rejected or found late or stale.
+    /// Commands the plant rejected or found late (duplicates answering a
+    /// sample the plant resent in lockstep are not faults: the trace is
+    /// the same).
     pub command_faults: u64,
     /// Simulated time, s.
     pub simulated_s: f64,
@@ -298,8 +361,9 @@ pub fn measure_axis(
 ) -> Result<AxisMeasurement, String> {
     let period_s = rig.period_s();
     let mut cfg = *cfg;
+    cfg.lead_in_s = cfg.lead_in_s.max(lead_in_s(cp));
     if cfg.max_rate_a_per_s.is_infinite() {
-        cfg.max_rate_a_per_s = 0.3 * slew_limit_a_per_s(rig);
+        cfg.max_rate_a_per_s = 0.5 * slew_limit_a_per_s(rig);
     }
     let segments = plan(&cfg, period_s);
     let steps = segments.last().map_or(1, |s| s.end_tick() + 1);
@@ -343,8 +407,7 @@ pub fn measure_axis(
     let (res, acc) = std::thread::scope(|s| {
         let consumer = s.spawn(|| {
             let n = inj.segments.len();
-            let mut e_sum = vec![C64::new(0.0, 0.0); n];
-            let mut d_sum = vec![C64::new(0.0, 0.0); n];
+            let mut fits = vec![ToneFit::default(); n];
             let (mut limit_rows, mut slew_rows, mut gap_clamped) = (0u64, 0u64, 0u64);
             let mut prev: Option<[f64; 2]> = None;
             loop {
@@ -387,9 +450,8 @@ pub fn measure_axis(
                             * a_per_count;
                         let d = sg.value_a(tick, period_s);
                         let ph = sg.phase_rad(tick, period_s);
-                        let w = C64::new(ph.cos(), -ph.sin());
-                        e_sum[i] += w * e;
-                        d_sum[i] += w * d;
+                        let u = (tick - sg.measure_start()) as f64 / sg.measure_ticks as f64 - 0.5;
+                        fits[i].add(ph, u, e, d);
                     }
                 }
                 if finished && !got {
@@ -399,7 +461,7 @@ pub fn measure_axis(
                     std::thread::sleep(std::time::Duration::from_micros(500));
                 }
             }
-            (e_sum, d_sum, limit_rows, slew_rows, gap_clamped)
+            (fits, limit_rows, slew_rows, gap_clamped)
         });
         let r = crate::sim::run_inproc(&mut plant, ctrl, &pcfg, &ccfg, None, &tx);
         done.store(true, Ordering::Release);
@@ -410,7 +472,7 @@ pub fn measure_axis(
     });
     let wall_s = t0.elapsed().as_secs_f64();
     let (prep, crep, _) = res?;
-    let (e_sum, d_sum, limit_rows, slew_rows, gap_clamped) = acc?;
+    let (fits, limit_rows, slew_rows, gap_clamped) = acc?;
     if let Some(b) = prep.blow_up {
         return Err(format!(
             "axis {}: the run stopped on a blow-up at t = {} s (amplitude too large?)",
@@ -427,12 +489,12 @@ pub fn measure_axis(
         axis,
         freq_hz: inj.segments.iter().map(|s| s.freq_hz).collect(),
         amplitude_a: inj.segments.iter().map(|s| s.amplitude_a).collect(),
-        s: e_sum.iter().zip(&d_sum).map(|(e, d)| e / d).collect(),
+        s: fits.iter().map(ToneFit::ratio).collect(),
         injection_clamped: crep.injection_clamped,
         coil_limit_rows: limit_rows,
         slew_limited_rows: slew_rows,
         gap_clamped,
-        command_faults: prep.late_commands + prep.stale_commands + prep.rejected_range,
+        command_faults: prep.late_commands + prep.rejected_range,
         simulated_s: prep.steps as f64 * period_s,
         wall_s,
     })
@@ -448,6 +510,27 @@ struct Mechanics {
     ta: DMatrix<f64>,
     ts: DMatrix<f64>,
     iz: usize,
+    /// The static operating point with the sensors at the centre: the
+    /// actuator-plane displacements (x1, y1, x2, y2) in base axes, m, and
+    /// the plane forces carrying gravity, N.
+    static_disp_m: [f64; 4],
+    static_force_n: [f64; 4],
+}
+
+/// Plane forces carrying gravity on a rigid body (force and moment balance
+/// about the centre of mass), order (x1, y1, x2, y2), N.
+fn rigid_static_forces(rig: &RigParams) -> [f64; 4] {
+    let g = rig.gravity_b_m_s2;
+    let mass = rig.rotor.mass_kg;
+    let zc = rig.rotor.center_of_mass_z_m;
+    let (l1, l2) = (rig.radial_amb[0].z_m - zc, rig.radial_amb[1].z_m - zc);
+    let share = [l2 / (l2 - l1), -l1 / (l2 - l1)];
+    [
+        -mass * g[0] * share[0],
+        -mass * g[1] * share[0],
+        -mass * g[0] * share[1],
+        -mass * g[1] * share[1],
+    ]
 }
 
 fn spin_rad_s(rig: &RigParams) -> Result<f64, String> {
@@ -497,6 +580,9 @@ fn rigid_mechanics(rig: &RigParams) -> Mechanics {
         ta: plane([rig.radial_amb[0].z_m, rig.radial_amb[1].z_m]),
         ts: plane(rig.sensors.plane_z_m),
         iz: 4,
+        // Sensors centred: a rigid rotor is centred everywhere.
+        static_disp_m: [0.0; 4],
+        static_force_n: rigid_static_forces(rig),
     }
 }
 
@@ -533,6 +619,35 @@ fn flex_mechanics(rig: &RigParams) -> Result<Mechanics, String> {
         }
         t
     };
+    // Static equilibrium per plane with both sensors at the centre: the
+    // modal stiffness against the two AMB forces and gravity,
+    // `w^2 eta = Phi_a^T F + g l_t`, `Phi_s eta = 0` (n + 2 unknowns).
+    let (ra, rs) = (
+        red.amb_nodes.map(|k| pm.translation_row(k)),
+        red.sensor_nodes.map(|k| pm.translation_row(k)),
+    );
+    let mut static_disp_m = [0.0; 4];
+    let mut static_force_n = [0.0; 4];
+    for p in 0..2 {
+        let mut a = DMatrix::zeros(n + 2, n + 2);
+        let mut b = nalgebra::DVector::zeros(n + 2);
+        for i in 0..n {
+            a[(i, i)] = pm.omega_rad_s[i] * pm.omega_rad_s[i];
+            a[(i, n)] = -ra[0][i];
+            a[(i, n + 1)] = -ra[1][i];
+            b[i] = rig.gravity_b_m_s2[p] * pm.load_translation[i];
+            a[(n, i)] = rs[0][i];
+            a[(n + 1, i)] = rs[1][i];
+        }
+        let x = a
+            .lu()
+            .solve(&b)
+            .ok_or("no static equilibrium of the FE rotor with the sensors centred")?;
+        for j in 0..2 {
+            static_force_n[2 * j + p] = x[n + j];
+            static_disp_m[2 * j + p] = (0..n).map(|i| ra[j][i] * x[i]).sum();
+        }
+    }
     Ok(Mechanics {
         m,
         d,
@@ -540,6 +655,8 @@ fn flex_mechanics(rig: &RigParams) -> Result<Mechanics, String> {
         ta: rows(red.amb_nodes),
         ts: rows(red.sensor_nodes),
         iz: 2 * n,
+        static_disp_m,
+        static_force_n,
     })
 }
 
@@ -563,11 +680,16 @@ pub struct MagnetLinear {
     pub ic0_a: f64,
 }
 
+/// Linearises one magnet about the displacement `s0_m` along and `t0_m`
+/// across its axis, with the control current that makes its force
+/// `force_n` (found by Newton's method on the force law itself).
 fn linearise_magnet(
     mag: &MagnetAxis,
     geometric: bool,
     bias_a: f64,
-    ic0_a: f64,
+    force_n: f64,
+    s0_m: f64,
+    t0_m: f64,
     gap_m: f64,
 ) -> MagnetLinear {
     let force = |s: f64, t: f64, ip: f64, im: f64| -> (f64, f64) {
@@ -578,20 +700,30 @@ fn linearise_magnet(
             (mag.force_n(s, ip, im).0, 0.0)
         }
     };
+    let hi = 1e-3;
+    let (s0, t0) = (s0_m, t0_m);
+    let mut ic0_a = 0.0;
+    for _ in 0..50 {
+        let f = |ic: f64| force(s0, t0, bias_a + ic, bias_a - ic).0;
+        let slope = (f(ic0_a + hi) - f(ic0_a - hi)) / (2.0 * hi);
+        let step = (f(ic0_a) - force_n) / slope;
+        ic0_a -= step;
+        if step.abs() < 1e-15 {
+            break;
+        }
+    }
     let (ip, im) = (bias_a + ic0_a, bias_a - ic0_a);
     // Quadratic in the currents: the central difference is exact.
-    let hi = 1e-3;
-    let ki =
-        (force(0.0, 0.0, ip + hi, im - hi).0 - force(0.0, 0.0, ip - hi, im + hi).0) / (2.0 * hi);
+    let ki = (force(s0, t0, ip + hi, im - hi).0 - force(s0, t0, ip - hi, im + hi).0) / (2.0 * hi);
     let hs = 1e-6 * gap_m;
     let ds = |k: usize| {
-        let a = force(hs, 0.0, ip, im);
-        let b = force(-hs, 0.0, ip, im);
+        let a = force(s0 + hs, t0, ip, im);
+        let b = force(s0 - hs, t0, ip, im);
         [(a.0 - b.0) / (2.0 * hs), (a.1 - b.1) / (2.0 * hs)][k]
     };
     let dt = |k: usize| {
-        let a = force(0.0, hs, ip, im);
-        let b = force(0.0, -hs, ip, im);
+        let a = force(s0, t0 + hs, ip, im);
+        let b = force(s0, t0 - hs, ip, im);
         [(a.0 - b.0) / (2.0 * hs), (a.1 - b.1) / (2.0 * hs)][k]
     };
     MagnetLinear {
@@ -741,26 +873,35 @@ pub fn model(rig: &RigParams, cp: &ControllerParams) -> Result<LoopModel, String
         rigid_mechanics(rig)
     };
     let nq = mech.m.nrows();
-    // Operating point: the AMB forces that carry gravity (force and moment
-    // balance about the centre of mass; the same for an elastic rotor).
+    // Operating point: the AMB forces that carry gravity and the
+    // displacements at the AMB planes with the sensors centred.
     let g = rig.gravity_b_m_s2;
     let mass = rig.rotor.mass_kg;
-    let zc = rig.rotor.center_of_mass_z_m;
-    let (l1, l2) = (rig.radial_amb[0].z_m - zc, rig.radial_amb[1].z_m - zc);
-    let share = [l2 / (l2 - l1), -l1 / (l2 - l1)];
     let e = amb_plant_electrics(rig);
     let mut magnets = [MagnetLinear::default(); AXES];
     for m in 0..AXES {
         let a = &cp.axes[m];
         let (mag, dir, geometric, gap) = &e[m];
-        let f_needed = if m < 4 {
+        let (f_needed, s0, t0) = if m < 4 {
             let j = m / 2;
-            let (fx, fy) = (-mass * g[0] * share[j], -mass * g[1] * share[j]);
-            fx * dir.0 + fy * dir.1
+            let (fx, fy) = (mech.static_force_n[2 * j], mech.static_force_n[2 * j + 1]);
+            let (xa, ya) = (mech.static_disp_m[2 * j], mech.static_disp_m[2 * j + 1]);
+            (
+                fx * dir.0 + fy * dir.1,
+                xa * dir.0 + ya * dir.1,
+                -xa * dir.1 + ya * dir.0,
+            )
         } else {
-            -mass * g[2]
+            (-mass * g[2], 0.0, 0.0)
         };
-        let ic0 = f_needed / mag.ki_n_per_a(a.bias_current_a);
+        let lin = linearise_magnet(mag, *geometric, a.bias_current_a, f_needed, s0, t0, *gap);
+        let ic0 = lin.ic0_a;
+        if ic0 != 0.0 && a.ki_a_per_m_s <= 0.0 {
+            return Err(format!(
+                "axis {}: carries a static load ({f_needed:.1} N) without integral action (ki_a_per_m_s = 0): the rotor is not centred and the model linearises about the centre",
+                AXIS_NAMES[m]
+            ));
+        }
         let (ip, im) = (a.bias_current_a + ic0, a.bias_current_a - ic0);
         if ic0.abs() >= a.max_control_current_a
             || ip <= 0.0
@@ -773,7 +914,7 @@ pub fn model(rig: &RigParams, cp: &ControllerParams) -> Result<LoopModel, String
                 AXIS_NAMES[m]
             ));
         }
-        magnets[m] = linearise_magnet(mag, *geometric, a.bias_current_a, ic0, *gap);
+        magnets[m] = lin;
     }
     // Plane forces F (fx1, fy1, fx2, fy2) = Kpos q + Bamp x_amp.
     let mut kpos = DMatrix::zeros(4, nq);

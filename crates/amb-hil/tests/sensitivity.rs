@@ -38,23 +38,87 @@ fn compare(model: &sens::LoopModel, m: &sens::AxisMeasurement) -> (f64, f64, f64
     (worst, pm, pk)
 }
 
-#[test]
-fn measured_sensitivity_matches_the_model_on_the_rigid_rig() {
-    let (rig, cp) = load("zhang2023-rigid", "zhang2023-rigid");
+/// Every axis of a rig within 1 dB of the model at every tone, 1 Hz .. 2 kHz,
+/// and nothing clamped.
+fn acceptance(rig: &str, ctrl: &str) {
+    let (rig, cp) = load(rig, ctrl);
     let model = sens::model(&rig, &cp).unwrap();
     let cfg = MeasureConfig {
-        points_per_decade: 4.0,
+        points_per_decade: 6.0,
         ..Default::default()
     };
     for axis in 0..5 {
         let m = sens::measure_axis(&rig, &cp, axis, &cfg).unwrap();
+        assert!(
+            (m.freq_hz[0] - 1.0).abs() < 1e-3 && (m.freq_hz.last().unwrap() - 2000.0).abs() < 1.0
+        );
         let (worst, pm, pk) = compare(&model, &m);
         eprintln!(
-            "{}: peak measured {pm:.2} dB, model {pk:.2} dB, max |diff| {worst:.3} dB, clamped {}, coil limit rows {}, slew rows {}, gap clamped {}, {:.1} s simulated in {:.2} s",
-            AXIS_NAMES[axis], m.injection_clamped, m.coil_limit_rows, m.slew_limited_rows, m.gap_clamped, m.simulated_s, m.wall_s
+            "{} {}: peak measured {pm:.2} dB, model {pk:.2} dB, max |diff| {worst:.3} dB, clamped {}, coil limit rows {}, slew rows {}, gap clamped {}, {:.1} s simulated in {:.2} s",
+            rig.name, AXIS_NAMES[axis], m.injection_clamped, m.coil_limit_rows, m.slew_limited_rows, m.gap_clamped, m.simulated_s, m.wall_s
         );
         assert!(worst < 1.0, "axis {}: {worst} dB", AXIS_NAMES[axis]);
         assert_eq!(m.injection_clamped, 0);
         assert_eq!(m.coil_limit_rows, 0);
+        assert_eq!(m.slew_limited_rows, 0);
+        assert_eq!(m.gap_clamped, 0);
+        assert_eq!(m.command_faults, 0);
     }
+}
+
+#[test]
+fn measured_sensitivity_matches_the_model_on_the_rigid_rig() {
+    acceptance("zhang2023-rigid", "zhang2023-rigid");
+}
+
+#[test]
+fn measured_sensitivity_matches_the_model_on_the_fe_rig() {
+    acceptance("zhang2023", "zhang2023");
+}
+
+/// Halving kd costs phase margin: the measured peak rises, by what the
+/// model predicts (on the same tones).
+#[test]
+fn halving_kd_raises_the_measured_peak_as_the_model_predicts() {
+    let (rig, cp) = load("zhang2023-rigid", "zhang2023-rigid");
+    let mut soft = cp;
+    for a in soft.axes.iter_mut().take(4) {
+        a.kd_a_s_per_m *= 0.5;
+    }
+    let cfg = MeasureConfig {
+        f_min_hz: 50.0,
+        f_max_hz: 1000.0,
+        points_per_decade: 20.0,
+        ..Default::default()
+    };
+    let peak = |cp: &amb_control::ControllerParams| {
+        let model = sens::model(&rig, cp).unwrap();
+        let m = sens::measure_axis(&rig, cp, 0, &cfg).unwrap();
+        assert_eq!(m.injection_clamped + m.coil_limit_rows, 0);
+        let (_, pm, pk) = compare(&model, &m);
+        (pm, pk)
+    };
+    let (m0, k0) = peak(&cp);
+    let (m1, k1) = peak(&soft);
+    eprintln!("kd halved: measured peak {m0:.2} -> {m1:.2} dB, model {k0:.2} -> {k1:.2} dB");
+    assert!(
+        m1 - m0 > 2.0,
+        "the measured peak rose by {} dB only",
+        m1 - m0
+    );
+    assert!(
+        ((m1 - m0) - (k1 - k0)).abs() < 0.2,
+        "measured rise {} dB, model rise {} dB",
+        m1 - m0,
+        k1 - k0
+    );
+}
+
+/// A feature the model does not cover is refused, not modelled wrongly.
+#[test]
+fn an_off_centre_setpoint_is_refused() {
+    let (rig, mut cp) = load("zhang2023-rigid", "zhang2023-rigid");
+    cp.axes[1].setpoint_m = 5e-6;
+    let e = sens::model(&rig, &cp).unwrap_err();
+    assert!(e.contains("setpoint_m"), "{e}");
 }

@@ -62,6 +62,10 @@ enum Cmd {
     /// Parameter sweep (Poincaré samples, Lyapunov exponent, motion class
     /// per value), sharded for clusters; `amb sweep merge` joins shards.
     Sweep(Box<amb_cli::dynamics::SweepArgs>),
+    /// ISO 14839-3 sensitivity function per axis: measured through the
+    /// real loop (stepped sine added to the control current) and computed
+    /// from the linearised closed-loop model; peaks and zones.
+    Sensitivity(amb_cli::sensitivity::SensitivityArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -225,6 +229,7 @@ fn main() -> std::process::ExitCode {
         Cmd::Sim(a) => sim_cmd(a),
         Cmd::Modal(a) => modal_cmd(a),
         Cmd::Jitter(a) => jitter_cmd(a),
+        Cmd::Sensitivity(a) => amb_cli::sensitivity::main(&a),
         Cmd::Lyapunov(a) => return amb_cli::dynamics::lyapunov_main(a),
         Cmd::Sweep(a) => return amb_cli::dynamics::sweep_main(*a),
         Cmd::CanLoad(a) => amb_cli::can::load_report(
