@@ -113,7 +113,7 @@ pub fn run(a: &SensitivityArgs) -> Result<Value> {
         refuse!(
             "--amplitude-a {} is out of range (allowed 0.001 ..= {} A, a third of the measured axes' max_control_current_a)",
             a.amplitude_a,
-            max_amp
+            amb_plant::round_significant(max_amp, 3, false)
         );
     }
     if !(0.01..=10.0).contains(&a.settle_s) {

@@ -47,7 +47,7 @@ fn acceptance(rig: &str, ctrl: &str) {
         points_per_decade: 6.0,
         ..Default::default()
     };
-    for axis in 0..5 {
+    for (axis, name) in AXIS_NAMES.iter().enumerate() {
         let m = sens::measure_axis(&rig, &cp, axis, &cfg).unwrap();
         assert!(
             (m.freq_hz[0] - 1.0).abs() < 1e-3 && (m.freq_hz.last().unwrap() - 2000.0).abs() < 1.0
@@ -55,9 +55,9 @@ fn acceptance(rig: &str, ctrl: &str) {
         let (worst, pm, pk) = compare(&model, &m);
         eprintln!(
             "{} {}: peak measured {pm:.2} dB, model {pk:.2} dB, max |diff| {worst:.3} dB, clamped {}, coil limit rows {}, slew rows {}, gap clamped {}, {:.1} s simulated in {:.2} s",
-            rig.name, AXIS_NAMES[axis], m.injection_clamped, m.coil_limit_rows, m.slew_limited_rows, m.gap_clamped, m.simulated_s, m.wall_s
+            rig.name, name, m.injection_clamped, m.coil_limit_rows, m.slew_limited_rows, m.gap_clamped, m.simulated_s, m.wall_s
         );
-        assert!(worst < 1.0, "axis {}: {worst} dB", AXIS_NAMES[axis]);
+        assert!(worst < 1.0, "axis {}: {worst} dB", name);
         assert_eq!(m.injection_clamped, 0);
         assert_eq!(m.coil_limit_rows, 0);
         assert_eq!(m.slew_limited_rows, 0);
