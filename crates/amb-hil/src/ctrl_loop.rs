@@ -46,6 +46,10 @@ pub struct CtrlLoopConfig {
     /// sample's plant time `tick * period`
     /// ([`Controller::set_speed_rpm`]); `None`: the speed stays 0.
     pub speed_from_spin: Option<(amb_plant::SpinProfile, f64)>,
+    /// A disturbance added to one axis' control current after
+    /// [`Controller::step`] (the sensitivity measurement,
+    /// [`crate::sens`]); `None`: off, and the loop is unchanged.
+    pub injection: Option<crate::sens::Injection>,
 }
 
 impl Default for CtrlLoopConfig {
@@ -60,6 +64,7 @@ impl Default for CtrlLoopConfig {
             tx_faults: TxFaults::NONE,
             heartbeat_interval: 100,
             speed_from_spin: None,
+            injection: None,
         }
     }
 }
@@ -98,6 +103,11 @@ pub struct CtrlLoopReport {
     pub plant_silent: PlantSilentReport,
     /// The board's status frames (CAN), `None` on other links.
     pub peer: Option<PeerStatus>,
+    /// With an injection: commands where the controller's own control
+    /// current was at its limit or a coil reference with the disturbance
+    /// had to be clamped to `[0, max_coil_current_a]` (the loop was not
+    /// linear there).
+    pub injection_clamped: u64,
 }
 
 /// What the controller's plant watchdog saw.
@@ -176,6 +186,7 @@ pub fn run<L: CtrlEnd>(
     let mut last_tick: Option<u32> = None;
     let mut last_cmd = CurrentCommand::ready();
     let mut rx_ns = monotonic_ns();
+    let mut injection_cursor = 0usize;
     loop {
         let mut skip = sample.flags & !known != 0;
         if skip {
@@ -211,7 +222,15 @@ pub fn run<L: CtrlEnd>(
         if let Some((spin, period_s)) = &cfg.speed_from_spin {
             ctrl.set_speed_rpm(spin_rpm(spin, sample.tick, *period_s));
         }
-        let cmd = ctrl.step(&sample);
+        let mut cmd = ctrl.step(&sample);
+        if let Some(inj) = &cfg.injection {
+            inj.apply(
+                ctrl,
+                &mut cmd,
+                &mut injection_cursor,
+                &mut rep.injection_clamped,
+            );
+        }
         rep.compute.record_ns(monotonic_ns() - t0);
         link.send(&cmd)?;
         last_cmd = cmd;
