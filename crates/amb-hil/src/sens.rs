@@ -386,6 +386,8 @@ pub fn measure_axis(
     };
     let ccfg = CtrlLoopConfig {
         injection: Some(inj.clone()),
+        // As `amb hil` runs it: the gain schedule follows the rig's spin.
+        speed_from_spin: Some((rig.spin.clone(), rig.period_s())),
         ..Default::default()
     };
     let (tx, rx) = RecordTx::queue(1 << 15);
@@ -859,6 +861,12 @@ pub fn model(rig: &RigParams, cp: &ControllerParams) -> Result<LoopModel, String
             cp.period_s, period_s
         ));
     }
+    if let amb_control::Coordinates::Cog(_) = cp.coordinates {
+        return Err(
+            "coordinates = \"cog\": the model is per bearing axis (diagonal K); measure with coordinates = \"bearing\""
+                .to_string(),
+        );
+    }
     for (k, a) in cp.axes.iter().enumerate() {
         if a.setpoint_m != 0.0 {
             return Err(format!(
@@ -988,7 +996,20 @@ pub fn model(rig: &RigParams, cp: &ControllerParams) -> Result<LoopModel, String
         phi,
         gamma,
         c,
-        ctrl: std::array::from_fn(|k| AxisController::new(&cp.axes[k], period_s)),
+        ctrl: {
+            // The gain schedule at the speed the measurement runs at (the
+            // rig's constant spin, fed to the controller by its loop).
+            let rpm = rig.spin.start_rpm;
+            let (radial, axial) = cp.schedule.scales_at(rpm);
+            std::array::from_fn(|k| {
+                let s = if k < 4 { radial } else { axial };
+                let mut a = cp.axes[k];
+                a.kp_a_per_m *= s.kp;
+                a.ki_a_per_m_s *= s.ki;
+                a.kd_a_s_per_m *= s.kd;
+                AxisController::new(&a, period_s)
+            })
+        },
         magnets,
     })
 }
@@ -1147,6 +1168,52 @@ mod tests {
         }
         assert!((p[0].freq_hz - 1.0).abs() < 1e-3);
         assert!((p.last().unwrap().freq_hz - 2000.0).abs() < 20.0);
+    }
+
+    /// The model uses the gain schedule at the rig's speed (0 r/min here):
+    /// a schedule halving kd there gives the model of a halved kd; COG
+    /// coordinates (a non-diagonal K) are refused, not modelled wrongly.
+    #[test]
+    fn sens_model_follows_the_schedule_and_refuses_cog_coordinates() {
+        let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let rig = amb_config::load_rig(&cfg.join("rigs/zhang2023-rigid.toml")).unwrap();
+        let base = amb_config::load_controller(
+            &cfg.join("controllers/zhang2023-rigid.toml"),
+            &rig,
+        )
+        .unwrap();
+        let mut halved = base.clone();
+        for a in &mut halved.axes {
+            a.kd_a_s_per_m *= 0.5;
+        }
+        let mut sched = base.clone();
+        let half_kd = amb_control::GainScale {
+            kd: 0.5,
+            ..amb_control::GainScale::ONE
+        };
+        sched.schedule.points[0] = amb_control::SchedulePoint {
+            speed_rpm: 0.0,
+            radial: half_kd,
+            axial: half_kd,
+        };
+        sched.schedule.len = 1;
+        let (a, b, c) = (
+            model(&rig, &base).unwrap(),
+            model(&rig, &halved).unwrap(),
+            model(&rig, &sched).unwrap(),
+        );
+        for f in [10.0, 250.0, 1500.0] {
+            let (sb, sc) = (b.s_kk(0, f), c.s_kk(0, f));
+            assert!((sb - sc).norm() < 1e-12 * sb.norm(), "{f} Hz: {sb} vs {sc}");
+            assert!((a.s_kk(0, f) - sb).norm() > 1e-3, "kd matters at {f} Hz");
+        }
+        let cog = amb_config::load_controller(
+            &cfg.join("controllers/zhang2023-rigid-cog.toml"),
+            &rig,
+        )
+        .unwrap();
+        let err = model(&rig, &cog).unwrap_err();
+        assert!(err.contains("coordinates = \"cog\""), "{err}");
     }
 
     #[test]
