@@ -305,6 +305,15 @@ pub fn check_bus_load(args: &CommonArgs, mode: Mode, rate_hz: f64) -> Result<()>
     if args.link != LinkKind::Can || mode != Mode::Realtime {
         return Ok(());
     }
+    if let Some(b) = &args.board {
+        let p = crate::board::load(b)?;
+        let t = CanTiming {
+            bitrates: p.bitrates,
+            max_bus_load_percent: p.max_bus_load_percent,
+        };
+        let source = format!("{}: bus.max_bus_load_percent", p.origin);
+        return check_load(&p.layout, &t, rate_hz, &source).map(|_| ());
+    }
     let (text, origin) = read_link_file(&args.can_config)?;
     let layout = parse_layout(&text, &origin, args.can_fd)?;
     let timing = parse_timing(&text, &origin)?;
@@ -434,6 +443,9 @@ pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout> {
 
 /// Loads the layout from the link file named in `args`.
 pub fn layout(args: &CommonArgs) -> Result<CanLayout> {
+    if let Some(b) = &args.board {
+        return Ok(crate::board::load(b)?.layout);
+    }
     let (text, origin) = read_link_file(&args.can_config)?;
     parse_layout(&text, &origin, args.can_fd)
 }

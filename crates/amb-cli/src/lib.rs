@@ -62,6 +62,13 @@ pub struct CommonArgs {
     /// Use CAN FD frames instead of classic CAN.
     #[arg(long = "can-fd")]
     pub can_fd: bool,
+    /// Board profile (`configs/boards/NAME.toml`, or a path): the CAN
+    /// layout, bit rates, scaling, limits, watchdog and loop rate of a real
+    /// drive board. The plant emulates it (rotor starting on its touchdown
+    /// bearings), the controller speaks it; replaces `--can-config`,
+    /// `--can-fd` and `--rate`.
+    #[arg(long, value_name = "PROFILE")]
+    pub board: Option<PathBuf>,
     /// iceoryx2 instance: services live under amb/<instance>/.
     #[arg(long, default_value = "default")]
     pub instance: String,
@@ -112,6 +119,13 @@ pub struct PlantArgs {
     /// restart.
     #[arg(long = "ctrl-pid")]
     pub ctrl_pid: Option<i32>,
+    /// Board emulation (with `--board`): these sensor axes report the wrong
+    /// sign, as a miswired board would (comma-separated, e.g. `x1`).
+    #[arg(long, value_delimiter = ',', value_name = "AXES")]
+    pub miswire: Vec<String>,
+    /// Seconds to wait for the controller's READY before giving up.
+    #[arg(long = "handshake-timeout", default_value_t = 60.0)]
+    pub handshake_timeout_s: f64,
 }
 
 /// Options of the controller process (`amb-ctrl`, `amb ctrl`).
@@ -206,6 +220,13 @@ pub fn resolve(path: &Path) -> PathBuf {
 pub fn load_rig(args: &CommonArgs) -> Result<RigParams> {
     let path = resolve(&args.rig);
     let mut rig = amb_config::load_rig(&path)?;
+    if let Some(b) = &args.board {
+        if args.rate_hz.is_some() || args.can_fd {
+            refuse!("--board {} sets the loop rate and the bus kind: drop --rate / --can-fd (or edit the profile's timing.loop_rate_hz / bus.kind)", b.display());
+        }
+        board::load(b)?.apply_to_rig(&mut rig, &path.display().to_string())?;
+        return Ok(rig);
+    }
     if let Some(r) = args.rate_hz {
         if !(10.0..=1e6).contains(&r) || !r.is_finite() {
             refuse!("--rate {r} is out of range (allowed 10 ..= 1000000 Hz)");
@@ -318,6 +339,8 @@ pub fn open_ctrl_link(args: &CommonArgs) -> Result<CtrlLink> {
 }
 
 pub mod analysis;
+pub mod board;
+pub mod board_cmd;
 pub mod can;
 pub mod dynamics;
 pub mod rigflow;
@@ -485,6 +508,15 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let rig = load_rig(args)?;
     let mut plant = build_plant(args, &rig)?;
     let mut cfg = plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
+    let profile = args.board.as_deref().map(board::load).transpose()?;
+    let miswire = board::miswire_mask(&a.miswire, profile.is_some())?;
+    if let Some(p) = &profile {
+        board::emulate(p, &mut plant, &mut cfg).map_err(|e| amb_config::rig_error(&resolve(&args.rig).display().to_string(), &e))?;
+    }
+    if !(a.handshake_timeout_s > 0.0 && a.handshake_timeout_s <= 3600.0) {
+        refuse!("--handshake-timeout {} is out of range (allowed > 0 ..= 3600 s)", a.handshake_timeout_s);
+    }
+    cfg.handshake_timeout = Duration::from_secs_f64(a.handshake_timeout_s);
     check_faults(args, duration_s)?;
     let process_faults = args.faults.iter().any(|f| f.kind.needs_processes());
     if args.faults.iter().any(|f| f.kind == FaultKind::KillCtrl) && a.ctrl_pid.is_none() {
@@ -513,12 +545,28 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
         FaultKind::CorruptSamples,
         faults::PLANT_TX_SEED,
     )?)?;
+    let link: PlantLink = if miswire.iter().any(|&m| m) {
+        Box::new(board::Miswired::new(link, miswire))
+    } else {
+        link
+    };
     let mut link = with_delay(link, args, FaultKind::DelayUs);
     let sink = TraceSink::new(levitation_check(&rig), trace)?;
     // The recorder starts before the RT setup so it keeps normal scheduling.
     let (tx, rec) = Recorder::start(sink, (cfg.steps as usize).clamp(1024, 1 << 17));
     let rt = rt_setup(mode, args);
-    plant_loop::handshake(&mut link, cfg.handshake_timeout)?;
+    if let Err(e) = plant_loop::handshake(&mut link, cfg.handshake_timeout) {
+        let s = link.stats();
+        anyhow::bail!(
+            "{e}; meanwhile this end received {} frames with ids it does not own (foreign) and rejected {} (CRC {}, length {}, counter {}): {}",
+            s.foreign_ignored,
+            s.rejected(),
+            s.rejected_crc,
+            s.rejected_length,
+            s.rejected_repeated + s.rejected_sequence,
+            if s.foreign_ignored > 0 { "the controller speaks other ids (another board profile or link file?)" } else if s.rejected() > 0 { "the controller's frames fail the checks (byte order, data ids, FD vs classic?)" } else { "nothing heard: is the controller running on this interface?" }
+        );
+    }
     let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
     let trace = rec.finish().context("writing the trace")?;
     // The agent prints what is left, then stops.
@@ -529,6 +577,9 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let rep = rep?;
     let mut v = summary::plant(&rep, &trace, &rt);
     v["touchdown_stats"] = touchdown_json(&rig, &plant.touchdown());
+    if let Some(p) = &profile {
+        v["board"] = board::emulator_json(p, &rep, &a.miswire);
+    }
     Ok(v)
 }
 
@@ -557,9 +608,18 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;
     can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
     let link = open_ctrl_link(args)?;
+    let profile = args.board.as_deref().map(board::load).transpose()?;
+    let clamped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let link: CtrlLink = match &profile {
+        Some(p) => Box::new(board::Clamped::new(link, p.max_coil_counts(), clamped.clone())),
+        None => link,
+    };
     let mut link = with_delay(link, args, FaultKind::DelaySamplesUs);
     let rt = rt_setup(mode, args);
     let mut cfg = ctrl_loop_config(mode, &rig, &ctrl);
+    if let Some(p) = &profile {
+        cfg.heartbeat_interval = p.heartbeat_interval();
+    }
     cfg.tx_faults = tx_faults(
         args,
         FaultKind::DropFrames,
@@ -567,7 +627,17 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         faults::CTRL_TX_SEED,
     )?;
     let rep = ctrl_loop::run(&mut ctrl, &mut link, &cfg)?;
-    Ok(summary::ctrl(&rep, &rt))
+    let mut v = summary::ctrl(&rep, &rt);
+    if let Some(p) = &profile {
+        v["board"] = serde_json::json!({
+            "name": p.name,
+            "file": p.origin,
+            "max_coil_current_a": p.max_coil_current_a,
+            "max_coil_counts": p.max_coil_counts(),
+            "commands_clamped": clamped.load(std::sync::atomic::Ordering::Relaxed),
+        });
+    }
+    Ok(v)
 }
 
 /// Prints a JSON value on one line (the last line of stdout is the summary).

@@ -50,6 +50,23 @@ impl Plant {
         }
     }
 
+    /// Starts the rotor at rest on its touchdown bearings
+    /// ([`RigidPlant::rest_on_touchdown_bearings`]); rigid rotor only
+    /// (`Err` naming the reason for a finite-element rotor).
+    pub fn rest_on_touchdown_bearings(&mut self) -> Result<(), PlantError> {
+        match self {
+            Plant::Rigid(p) => {
+                p.rest_on_touchdown_bearings();
+                Ok(())
+            }
+            Plant::Flex(_) => Err(PlantError::Inconsistent {
+                field: "flexible".into(),
+                reason: "starting on the touchdown bearings is implemented for a rigid rotor only"
+                    .into(),
+            }),
+        }
+    }
+
     /// Rotor translation at the TDB planes in base axes, m.
     pub fn tdb_displacement_m(&self) -> [f64; AXES] {
         match self {

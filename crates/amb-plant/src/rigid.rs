@@ -629,6 +629,22 @@ impl RigidPlant {
         self.x[..2 * NQ].copy_from_slice(&v);
     }
 
+    /// Puts the rotor at rest on its touchdown bearings, as a board finds
+    /// it at power-up: the centre of mass at minus the radial clearance
+    /// along the gravity direction's x axis (x is up at a level base), no
+    /// tilt, no velocity, and the sensor filters settled at that position
+    /// (the first sample reads it). Coil currents, time and counters are
+    /// left as they are.
+    pub fn rest_on_touchdown_bearings(&mut self) {
+        let c_m = self.rig.touchdown.radial_clearance_m;
+        self.set_rotor_state(&RigidState {
+            x_m: -c_m,
+            ..RigidState::default()
+        });
+        let truth = self.sensor_truth(&self.x[..NQ]);
+        self.x[I_SENS..I_RACE].copy_from_slice(&truth);
+    }
+
     /// Sensor filter outputs before quantisation, m (x1, y1, x2, y2, z).
     pub fn sensor_filtered_m(&self) -> [f64; AXES] {
         let mut y = [0.0; AXES];

@@ -287,6 +287,11 @@ pub struct CanLayout {
     /// FD only: send with bit rate switch (data phase at the data bit rate).
     /// Default `true`. Receivers accept frames with or without it.
     pub fd_brs: bool,
+    /// Byte order of every 16-bit field (tick16, counts, and the status
+    /// frame's `rejected` and `tick16`): `false` little-endian (Intel, DBC
+    /// `@1`, the default), `true` big-endian (Motorola, DBC `@0`). Bytes 0
+    /// (CRC) and 1 (counter and flags) are the same either way.
+    pub big_endian: bool,
 }
 
 impl CanLayout {
@@ -298,6 +303,7 @@ impl CanLayout {
         data_ids: DataIds::FromFrameIds,
         max_delta_counter: 1,
         fd_brs: true,
+        big_endian: false,
     };
     /// CAN FD: sensor frame 0x110 (16 bytes), command frame 0x210 (24 bytes).
     pub const FD: CanLayout = CanLayout {
@@ -307,6 +313,7 @@ impl CanLayout {
         data_ids: DataIds::FromFrameIds,
         max_delta_counter: 1,
         fd_brs: true,
+        big_endian: false,
     };
 
     /// The default layout for classic (`fd = false`) or FD (`fd = true`).
@@ -540,6 +547,14 @@ impl fmt::Display for LayoutError {
     }
 }
 
+/// Swaps the bytes of every 16-bit field of `b` (little- <-> big-endian).
+#[inline]
+fn swap_pairs(b: &mut [u8]) {
+    for p in b.chunks_exact_mut(2) {
+        p.swap(0, 1);
+    }
+}
+
 /// One encoded frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WireFrame {
@@ -641,6 +656,9 @@ impl<M: CanMessage> Encoder<M> {
         let mut body = [0u8; MAX_BODY];
         body[..2].copy_from_slice(&(msg.tick() as u16).to_le_bytes());
         msg.write_counts(&mut body[2..kind.body_len()]);
+        if self.layout.big_endian {
+            swap_pairs(&mut body[..kind.body_len()]);
+        }
         let flags = msg.flags_nibble() & 0x0F;
 
         let mut g = FrameGroup {
@@ -877,6 +895,9 @@ impl<M: CanMessage> Decoder<M> {
         }
         self.group = None;
         self.have = 0;
+        if self.layout.big_endian {
+            swap_pairs(&mut self.body[..body_len]);
+        }
         let low = u16::from_le_bytes([self.body[0], self.body[1]]);
         let step = low.wrapping_sub(self.last_tick as u16) as i16;
         let tick = self.last_tick.wrapping_add(step as i32 as u32);
@@ -952,6 +973,9 @@ pub fn encode_status(
     f.data[2] = st.state;
     f.data[3..5].copy_from_slice(&st.rejected.to_le_bytes());
     f.data[5..7].copy_from_slice(&st.tick16.to_le_bytes());
+    if layout.big_endian {
+        swap_pairs(&mut f.data[3..7]);
+    }
     tx.protect(&mut f.data[..STATUS_LEN]);
     f
 }
@@ -960,6 +984,7 @@ pub fn encode_status(
 #[derive(Clone, Copy, Debug)]
 pub struct StatusRx {
     id: CanId,
+    big_endian: bool,
     rx: E2eRx,
     /// The last status accepted.
     pub last: Option<Status>,
@@ -974,6 +999,7 @@ impl StatusRx {
     pub fn new(layout: &CanLayout, kind: MessageKind) -> Self {
         Self {
             id: layout.status_id(kind),
+            big_endian: layout.big_endian,
             rx: E2eRx::new(layout.status_data_id(kind)).with_max_delta(e2e::MAX_COUNTER),
             last: None,
             received: 0,
@@ -992,11 +1018,18 @@ impl StatusRx {
             self.rejected += 1;
             return None;
         }
+        let u16_at = |i: usize| {
+            if self.big_endian {
+                u16::from_be_bytes([data[i], data[i + 1]])
+            } else {
+                u16::from_le_bytes([data[i], data[i + 1]])
+            }
+        };
         let st = Status {
             state: data[2],
             flags: data[1] >> 4,
-            rejected: u16::from_le_bytes([data[3], data[4]]),
-            tick16: u16::from_le_bytes([data[5], data[6]]),
+            rejected: u16_at(3),
+            tick16: u16_at(5),
         };
         self.received += 1;
         self.last = Some(st);
@@ -1130,6 +1163,52 @@ mod tests {
         };
         round_trip::<SensorSample>(&ext, random_sample);
         round_trip::<CurrentCommand>(&ext, random_command);
+        for base in [CanLayout::CLASSIC, CanLayout::FD, ext] {
+            let be = CanLayout {
+                big_endian: true,
+                ..base
+            };
+            round_trip::<SensorSample>(&be, random_sample);
+            round_trip::<CurrentCommand>(&be, random_command);
+        }
+    }
+
+    #[test]
+    fn big_endian_swaps_every_16_bit_field_and_nothing_else() {
+        let s = SensorSample {
+            tick: 0x0001_ABCD,
+            flags: sample_flags::FAULT,
+            adc_counts: [0x0102, -2, 0x0304, 0x0506, 0x0708],
+        };
+        let be = CanLayout {
+            big_endian: true,
+            ..CanLayout::FD
+        };
+        let g = Encoder::<SensorSample>::new(&be)
+            .unwrap()
+            .encode_with_counter(&s, 3);
+        let p = g.as_slice()[0].payload();
+        assert_eq!(
+            &p[1..],
+            &[0x23, 0xAB, 0xCD, 0x01, 0x02, 0xFF, 0xFE, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0, 0]
+        );
+        // A little-endian receiver takes the same frame: the CRC passes
+        // (the data id is the same), the values are byte-swapped garbage.
+        let mut le = Decoder::<SensorSample>::new(&CanLayout::FD).unwrap();
+        let m = le.feed_frame(&g.as_slice()[0]).message().unwrap();
+        assert_eq!(m.adc_counts[0], 0x0201);
+        // Status frames too.
+        let st = Status {
+            state: 1,
+            flags: 2,
+            rejected: 0x1234,
+            tick16: 0xBEEF,
+        };
+        let mut tx = e2e::E2eTx::new(be.status_data_id(MessageKind::Sensor));
+        let f = encode_status(&be, MessageKind::Sensor, &mut tx, &st);
+        assert_eq!(&f.payload()[3..7], &[0x12, 0x34, 0xBE, 0xEF]);
+        let mut rx = StatusRx::new(&be, MessageKind::Sensor);
+        assert_eq!(rx.feed(f.payload()), Some(st));
     }
 
     #[test]

@@ -57,6 +57,10 @@ enum Cmd {
     /// CAN bus load of a real-time configuration (worst-case bit stuffing),
     /// against the link file's limit.
     CanLoad(CanLoadArgs),
+    /// Bring-up of a real (or emulated) drive board: check, load, sensors,
+    /// pulse, levitate.
+    #[command(subcommand)]
+    Board(amb_cli::board_cmd::BoardCmd),
     /// Largest Lyapunov exponent of a system (Benettin).
     Lyapunov(amb_cli::dynamics::LyapunovArgs),
     /// Parameter sweep (Poincaré samples, Lyapunov exponent, motion class
@@ -222,6 +226,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let r = match cli.cmd {
         Cmd::Hil(a) => hil(a),
+        Cmd::Board(b) => return amb_cli::board_cmd::main(b),
         Cmd::Sim(a) => sim_cmd(a),
         Cmd::Modal(a) => modal_cmd(a),
         Cmd::Jitter(a) => jitter_cmd(a),
@@ -313,6 +318,7 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         link: LinkKind::Inproc,
         iface: String::new(),
         can_fd: false,
+        board: None,
         instance: String::new(),
         rate_hz: a.rate_hz,
         rt_priority: 0,
@@ -674,6 +680,11 @@ fn hil_inproc(a: &HilArgs) -> Result<Value> {
     let ctrl = load_ctrl(&a.run.common, &rig)?;
     let mut plant = amb_cli::build_plant(&a.run.common, &rig)?;
     let mut pcfg = plant_loop_config(a.run.mode, &rig, a.run.duration, a.run.common.busy_tail_us)?;
+    if let Some(b) = &a.run.common.board {
+        // The board's rig, limits and resting start; no wire format here.
+        let p = amb_cli::board::load(b)?;
+        amb_cli::board::emulate(&p, &mut plant, &mut pcfg).map_err(anyhow::Error::msg)?;
+    }
     amb_cli::check_faults(&a.run.common, a.run.duration)?;
     pcfg.faults = amb_hil::faults::plant_schedule(&a.run.common.faults, rig.period_s());
     let ccfg = amb_cli::ctrl_loop_config(a.run.mode, &rig, &ctrl);
@@ -730,6 +741,10 @@ fn common_args(c: &CommonArgs, mode: Mode, instance: &str) -> Vec<String> {
     if c.can_fd {
         v.push("--can-fd".into());
     }
+    if let Some(b) = &c.board {
+        v.push("--board".into());
+        v.push(b.display().to_string());
+    }
     if let Some(m) = &c.motion {
         v.push("--motion".into());
         v.push(m.display().to_string());
@@ -782,6 +797,13 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     if let Some(t) = &a.run.trace {
         pargs.extend(["--trace".into(), t.display().to_string()]);
     }
+    if !a.run.miswire.is_empty() {
+        pargs.extend(["--miswire".into(), a.run.miswire.join(",")]);
+    }
+    pargs.extend([
+        "--handshake-timeout".into(),
+        a.run.handshake_timeout_s.to_string(),
+    ]);
     let spawn_ctrl = || -> Result<std::process::Child> {
         process_command("ctrl")?
             .args(&cargs)
@@ -940,7 +962,15 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
         .filter(|(i, _)| !cdone[*i].is_some_and(|st| killed_by_fault(&st, *i)))
         .map(|(_, o)| last_json(o, "amb-ctrl"))
         .collect::<Result<_>>()?;
-    let link = if a.run.common.link == LinkKind::Can && a.run.common.can_fd {
+    let board = a
+        .run
+        .common
+        .board
+        .as_deref()
+        .map(amb_cli::board::load)
+        .transpose()?;
+    let fd = a.run.common.can_fd || board.as_ref().is_some_and(|p| p.layout.fd);
+    let link = if a.run.common.link == LinkKind::Can && fd {
         "canfd"
     } else {
         a.run.common.link.as_str()
@@ -956,6 +986,10 @@ fn hil_two_processes(a: &HilArgs) -> Result<Value> {
     }
     if blown {
         v["blow_up"] = p["blow_up"].clone();
+    }
+    if board.is_some() {
+        v["board"] = p["board"].clone();
+        v["ctrl_board"] = c["board"].clone();
     }
     Ok(v)
 }
