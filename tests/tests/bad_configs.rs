@@ -58,6 +58,7 @@ struct Row {
 }
 
 const RIG: &str = "configs/rigs/zhang2023-rigid.toml";
+const BOARD: &str = "configs/boards/amb-ref-classic.toml";
 const FE_RIG: &str = "configs/rigs/zhang2023.toml";
 const CTRL: &str = "configs/controllers/zhang2023-rigid.toml";
 const CAN: &str = "configs/links/can.toml";
@@ -401,6 +402,55 @@ const ROWS: &[Row] = &[
         bin: "amb",
         args: &["sim", "--ctrl", "{FILE}", "--duration", "0.01"],
         expected: "amb: error: {FILE}: start: \"fly\" is not a start mode (allowed: \"run\", \"idle\", \"levitate\")",
+    },
+    // ------------------------------------------------ board profiles
+    Row {
+        what: "board profile: loop rate over the bus-load limit",
+        file: Some(BOARD),
+        edits: &[Edit::Set { after: "[timing]", key: "loop_rate_hz", line: "loop_rate_hz = 10000.0" }],
+        bin: "amb-plant",
+        args: &["--link", "can", "--board", "{FILE}", "--ctrl", "configs/controllers/zhang2023-rigid-1khz.toml", "--duration", "0.1"],
+        expected: "amb-plant: error: {FILE}: timing.loop_rate_hz = 10000 is out of range (allowed 10 ..= 1049 Hz: the worst-case bus load there is 810.0 %, over bus.max_bus_load_percent = 85 with 6 frames of 810 us per period)",
+    },
+    Row {
+        what: "board profile: byte order not little or big",
+        file: Some(BOARD),
+        edits: &[Edit::Set { after: "[encoding]", key: "byte_order", line: "byte_order = \"middle\"" }],
+        bin: "amb",
+        args: &["board", "check", "--board", "{FILE}", "--iface", "vcan0"],
+        expected: "amb board: error: {FILE}: encoding.byte_order = \"middle\" is not a byte order (allowed: \"little\", \"big\")",
+    },
+    Row {
+        what: "board profile: sensor and command ids overlap",
+        file: Some(BOARD),
+        edits: &[Edit::Set { after: "[ids]", key: "command_base_id", line: "command_base_id = 0x101" }],
+        bin: "amb-ctrl",
+        args: &["--link", "can", "--board", "{FILE}"],
+        expected: "amb-ctrl: error: {FILE}: [ids]: CAN layout: sensor ids 0x100+2 and command ids 0x101+4 (each with a status frame after them) overlap; move sensor_base_id or command_base_id apart",
+    },
+    Row {
+        what: "board profile: heartbeat id not after the command frames",
+        file: Some(BOARD),
+        edits: &[Edit::Set { after: "[ids]", key: "controller_heartbeat_id", line: "controller_heartbeat_id = 0x205" }],
+        bin: "amb",
+        args: &["board", "sensors", "--board", "{FILE}", "--iface", "vcan0"],
+        expected: "amb board: error: {FILE}: ids.controller_heartbeat_id = 0x205 must be 0x204 (allowed: the id after the command frames, command_base_id + 4)",
+    },
+    Row {
+        what: "board profile: current limit past the u16 counts",
+        file: Some(BOARD),
+        edits: &[Edit::Set { after: "[limits]", key: "max_coil_current_a", line: "max_coil_current_a = 70.0" }],
+        bin: "amb",
+        args: &["hil", "--link", "can", "--board", "{FILE}", "--ctrl", "configs/controllers/zhang2023-rigid-1khz.toml"],
+        expected: "amb: error: {FILE}: limits.max_coil_current_a = 70 is out of range (allowed 0.01 ..= 65.535 A: at most 65535 counts of encoding.current_a_per_count)",
+    },
+    Row {
+        what: "--board with --rate",
+        file: None,
+        edits: &[],
+        bin: "amb",
+        args: &["hil", "--link", "can", "--board", "amb-ref-classic", "--rate", "500"],
+        expected: "amb: error: --board amb-ref-classic sets the loop rate and the bus kind: drop --rate / --can-fd (or edit the profile's timing.loop_rate_hz / bus.kind)",
     },
     // ------------------------------------------------ other files, commands
     Row {

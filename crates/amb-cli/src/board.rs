@@ -386,7 +386,9 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     let big_endian = match enc.byte_order.as_str() {
         "little" => false,
         "big" => true,
-        x => refuse!("{o}: encoding.byte_order = \"{x}\" is not a byte order (allowed: \"little\", \"big\")"),
+        x => refuse!(
+            "{o}: encoding.byte_order = \"{x}\" is not a byte order (allowed: \"little\", \"big\")"
+        ),
     };
     let layout = CanLayout {
         fd,
@@ -401,7 +403,11 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
         .validate()
         .map_err(|err| refused(format!("{o}: [ids]: {err}")))?;
     for (key, kind, v) in [
-        ("board_status_id", MessageKind::Sensor, raw.ids.board_status_id),
+        (
+            "board_status_id",
+            MessageKind::Sensor,
+            raw.ids.board_status_id,
+        ),
         (
             "controller_heartbeat_id",
             MessageKind::Command,

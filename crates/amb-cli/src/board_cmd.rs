@@ -223,7 +223,11 @@ fn check(c: &Common) -> Result<Report> {
             },
         ));
         let mtu: u32 = read("mtu").parse().unwrap_or(0);
-        let mtu_ok = if p.layout.fd { mtu == 72 } else { mtu == 16 || mtu == 72 };
+        let mtu_ok = if p.layout.fd {
+            mtu == 72
+        } else {
+            mtu == 16 || mtu == 72
+        };
         checks.push((
             "mtu".into(),
             mtu_ok,
@@ -623,8 +627,14 @@ fn sensors(c: &Common, seconds: f64) -> Result<Report> {
     let mut amp_off = 0u64;
     let mut fault = 0u64;
     let mut n = 0u64;
+    let mut last_tick = None;
     while n < want {
         let Some(x) = s.next()? else { break };
+        if last_tick.is_some_and(|t| x.tick <= t) && x.flags & sample_flags::END == 0 {
+            s.link.send(&zero_answer(&x))?;
+            continue;
+        }
+        last_tick = Some(x.tick);
         for (a, c) in st.iter_mut().zip(x.adc_counts) {
             a.add(s.um(c));
         }
@@ -729,16 +739,25 @@ fn rest_check(rig: &RigParams, rest_um: &[f64; AXES]) -> [(bool, String); AXES] 
         match k {
             0 | 2 => {
                 let ok = r < -0.5 * c_um;
-                (ok, if ok {
-                    format!("rests at {r:.1} um (x is up: below -{:.1} um, gravity)", 0.5 * c_um)
-                } else {
-                    format!("rests at {r:.1} um, but on its TDBs under gravity it must read about -{c_um:.0} um: sensor or axis sign wrong, or offset")
-                })
+                (
+                    ok,
+                    if ok {
+                        format!(
+                            "rests at {r:.1} um (x is up: below -{:.1} um, gravity)",
+                            0.5 * c_um
+                        )
+                    } else {
+                        format!("rests at {r:.1} um, but on its TDBs under gravity it must read about -{c_um:.0} um: sensor or axis sign wrong, or offset")
+                    },
+                )
             }
             _ => {
                 let lim = if k == 4 { ca_um } else { c_um };
                 let ok = r.abs() <= lim * 1.1;
-                (ok, format!("rests at {r:.1} um (within +-{:.0} um)", lim * 1.1))
+                (
+                    ok,
+                    format!("rests at {r:.1} um (within +-{:.0} um)", lim * 1.1),
+                )
             }
         }
     })
@@ -753,9 +772,21 @@ fn drive(
     ctrl: &mut Controller,
     mut each: impl FnMut(&SensorSample, &mut Controller, &mut CurrentCommand) -> bool,
 ) -> Result<bool> {
+    let mut last: Option<(u32, CurrentCommand)> = None;
     loop {
         let Some(x) = s.next()? else { return Ok(false) };
-        if ctrl.state() == SupervisorState::Idle && s.samples == 1 {
+        // A board that did not get the answer sends the sample again: the
+        // same command again, the controller not stepped twice.
+        if let Some((t, c)) = last {
+            if x.tick == t && x.flags & sample_flags::END == 0 {
+                s.link.send(&c)?;
+                continue;
+            }
+            if x.tick < t {
+                continue;
+            }
+        }
+        if ctrl.state() == SupervisorState::Idle && last.is_none() {
             ctrl.levitate();
         }
         let mut cmd = ctrl.step(&x);
@@ -767,6 +798,7 @@ fn drive(
             *c = (*c).min(s.p.max_coil_counts());
         }
         s.link.send(&cmd)?;
+        last = Some((x.tick, cmd));
         if !go_on {
             return Ok(true);
         }
@@ -781,9 +813,7 @@ fn levitate(c: &Common, o: &CtrlOpts, hold_s: f64) -> Result<Report> {
     let (rig, mut ctrl) = rig_and_ctrl(&p, o)?;
     let mut s = Session::open(c)?;
     let rate = p.loop_rate_hz;
-    let band_um = [0.5, 0.5, 0.5, 0.5, 0.5].map(|f| {
-        f * rig.touchdown.radial_clearance_m * 1e6
-    });
+    let band_um = [0.5, 0.5, 0.5, 0.5, 0.5].map(|f| f * rig.touchdown.radial_clearance_m * 1e6);
     let rest: [f64; AXES] = s.first.adc_counts.map(|n| s.um(n));
     let scaling = p.scaling;
     let um = |n: i16| scaling.counts_to_displacement_m(n) * 1e6;
@@ -910,18 +940,27 @@ fn levitate(c: &Common, o: &CtrlOpts, hold_s: f64) -> Result<Report> {
 /// other current held: `m q'' = ks x + ki di` at the AMB planes (the
 /// magnets' negative stiffness `ks` and current gain `ki` at the bias),
 /// integrated with a 1 us step. Returns (um, ki N/A, ks N/m).
-fn predict_um(rig: &RigParams, ctrl: &Controller, axis: usize, di_a: f64, t_s: f64) -> (f64, f64, f64) {
+fn predict_um(
+    rig: &RigParams,
+    ctrl: &Controller,
+    axis: usize,
+    di_a: f64,
+    t_s: f64,
+) -> (f64, f64, f64) {
     let p = ctrl.params();
     let dt = 1e-6;
     let steps = (t_s / dt).round() as usize;
+    // The amplifiers follow the reference with a first-order lag.
+    let tau_s = 1.0 / (2.0 * std::f64::consts::PI * rig.amplifier.cutoff_hz);
+    let di_at = |i: usize| di_a * (1.0 - (-(i as f64 * dt) / tau_s).exp());
     if axis == 4 {
         let a = &rig.axial_amb;
         let m = MagnetAxis::new(a.air_gap_m, a.pole_area_m2, a.turns_per_coil, 0.0);
         let i0 = p.axes[4].bias_current_a;
         let (ki, ks) = (m.ki_n_per_a(i0), m.ks_n_per_m(i0));
         let (mut x, mut v) = (0.0f64, 0.0f64);
-        for _ in 0..steps {
-            let acc = (ks * x + ki * di_a) / rig.rotor.mass_kg;
+        for i in 0..steps {
+            let acc = (ks * x + ki * di_at(i)) / rig.rotor.mass_kg;
             v += acc * dt;
             x += v * dt;
         }
@@ -934,18 +973,23 @@ fn predict_um(rig: &RigParams, ctrl: &Controller, axis: usize, di_a: f64, t_s: f
     let j = axis / 2; // AMB / sensor plane of the axis
     let mag: [(f64, f64); 2] = core::array::from_fn(|b| {
         let a = &rig.radial_amb[b];
-        let m = MagnetAxis::new(a.air_gap_m, a.pole_area_m2, a.turns_per_coil, a.pole_angle_deg);
+        let m = MagnetAxis::new(
+            a.air_gap_m,
+            a.pole_area_m2,
+            a.turns_per_coil,
+            a.pole_angle_deg,
+        );
         let i0 = p.axes[2 * b + axis % 2].bias_current_a;
         (m.ki_n_per_a(i0), m.ks_n_per_m(i0))
     });
     let (mass, inertia) = (rig.rotor.mass_kg, rig.rotor.transverse_inertia_kg_m2);
     let (mut x, mut b, mut vx, mut vb) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for _ in 0..steps {
+    for i in 0..steps {
         let mut f = 0.0;
         let mut tq = 0.0;
         for k in 0..2 {
             let xa = x + b * l_amb[k];
-            let fk = mag[k].1 * xa + if k == j { mag[k].0 * di_a } else { 0.0 };
+            let fk = mag[k].1 * xa + if k == j { mag[k].0 * di_at(i) } else { 0.0 };
             f += fk;
             tq += fk * l_amb[k];
         }
@@ -1003,13 +1047,16 @@ fn pulse(
     let um = |n: i16| scaling.counts_to_displacement_m(n) * 1e6;
     let di_counts = (current_a / scaling.current_a_per_count).round() as i32;
     let pulse_n = ((duration_ms * 1e-3 * rate).round() as u64).max(1);
-    let settle = (0.2 * rate).round() as u64;
+    let settle = (0.3 * rate).round() as u64;
     let base_n = ((0.01 * rate).round() as u64).max(5);
-    // Per pulsed axis: (baseline mean, displacement at the end of the pulse).
+    // Per pulsed axis: the excursion over the pulse minus the free drift of
+    // the same hold without a pulse (the null trial just before it).
     let mut measured = [f64::NAN; AXES];
+    let mut drift = [f64::NAN; AXES];
     let mut idx = 0usize; // which[idx] is being pulsed
     let mut since = 0u64; // samples in the current phase
-    let mut phase = 0u8; // 0 lift, 1 settle, 2 baseline, 3 pulse, 4 recover
+    let mut phase = 0u8; // 0 lift, 1 settle, 2 baseline, 3 hold (+ pulse), 4 recover, 5 land
+    let mut trial_pulse = false; // false: the null trial, true: the pulse
     let mut base = Stat::NEW;
     let mut held = CurrentCommand::ready();
     let mut fault = None;
@@ -1024,6 +1071,7 @@ fn pulse(
         if n as f64 > 60.0 * rate {
             return false;
         }
+        let k = which[idx.min(which.len() - 1)];
         match phase {
             0 => {
                 if ctrl.state() == SupervisorState::Run {
@@ -1039,7 +1087,7 @@ fn pulse(
                 }
             }
             2 => {
-                base.add(um(x.adc_counts[which[idx]]));
+                base.add(um(x.adc_counts[k]));
                 held = *cmd;
                 if since >= base_n {
                     phase = 3;
@@ -1047,28 +1095,42 @@ fn pulse(
                 }
             }
             3 => {
-                let k = which[idx];
-                if since > pulse_n {
-                    // The sample after the last pulsed period: the result.
-                    measured[k] = um(x.adc_counts[k]) - base.mean();
-                    phase = 4;
-                    since = 0;
-                } else {
-                    // Every current held where it was, the pulse on axis k.
+                // Commands 1..=n+1 hold every current where it was, 1..=n
+                // with the pulse on axis k; the board applies a command one
+                // period after the sample it answers, so sample n+2 is the
+                // state after the n pulsed periods.
+                if since <= pulse_n + 1 {
                     let mut c2 = held;
                     c2.answers_tick = cmd.answers_tick;
                     c2.flags = cmd.flags;
-                    let (pi, ni) = (2 * k, 2 * k + 1);
-                    c2.coil_counts[pi] =
-                        (c2.coil_counts[pi] as i32 + di_counts).clamp(0, u16::MAX as i32) as u16;
-                    c2.coil_counts[ni] =
-                        (c2.coil_counts[ni] as i32 - di_counts).clamp(0, u16::MAX as i32) as u16;
+                    if trial_pulse && since <= pulse_n {
+                        let (pi, ni) = (2 * k, 2 * k + 1);
+                        c2.coil_counts[pi] = (c2.coil_counts[pi] as i32 + di_counts)
+                            .clamp(0, u16::MAX as i32)
+                            as u16;
+                        c2.coil_counts[ni] = (c2.coil_counts[ni] as i32 - di_counts)
+                            .clamp(0, u16::MAX as i32)
+                            as u16;
+                    }
                     *cmd = c2;
+                }
+                if since == pulse_n + 2 {
+                    let d = um(x.adc_counts[k]) - base.mean();
+                    if trial_pulse {
+                        measured[k] = d - drift[k];
+                    } else {
+                        drift[k] = d;
+                    }
+                    phase = 4;
+                    since = 0;
                 }
             }
             _ => {
                 if since >= settle {
-                    idx += 1;
+                    if trial_pulse {
+                        idx += 1;
+                    }
+                    trial_pulse = !trial_pulse;
                     if idx >= which.len() {
                         ctrl.land();
                         phase = 5;
@@ -1089,7 +1151,7 @@ fn pulse(
     let checks = rest_check(&rig, &rest);
     let (lo, hi) = (0.5, 2.0);
     let mut lines = vec![format!(
-        "pulse check of {} on {}: {current_a} A for {duration_ms} ms per axis ({pulse_n} periods at {rate} Hz), currents otherwise held; pass: resting position as gravity says, and the excursion of the sign and {lo}x ..= {hi}x the rigid-rotor prediction",
+        "pulse check of {} on {}: {current_a} A for {duration_ms} ms per axis ({pulse_n} periods at {rate} Hz), currents otherwise held, minus the drift of the same hold without a pulse; pass: resting position as gravity says, and the excursion of the sign and {lo}x ..= {hi}x the rigid-rotor prediction",
         p.name, c.iface
     )];
     let mut per_axis = serde_json::Map::new();
@@ -1115,8 +1177,9 @@ fn pulse(
             "ok".to_string()
         };
         lines.push(format!(
-            "  {:<3} measured {:>8.2} um, expected {:>8.2} um (ki {:.1} N/A, ks {:.3e} N/m), ratio {:>6.2}, rest {:>7.1} um  {}  {}",
+            "  {:<3} drift {:>7.2} um; measured {:>8.2} um, expected {:>8.2} um (ki {:.1} N/A, ks {:.3e} N/m), ratio {:>6.2}, rest {:>7.1} um  {}  {}",
             AXIS_NAMES[k],
+            drift[k],
             m,
             e,
             gains[k].0,
@@ -1128,7 +1191,7 @@ fn pulse(
         ));
         per_axis.insert(
             AXIS_NAMES[k].to_string(),
-            json!({"measured_um": if m.is_finite() { json!(m) } else { Value::Null }, "expected_um": e, "ratio": if ratio.is_finite() { json!(ratio) } else { Value::Null }, "rest_um": rest[k], "rest_ok": checks[k].0, "sign_ok": sign_ok, "scale_ok": scale_ok, "pass": ok, "why": why}),
+            json!({"drift_um": if drift[k].is_finite() { json!(drift[k]) } else { Value::Null }, "measured_um": if m.is_finite() { json!(m) } else { Value::Null }, "expected_um": e, "ratio": if ratio.is_finite() { json!(ratio) } else { Value::Null }, "rest_um": rest[k], "rest_ok": checks[k].0, "sign_ok": sign_ok, "scale_ok": scale_ok, "pass": ok, "why": why}),
         );
     }
     lines.push(format!(

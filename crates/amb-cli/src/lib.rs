@@ -511,10 +511,14 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let profile = args.board.as_deref().map(board::load).transpose()?;
     let miswire = board::miswire_mask(&a.miswire, profile.is_some())?;
     if let Some(p) = &profile {
-        board::emulate(p, &mut plant, &mut cfg).map_err(|e| amb_config::rig_error(&resolve(&args.rig).display().to_string(), &e))?;
+        board::emulate(p, &mut plant, &mut cfg)
+            .map_err(|e| amb_config::rig_error(&resolve(&args.rig).display().to_string(), &e))?;
     }
     if !(a.handshake_timeout_s > 0.0 && a.handshake_timeout_s <= 3600.0) {
-        refuse!("--handshake-timeout {} is out of range (allowed > 0 ..= 3600 s)", a.handshake_timeout_s);
+        refuse!(
+            "--handshake-timeout {} is out of range (allowed > 0 ..= 3600 s)",
+            a.handshake_timeout_s
+        );
     }
     cfg.handshake_timeout = Duration::from_secs_f64(a.handshake_timeout_s);
     check_faults(args, duration_s)?;
@@ -611,7 +615,11 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     let profile = args.board.as_deref().map(board::load).transpose()?;
     let clamped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let link: CtrlLink = match &profile {
-        Some(p) => Box::new(board::Clamped::new(link, p.max_coil_counts(), clamped.clone())),
+        Some(p) => Box::new(board::Clamped::new(
+            link,
+            p.max_coil_counts(),
+            clamped.clone(),
+        )),
         None => link,
     };
     let mut link = with_delay(link, args, FaultKind::DelaySamplesUs);

@@ -47,7 +47,10 @@ struct Msg {
     signals: Vec<Sig>,
 }
 
-fn parse_dbc(text: &str) -> Result<(Vec<Msg>, Vec<(String, u32, String)>), String> {
+/// `(attribute, id, value)` of the `BA_ ... BO_` lines.
+type Attrs = Vec<(String, u32, String)>;
+
+fn parse_dbc(text: &str) -> Result<(Vec<Msg>, Attrs), String> {
     let mut msgs: Vec<Msg> = Vec::new();
     let mut attrs = Vec::new();
     let bad = |l: &str| format!("unparsable DBC line: {l}");
@@ -57,7 +60,10 @@ fn parse_dbc(text: &str) -> Result<(Vec<Msg>, Vec<(String, u32, String)>), Strin
             let (id, rest) = rest.split_once(' ').ok_or_else(|| bad(t))?;
             let (name, rest) = rest.split_once(':').ok_or_else(|| bad(t))?;
             let mut it = rest.split_whitespace();
-            let len = it.next().and_then(|x| x.parse().ok()).ok_or_else(|| bad(t))?;
+            let len = it
+                .next()
+                .and_then(|x| x.parse().ok())
+                .ok_or_else(|| bad(t))?;
             let sender = it.next().ok_or_else(|| bad(t))?.to_string();
             let raw: u32 = id.parse().map_err(|_| bad(t))?;
             let id = if raw & 0x8000_0000 != 0 {
@@ -102,7 +108,10 @@ fn parse_dbc(text: &str) -> Result<(Vec<Msg>, Vec<(String, u32, String)>), Strin
             let (attr, rest) = rest.split_once('"').ok_or_else(|| bad(t))?;
             if let Some(rest) = rest.trim().strip_prefix("BO_ ") {
                 let mut it = rest.trim_end_matches(';').split_whitespace();
-                let id: u32 = it.next().and_then(|x| x.parse().ok()).ok_or_else(|| bad(t))?;
+                let id: u32 = it
+                    .next()
+                    .and_then(|x| x.parse().ok())
+                    .ok_or_else(|| bad(t))?;
                 let value = it.next().ok_or_else(|| bad(t))?.to_string();
                 attrs.push((attr.to_string(), id & 0x1FFF_FFFF, value));
             }
@@ -119,7 +128,11 @@ fn positions(s: &Sig) -> Vec<usize> {
     for _ in 0..s.len {
         v.push(pos);
         if s.big_endian {
-            pos = if pos % 8 == 0 { pos + 15 } else { pos - 1 };
+            pos = if pos.is_multiple_of(8) {
+                pos + 15
+            } else {
+                pos - 1
+            };
         } else {
             pos += 1;
         }
@@ -156,6 +169,7 @@ fn ensure(ok: bool, what: impl FnOnce() -> String) -> Result<(), String> {
 }
 
 /// What the codec puts in the signal `field` of a frame.
+#[allow(clippy::too_many_arguments)]
 fn expected(
     field: &str,
     kind: MessageKind,
@@ -236,7 +250,11 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
         want.push((kind, l.frames(kind), true));
     }
     ensure(msgs.len() == want.len(), || {
-        format!("{} BO_ in the DBC, the profile has {} frames", msgs.len(), want.len())
+        format!(
+            "{} BO_ in the DBC, the profile has {} frames",
+            msgs.len(),
+            want.len()
+        )
     })?;
     for (kind, slot, status) in want {
         let id = if status {
@@ -253,12 +271,16 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
         } else {
             l.frame_len(kind)
         };
-        ensure(m.len == len, || format!("{}: length {} (codec {len})", m.name, m.len))?;
+        ensure(m.len == len, || {
+            format!("{}: length {} (codec {len})", m.name, m.len)
+        })?;
         let (tx, rx) = match kind {
             MessageKind::Sensor => ("AMB_BOARD", "AMB_CTRL"),
             MessageKind::Command => ("AMB_CTRL", "AMB_BOARD"),
         };
-        ensure(m.sender == tx, || format!("{}: sender {}", m.name, m.sender))?;
+        ensure(m.sender == tx, || {
+            format!("{}: sender {}", m.name, m.sender)
+        })?;
         let ff = attr("VFrameFormat", id).unwrap_or_else(|| "0".into());
         let want_ff = match (l.fd, id.is_extended()) {
             (false, false) => "0",
@@ -266,7 +288,9 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
             (true, false) => "14",
             (true, true) => "15",
         };
-        ensure(ff == want_ff, || format!("{}: VFrameFormat {ff}, want {want_ff}", m.name))?;
+        ensure(ff == want_ff, || {
+            format!("{}: VFrameFormat {ff}, want {want_ff}", m.name)
+        })?;
         let did = if status {
             l.status_data_id(kind)
         } else {
@@ -286,7 +310,9 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
                     if l.big_endian { "big" } else { "little" }
                 )
             })?;
-            ensure(s.receivers == rx, || format!("{}: receivers {}", s.name, s.receivers))?;
+            ensure(s.receivers == rx, || {
+                format!("{}: receivers {}", s.name, s.receivers)
+            })?;
             for b in positions(s) {
                 ensure(b < len * 8, || format!("{} runs past the frame", s.name))?;
                 cover[b] += 1;
@@ -298,15 +324,25 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
         for round in 0..4u32 {
             let s = SensorSample {
                 tick: 0x0003_8421 + round,
-                flags: [0, sample_flags::END, sample_flags::FAULT, sample_flags::AMP_OFF]
-                    [round as usize],
+                flags: [
+                    0,
+                    sample_flags::END,
+                    sample_flags::FAULT,
+                    sample_flags::AMP_OFF,
+                ][round as usize],
                 adc_counts: [-12_345, 23_456, -1, 32_767, -32_768],
             };
             let c = CurrentCommand {
                 answers_tick: 0x0005_F00D + round,
-                flags: [0, command_flags::READY, command_flags::ENABLE, command_flags::FAULT]
-                    [round as usize],
-                coil_counts: [1, 258, 515, 772, 1029, 40_000, 50_001, 60_002, 65_535, 12_345],
+                flags: [
+                    0,
+                    command_flags::READY,
+                    command_flags::ENABLE,
+                    command_flags::FAULT,
+                ][round as usize],
+                coil_counts: [
+                    1, 258, 515, 772, 1029, 40_000, 50_001, 60_002, 65_535, 12_345,
+                ],
             };
             let st = Status {
                 state: 1 + round as u8,
@@ -332,7 +368,9 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
                 };
                 g.as_slice()[slot]
             };
-            ensure(frame.id == id, || format!("{}: codec id {}", m.name, frame.id))?;
+            ensure(frame.id == id, || {
+                format!("{}: codec id {}", m.name, frame.id)
+            })?;
             for sg in &m.signals {
                 let (_, field) = sg
                     .name
@@ -342,7 +380,10 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
                 ensure(sg.signed == signed, || format!("{}: signedness", sg.name))?;
                 let got = extract(frame.payload(), sg);
                 ensure(got == w, || {
-                    format!("{} in {} (round {round}): DBC reads {got}, codec wrote {w}", sg.name, m.name)
+                    format!(
+                        "{} in {} (round {round}): DBC reads {got}, codec wrote {w}",
+                        sg.name, m.name
+                    )
                 })?;
                 let (f, u) = if status {
                     (1.0, "")
@@ -355,7 +396,12 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
                 };
                 ensure(
                     (sg.factor - f).abs() <= 1e-12 * f.abs() && sg.unit == u,
-                    || format!("{}: factor {} \"{}\", profile {f} \"{u}\"", sg.name, sg.factor, sg.unit),
+                    || {
+                        format!(
+                            "{}: factor {} \"{}\", profile {f} \"{u}\"",
+                            sg.name, sg.factor, sg.unit
+                        )
+                    },
                 )?;
             }
         }
@@ -379,11 +425,19 @@ fn a_dbc_that_disagrees_with_its_profile_fails_the_check() {
         .unwrap();
     let p = parse(&toml, &path).unwrap();
     // Byte order flipped in the profile.
-    let le = parse(&toml.replace("byte_order = \"big\"", "byte_order = \"little\""), &path).unwrap();
+    let le = parse(
+        &toml.replace("byte_order = \"big\"", "byte_order = \"little\""),
+        &path,
+    )
+    .unwrap();
     let e = check_dbc(&le, &dbc).unwrap_err();
     assert!(e.contains("byte order"), "{e}");
     // Another scaling in the profile.
-    let sc = parse(&toml.replace("sensor_m_per_count = 5e-8", "sensor_m_per_count = 1e-7"), &path).unwrap();
+    let sc = parse(
+        &toml.replace("sensor_m_per_count = 5e-8", "sensor_m_per_count = 1e-7"),
+        &path,
+    )
+    .unwrap();
     assert!(check_dbc(&sc, &dbc).unwrap_err().contains("factor"));
     // Another id in the DBC.
     let moved = dbc.replacen("BO_ 2364604672 ", "BO_ 2364604680 ", 1);
@@ -401,7 +455,10 @@ fn a_dbc_that_disagrees_with_its_profile_fails_the_check() {
 
 #[test]
 fn the_profiles_differ_and_fit_their_buses() {
-    let ps: Vec<Profile> = shipped().iter().map(|(o, t, _)| parse(t, o).unwrap()).collect();
+    let ps: Vec<Profile> = shipped()
+        .iter()
+        .map(|(o, t, _)| parse(t, o).unwrap())
+        .collect();
     let c = ps.iter().find(|p| p.name == "amb-ref-classic").unwrap();
     let f = ps.iter().find(|p| p.name == "amb-ref-fd").unwrap();
     assert!(!c.layout.fd && f.layout.fd);
@@ -428,21 +485,84 @@ fn bad_profiles_name_file_key_value_and_range() {
         .unwrap();
     let _ = path;
     for (from, to, parts) in [
-        ("loop_rate_hz = 1000.0", "loop_rate_hz = 10000.0", &["timing.loop_rate_hz = 10000", "10 ..= 1049 Hz", "810.0 %"][..]),
-        ("kind = \"classic\"", "kind = \"can2\"", &["bus.kind = \"can2\"", "\"classic\", \"fd\""]),
-        ("byte_order = \"little\"", "byte_order = \"middle\"", &["encoding.byte_order = \"middle\"", "\"little\", \"big\""]),
-        ("board_status_id = 0x102", "board_status_id = 0x103", &["ids.board_status_id = 0x103", "must be 0x102"]),
-        ("command_base_id = 0x200", "command_base_id = 0x101", &["[ids]", "overlap"]),
-        ("sensor_base_id = 0x100", "sensor_base_id = 0x900", &["ids.sensor_base_id = 0x900", "0x7ff"]),
-        ("max_coil_current_a = 3.0", "max_coil_current_a = 70.0", &["limits.max_coil_current_a = 70", "0.01 ..= 65.535"]),
-        ("command_watchdog_periods = 3", "command_watchdog_periods = 0", &["limits.command_watchdog_periods = 0", "1 ..= 10000"]),
-        ("max_delta_counter = 1", "max_delta_counter = 15", &["e2e.max_delta_counter = 15", "1 ..= 14"]),
-        ("enabled = true", "enabled = false", &["e2e.enabled = false", "allowed: true"]),
-        ("controller_heartbeat_timeout_ms = 50", "controller_heartbeat_timeout_ms = 15", &["heartbeat.controller_heartbeat_timeout_ms = 15", "20 ..= 60000"]),
-        ("sensor_m_per_count = 1e-7", "sensor_m_per_count = 0.01", &["encoding.sensor_m_per_count = 0.01", "1e-9 ..= 1e-4"]),
-        ("nominal_bitrate_bps = 1_000_000", "nominal_bitrate_bps = 2_000_000", &["bus.nominal_bitrate_bps = 2000000", "10000 ..= 1000000"]),
-        ("extended_ids = false", "extended_ids = false\ndata_bitrate_bps = 2_000_000", &["bus.data_bitrate_bps = 2000000", "not allowed"]),
-        ("mode = \"enable-flag\"", "mode = \"enable-frame\"", &["enable.mode = \"enable-frame\"", "\"enable-flag\""]),
+        (
+            "loop_rate_hz = 1000.0",
+            "loop_rate_hz = 10000.0",
+            &["timing.loop_rate_hz = 10000", "10 ..= 1049 Hz", "810.0 %"][..],
+        ),
+        (
+            "kind = \"classic\"",
+            "kind = \"can2\"",
+            &["bus.kind = \"can2\"", "\"classic\", \"fd\""],
+        ),
+        (
+            "byte_order = \"little\"",
+            "byte_order = \"middle\"",
+            &["encoding.byte_order = \"middle\"", "\"little\", \"big\""],
+        ),
+        (
+            "board_status_id = 0x102",
+            "board_status_id = 0x103",
+            &["ids.board_status_id = 0x103", "must be 0x102"],
+        ),
+        (
+            "command_base_id = 0x200",
+            "command_base_id = 0x101",
+            &["[ids]", "overlap"],
+        ),
+        (
+            "sensor_base_id = 0x100",
+            "sensor_base_id = 0x900",
+            &["ids.sensor_base_id = 0x900", "0x7ff"],
+        ),
+        (
+            "max_coil_current_a = 3.0",
+            "max_coil_current_a = 70.0",
+            &["limits.max_coil_current_a = 70", "0.01 ..= 65.535"],
+        ),
+        (
+            "command_watchdog_periods = 3",
+            "command_watchdog_periods = 0",
+            &["limits.command_watchdog_periods = 0", "1 ..= 10000"],
+        ),
+        (
+            "max_delta_counter = 1",
+            "max_delta_counter = 15",
+            &["e2e.max_delta_counter = 15", "1 ..= 14"],
+        ),
+        (
+            "enabled = true",
+            "enabled = false",
+            &["e2e.enabled = false", "allowed: true"],
+        ),
+        (
+            "controller_heartbeat_timeout_ms = 50",
+            "controller_heartbeat_timeout_ms = 15",
+            &[
+                "heartbeat.controller_heartbeat_timeout_ms = 15",
+                "20 ..= 60000",
+            ],
+        ),
+        (
+            "sensor_m_per_count = 1e-7",
+            "sensor_m_per_count = 0.01",
+            &["encoding.sensor_m_per_count = 0.01", "1e-9 ..= 1e-4"],
+        ),
+        (
+            "nominal_bitrate_bps = 1_000_000",
+            "nominal_bitrate_bps = 2_000_000",
+            &["bus.nominal_bitrate_bps = 2000000", "10000 ..= 1000000"],
+        ),
+        (
+            "extended_ids = false",
+            "extended_ids = false\ndata_bitrate_bps = 2_000_000",
+            &["bus.data_bitrate_bps = 2000000", "not allowed"],
+        ),
+        (
+            "mode = \"enable-flag\"",
+            "mode = \"enable-frame\"",
+            &["enable.mode = \"enable-frame\"", "\"enable-flag\""],
+        ),
     ] {
         assert!(toml.contains(from), "{from}");
         let t = toml.replacen(from, to, 1);
