@@ -220,7 +220,10 @@ run CHECK1 $B/amb board check --board amb-ref-fd --iface vcan1 --json
 run CHECKX $B/amb board check --board amb-ref-fd --iface can7 --json
 emu; run SENS $B/amb board sensors --board amb-ref-classic --iface vcan0 --seconds 0.2 --json; stop
 emu; run LEV $B/amb board levitate --board amb-ref-classic --iface vcan0 --ctrl $C --gain-scale 0.9 --ramp-scale 0.5 --hold-s 0.3 --json; stop
-emu --miswire x1; run PULSE $B/amb board pulse --board amb-ref-classic --iface vcan0 --ctrl $C --axis x1,y1,z --json; stop
+F=configs/controllers/zhang2023-rigid-3khz.toml
+emufd() {{ $B/amb-plant --link can --board amb-ref-fd --iface vcan1 --ctrl $F --duration 30 "$@" >/dev/null 2>&1 & E=$!; }}
+emufd; run PULSE $B/amb board pulse --board amb-ref-fd --iface vcan1 --ctrl $F --duration-ms 3 --json; stop
+emufd --miswire x1; run PULSEM $B/amb board pulse --board amb-ref-fd --iface vcan1 --ctrl $F --duration-ms 3 --json; stop
 $B/amb hil --link can --board amb-ref-classic --iface vcan0 --ctrl $C --duration 3 --json >/dev/null 2>&1 & H=$!
 sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seconds 1.5 --json; wait $H
 "#,
@@ -236,7 +239,8 @@ sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seco
     eprintln!("guest: {:.1} s", t0.elapsed().as_secs_f64());
     let so = String::from_utf8_lossy(&out.stdout).to_string();
     for l in so.lines() {
-        if let Some(p) = l.strip_prefix("PULSE ") {
+        if let Some(p) = l.strip_prefix("PULSE").and_then(|p| p.split_once(' ')) {
+            let p = p.1;
             eprintln!("pulse: {p}");
         }
     }
@@ -297,14 +301,25 @@ sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seco
         assert!(a["landed_um"].as_f64().unwrap() < -100.0, "landed: {a}");
     }
 
-    // A mirrored x1 axis: the controller still levitates, the pulse check
-    // fails x1 on its resting position, not z.
+    // Sign and scale of every axis of the FD board (3 kHz loop): within
+    // 0.5x ..= 2x of the rigid-rotor prediction (measured 0.98-1.09).
     let (p, rc) = get("PULSE ");
+    assert_eq!(rc, "0", "{p}");
+    for axis in ["x1", "y1", "x2", "y2", "z"] {
+        let a = &p["axes"][axis];
+        assert_eq!(a["pass"], true, "{axis}: {a}");
+        let r = a["ratio"].as_f64().unwrap();
+        assert!((0.7..=1.4).contains(&r), "{axis}: ratio {r}");
+    }
+    // A mirrored x1 axis (sensor and coil pair reversed: the controller
+    // still levitates): the check fails x1 only, on its resting position.
+    let (p, rc) = get("PULSEM ");
     assert_eq!(rc, "1", "{p}");
     assert_eq!(p["axes"]["x1"]["pass"], false, "{p}");
     assert_eq!(p["axes"]["x1"]["rest_ok"], false, "{p}");
-    assert_eq!(p["axes"]["z"]["pass"], true, "{p}");
-    assert_eq!(p["axes"]["z"]["sign_ok"], true, "{p}");
+    for axis in ["y1", "x2", "y2", "z"] {
+        assert_eq!(p["axes"][axis]["pass"], true, "{axis}: {p}");
+    }
 
     let (ld, rc) = get("LOAD ");
     assert_eq!(rc, "0", "{ld}");
