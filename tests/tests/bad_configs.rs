@@ -409,7 +409,7 @@ const ROWS: &[Row] = &[
         file: Some(BOARD),
         edits: &[Edit::Set { after: "[timing]", key: "loop_rate_hz", line: "loop_rate_hz = 10000.0" }],
         bin: "amb-plant",
-        args: &["--link", "can", "--board", "{FILE}", "--ctrl", "configs/controllers/zhang2023-rigid-1khz.toml", "--duration", "0.1"],
+        args: &["--link", "can", "--board", "{FILE}", "--ctrl", "configs/boards/controllers/zhang2023-rigid-1khz.toml", "--duration", "0.1"],
         expected: "amb-plant: error: {FILE}: timing.loop_rate_hz = 10000 is out of range (allowed 10 ..= 1049 Hz: the worst-case bus load there is 810.0 %, over bus.max_bus_load_percent = 85 with 6 frames of 810 us per period)",
     },
     Row {
@@ -441,7 +441,7 @@ const ROWS: &[Row] = &[
         file: Some(BOARD),
         edits: &[Edit::Set { after: "[limits]", key: "max_coil_current_a", line: "max_coil_current_a = 70.0" }],
         bin: "amb",
-        args: &["hil", "--link", "can", "--board", "{FILE}", "--ctrl", "configs/controllers/zhang2023-rigid-1khz.toml"],
+        args: &["hil", "--link", "can", "--board", "{FILE}", "--ctrl", "configs/boards/controllers/zhang2023-rigid-1khz.toml"],
         expected: "amb: error: {FILE}: limits.max_coil_current_a = 70 is out of range (allowed 0.01 ..= 65.535 A: at most 65535 counts of encoding.current_a_per_count)",
     },
     Row {

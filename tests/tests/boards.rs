@@ -11,8 +11,8 @@ use std::time::SystemTime;
 use amb_integration_tests::{bin_dir, guest, hil, root, run_json, serial};
 use serde_json::Value;
 
-const C1K: &str = "configs/controllers/zhang2023-rigid-1khz.toml";
-const C3K: &str = "configs/controllers/zhang2023-rigid-3khz.toml";
+const C1K: &str = "configs/boards/controllers/zhang2023-rigid-1khz.toml";
+const C3K: &str = "configs/boards/controllers/zhang2023-rigid-3khz.toml";
 
 /// Path, modification time and content hash of a binary.
 fn identity(p: &Path) -> (PathBuf, SystemTime, u64) {
@@ -220,7 +220,7 @@ run CHECK1 $B/amb board check --board amb-ref-fd --iface vcan1 --json
 run CHECKX $B/amb board check --board amb-ref-fd --iface can7 --json
 emu; run SENS $B/amb board sensors --board amb-ref-classic --iface vcan0 --seconds 0.2 --json; stop
 emu; run LEV $B/amb board levitate --board amb-ref-classic --iface vcan0 --ctrl $C --gain-scale 0.9 --ramp-scale 0.5 --hold-s 0.3 --json; stop
-F=configs/controllers/zhang2023-rigid-3khz.toml
+F=configs/boards/controllers/zhang2023-rigid-3khz.toml
 emufd() {{ $B/amb-plant --link can --board amb-ref-fd --iface vcan1 --ctrl $F --duration 30 "$@" >/dev/null 2>&1 & E=$!; }}
 emufd; run PULSE $B/amb board pulse --board amb-ref-fd --iface vcan1 --ctrl $F --duration-ms 3 --json; stop
 emufd --miswire x1; run PULSEM $B/amb board pulse --board amb-ref-fd --iface vcan1 --ctrl $F --duration-ms 3 --json; stop
