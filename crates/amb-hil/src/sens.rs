@@ -1177,11 +1177,8 @@ mod tests {
     fn sens_model_follows_the_schedule_and_refuses_cog_coordinates() {
         let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let rig = amb_config::load_rig(&cfg.join("rigs/zhang2023-rigid.toml")).unwrap();
-        let base = amb_config::load_controller(
-            &cfg.join("controllers/zhang2023-rigid.toml"),
-            &rig,
-        )
-        .unwrap();
+        let base = amb_config::load_controller(&cfg.join("controllers/zhang2023-rigid.toml"), &rig)
+            .unwrap();
         let mut halved = base.clone();
         for a in &mut halved.axes {
             a.kd_a_s_per_m *= 0.5;
@@ -1207,11 +1204,9 @@ mod tests {
             assert!((sb - sc).norm() < 1e-12 * sb.norm(), "{f} Hz: {sb} vs {sc}");
             assert!((a.s_kk(0, f) - sb).norm() > 1e-3, "kd matters at {f} Hz");
         }
-        let cog = amb_config::load_controller(
-            &cfg.join("controllers/zhang2023-rigid-cog.toml"),
-            &rig,
-        )
-        .unwrap();
+        let cog =
+            amb_config::load_controller(&cfg.join("controllers/zhang2023-rigid-cog.toml"), &rig)
+                .unwrap();
         let err = model(&rig, &cog).unwrap_err();
         assert!(err.contains("coordinates = \"cog\""), "{err}");
     }
