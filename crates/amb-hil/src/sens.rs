@@ -387,7 +387,7 @@ pub fn measure_axis(
     let ccfg = CtrlLoopConfig {
         injection: Some(inj.clone()),
         // As `amb hil` runs it: the gain schedule follows the rig's spin.
-        speed_from_spin: Some((rig.spin.clone(), rig.period_s())),
+        speed_from_spin: Some((rig.spin, rig.period_s())),
         ..Default::default()
     };
     let (tx, rx) = RecordTx::queue(1 << 15);
@@ -1179,11 +1179,11 @@ mod tests {
         let rig = amb_config::load_rig(&cfg.join("rigs/zhang2023-rigid.toml")).unwrap();
         let base = amb_config::load_controller(&cfg.join("controllers/zhang2023-rigid.toml"), &rig)
             .unwrap();
-        let mut halved = base.clone();
+        let mut halved = base;
         for a in &mut halved.axes {
             a.kd_a_s_per_m *= 0.5;
         }
-        let mut sched = base.clone();
+        let mut sched = base;
         let half_kd = amb_control::GainScale {
             kd: 0.5,
             ..amb_control::GainScale::ONE
