@@ -41,6 +41,15 @@ fn sensitivity_json_reports_peaks_zones_and_agrees_with_the_model() {
             a["peak_db_model"].as_f64().unwrap(),
         );
         assert!((pm - pk).abs() < 1.0 && pm > 0.0 && pm < 9.5, "{a}");
+        // At 3 tones per decade the grid straddles the peak; the extra tone
+        // at the model's fine-grid peak measures the peak itself.
+        let (fine, fine_hz, pm_hz) = (
+            a["peak_db_model_fine"].as_f64().unwrap(),
+            a["peak_hz_model_fine"].as_f64().unwrap(),
+            a["peak_hz_measured"].as_f64().unwrap(),
+        );
+        assert!((pm - fine).abs() < 0.3, "{a}");
+        assert!((pm_hz / fine_hz - 1.0).abs() < 0.01, "{a}");
         assert_eq!(a["zone"], "A");
         assert_eq!(a["zone_model"], "A");
         assert_eq!(a["injection_clamped"], 0);

@@ -140,14 +140,9 @@ pub fn run(a: &SensitivityArgs) -> Result<Value> {
     let t0 = Instant::now();
     let mut out = Vec::with_capacity(AXES);
     for &k in &axes {
-        let m = sens::measure_axis(&rig, &cp, k, &cfg).map_err(anyhow::Error::msg)?;
-        let sm: Vec<_> = m.freq_hz.iter().map(|f| model.s_kk(k, *f)).collect();
-        let meas_db: Vec<f64> = m.s.iter().map(|s| sens::db(*s)).collect();
-        let model_db: Vec<f64> = sm.iter().map(|s| sens::db(*s)).collect();
-        let (pk_m, pk_m_hz) = peak(&m.freq_hz, &meas_db);
-        let (pk_k, pk_k_hz) = peak(&m.freq_hz, &model_db);
         // The model's peak on a fine grid (200 per decade) between the
-        // same limits: the true peak the tones may straddle.
+        // same limits: the true peak the tones may straddle. It is
+        // measured too, as one more tone, so the measured peak is the peak.
         let decades = (a.f_max_hz / a.f_min_hz).log10();
         let nf = (decades * 200.0).ceil() as usize + 1;
         let fine: Vec<f64> = (0..nf)
@@ -155,6 +150,16 @@ pub fn run(a: &SensitivityArgs) -> Result<Value> {
             .collect();
         let fine_db: Vec<f64> = fine.iter().map(|f| sens::db(model.s_kk(k, *f))).collect();
         let (pk_f, pk_f_hz) = peak(&fine, &fine_db);
+        let cfg = MeasureConfig {
+            extra_tone_hz: Some(pk_f_hz),
+            ..cfg
+        };
+        let m = sens::measure_axis(&rig, &cp, k, &cfg).map_err(anyhow::Error::msg)?;
+        let sm: Vec<_> = m.freq_hz.iter().map(|f| model.s_kk(k, *f)).collect();
+        let meas_db: Vec<f64> = m.s.iter().map(|s| sens::db(*s)).collect();
+        let model_db: Vec<f64> = sm.iter().map(|s| sens::db(*s)).collect();
+        let (pk_m, pk_m_hz) = peak(&m.freq_hz, &meas_db);
+        let (pk_k, pk_k_hz) = peak(&m.freq_hz, &model_db);
         let diff = meas_db
             .iter()
             .zip(&model_db)

@@ -194,6 +194,11 @@ pub struct MeasureConfig {
     /// Shortest DFT window, s (rounded up to whole periods, at least one);
     /// > 0.
     pub min_window_s: f64,
+    /// One more tone at this frequency, Hz, in order among the others
+    /// (`amb sensitivity` puts it at the model's fine-grid peak, which
+    /// the log-spaced tones may straddle); ignored outside
+    /// `f_min_hz..=f_max_hz` or within 1 % of a grid tone. `None`: none.
+    pub extra_tone_hz: Option<f64>,
 }
 
 impl Default for MeasureConfig {
@@ -214,6 +219,7 @@ impl Default for MeasureConfig {
             lead_in_s: 0.3,
             settle_s: 0.2,
             min_window_s: 0.1,
+            extra_tone_hz: None,
         }
     }
 }
@@ -227,9 +233,20 @@ pub fn plan(cfg: &MeasureConfig, period_s: f64) -> Vec<Segment> {
     let lead = (cfg.lead_in_s / period_s).round() as u64;
     let settle = (cfg.settle_s / period_s).round() as u64;
     let mut t = lead;
-    let mut out = Vec::with_capacity(n);
-    for i in 0..n {
-        let f = cfg.f_min_hz * 10f64.powf(decades * i as f64 / (n - 1) as f64);
+    let mut freqs: Vec<f64> = (0..n)
+        .map(|i| cfg.f_min_hz * 10f64.powf(decades * i as f64 / (n - 1) as f64))
+        .collect();
+    if let Some(fx) = cfg.extra_tone_hz {
+        if fx >= cfg.f_min_hz
+            && fx <= cfg.f_max_hz
+            && freqs.iter().all(|f| (f / fx - 1.0).abs() > 0.01)
+        {
+            let at = freqs.partition_point(|f| *f < fx);
+            freqs.insert(at, fx);
+        }
+    }
+    let mut out = Vec::with_capacity(freqs.len());
+    for f in freqs {
         let cycles = (f * cfg.min_window_s).ceil().max(1.0);
         let samples = (cycles / (f * period_s)).round().max(2.0);
         let freq_hz = cycles / (samples * period_s);
@@ -1168,6 +1185,23 @@ mod tests {
         }
         assert!((p[0].freq_hz - 1.0).abs() < 1e-3);
         assert!((p.last().unwrap().freq_hz - 2000.0).abs() < 20.0);
+        // An extra tone lands in order, between its neighbours.
+        let q = plan(
+            &MeasureConfig {
+                extra_tone_hz: Some(835.0),
+                ..cfg
+            },
+            1e-4,
+        );
+        assert_eq!(q.len(), 36);
+        let i = q
+            .iter()
+            .position(|s| (s.freq_hz - 835.0).abs() < 5.0)
+            .unwrap();
+        assert!(q[i - 1].freq_hz < q[i].freq_hz && q[i].freq_hz < q[i + 1].freq_hz);
+        for w in q.windows(2) {
+            assert_eq!(w[1].start_tick, w[0].start_tick + w[0].len_ticks);
+        }
     }
 
     /// The model uses the gain schedule at the rig's speed (0 r/min here):
