@@ -148,7 +148,10 @@ impl Injection {
         let p = &ctrl.params().axes[self.axis];
         let ic = ctrl.control_current_a()[self.axis];
         let e = ic + d;
-        let (ip, im) = (p.bias_current_a + e, p.bias_current_a - e);
+        // The bias the controller runs with now (it may have been changed
+        // at run time), not the configured one.
+        let i0 = ctrl.bias_current_a()[self.axis];
+        let (ip, im) = (i0 + e, i0 - e);
         let lim = p.max_coil_current_a;
         if ic.abs() >= p.max_control_current_a || ip < 0.0 || ip > lim || im < 0.0 || im > lim {
             *clamped += 1;
