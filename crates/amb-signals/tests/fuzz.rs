@@ -112,12 +112,22 @@ impl RefRx {
 trait Msg: CanMessage + PartialEq + Eq + Hash + Debug {
     fn random(rng: &mut Rng, tick: u32) -> Self;
     /// The message one FD frame carries, read from its bytes as the layout
-    /// docs say; the tick's upper 16 bits from `tick`.
-    fn from_fd_payload(p: &[u8], tick: u32) -> Self;
+    /// docs say (16-bit fields little-endian, or big-endian with `be`);
+    /// the tick's upper 16 bits from `tick`.
+    fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self;
 }
 
-fn tick_with_low(tick: u32, p: &[u8]) -> u32 {
-    (tick & 0xFFFF_0000) | u16::from_le_bytes([p[2], p[3]]) as u32
+/// The 16-bit field at bytes `i`, `i + 1`: Intel (`@1`) or Motorola (`@0`).
+fn u16_at(p: &[u8], i: usize, be: bool) -> u16 {
+    if be {
+        u16::from_be_bytes([p[i], p[i + 1]])
+    } else {
+        u16::from_le_bytes([p[i], p[i + 1]])
+    }
+}
+
+fn tick_with_low(tick: u32, p: &[u8], be: bool) -> u32 {
+    (tick & 0xFFFF_0000) | u16_at(p, 2, be) as u32
 }
 
 impl Msg for SensorSample {
@@ -132,13 +142,13 @@ impl Msg for SensorSample {
             adc_counts,
         }
     }
-    fn from_fd_payload(p: &[u8], tick: u32) -> Self {
+    fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self {
         let mut adc_counts = [0i16; AXES];
         for (i, c) in adc_counts.iter_mut().enumerate() {
-            *c = i16::from_le_bytes([p[4 + 2 * i], p[5 + 2 * i]]);
+            *c = u16_at(p, 4 + 2 * i, be) as i16;
         }
         SensorSample {
-            tick: tick_with_low(tick, p),
+            tick: tick_with_low(tick, p, be),
             flags: (p[1] >> 4) as u16 & SAMPLE_FLAGS_ON_WIRE,
             adc_counts,
         }
@@ -157,13 +167,13 @@ impl Msg for CurrentCommand {
             coil_counts,
         }
     }
-    fn from_fd_payload(p: &[u8], tick: u32) -> Self {
+    fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self {
         let mut coil_counts = [0u16; COILS];
         for (i, c) in coil_counts.iter_mut().enumerate() {
-            *c = u16::from_le_bytes([p[4 + 2 * i], p[5 + 2 * i]]);
+            *c = u16_at(p, 4 + 2 * i, be);
         }
         CurrentCommand {
-            answers_tick: tick_with_low(tick, p),
+            answers_tick: tick_with_low(tick, p, be),
             flags: (p[1] >> 4) as u16 & COMMAND_FLAGS_ON_WIRE,
             coil_counts,
         }
@@ -172,7 +182,7 @@ impl Msg for CurrentCommand {
 
 /// Every kind of layout: both presets, max delta counters above 1,
 /// extended ids (explicit and derived data ids), ids at the top of the
-/// 11-bit range and at 0, FD without bit rate switch.
+/// 11-bit range and at 0, FD without bit rate switch, big-endian fields.
 fn layouts() -> Vec<(&'static str, CanLayout)> {
     let c = CanLayout::preset(false);
     let f = CanLayout::preset(true);
@@ -237,6 +247,29 @@ fn layouts() -> Vec<(&'static str, CanLayout)> {
                 sensor_base_id: CanId::Standard(0),
                 command_base_id: CanId::Standard(2),
                 fd_brs: false,
+                ..f
+            },
+        ),
+        (
+            "classic-be",
+            CanLayout {
+                big_endian: true,
+                ..c
+            },
+        ),
+        (
+            // The shape of configs/boards/amb-ref-fd.toml: big-endian,
+            // 29-bit ids, explicit data ids, max delta 2.
+            "fd-ext-be",
+            CanLayout {
+                sensor_base_id: CanId::Extended(0x0CF1_0100),
+                command_base_id: CanId::Extended(0x0CF1_0200),
+                data_ids: DataIds::Explicit {
+                    sensor_base: 0x5100,
+                    command_base: 0x5200,
+                },
+                max_delta_counter: 2,
+                big_endian: true,
                 ..f
             },
         ),
@@ -436,11 +469,11 @@ fn random_frame(rng: &mut Rng, l: &CanLayout, next: &mut [[u8; 4]; 2]) -> WireFr
 }
 
 /// Checks an FD message against the bytes of the frame that completed it.
-fn check_fd_message<M: Msg>(r: &Decoded<M>, f: &WireFrame, ctx: &dyn Fn() -> String) {
+fn check_fd_message<M: Msg>(r: &Decoded<M>, f: &WireFrame, be: bool, ctx: &dyn Fn() -> String) {
     if let Decoded::Message(m) = r {
         assert_eq!(
             *m,
-            M::from_fd_payload(f.payload(), m.tick()),
+            M::from_fd_payload(f.payload(), m.tick(), be),
             "FD message differs from its frame's bytes; {}",
             ctx()
         );
@@ -477,8 +510,8 @@ fn can_random_frames() {
                 ctx()
             );
             if l.fd {
-                check_fd_message(&rs, &f, &ctx);
-                check_fd_message(&rc, &f, &ctx);
+                check_fd_message(&rs, &f, l.big_endian, &ctx);
+                check_fd_message(&rc, &f, l.big_endian, &ctx);
             }
             tally.input();
             tally.add(match (&rs, &rc) {
