@@ -301,15 +301,17 @@ sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seco
         assert!(a["landed_um"].as_f64().unwrap() < -100.0, "landed: {a}");
     }
 
-    // Sign and scale of every axis of the FD board (3 kHz loop): within
-    // 0.5x ..= 2x of the rigid-rotor prediction (measured 0.98-1.09).
+    // Sign and scale of every axis of the FD board (3 kHz loop), the pulse
+    // on top of the running controller: the check passes within 0.5x ..=
+    // 2x of the linearised closed loop's prediction; measured 0.98-1.02,
+    // so the prediction itself is held to 10 %.
     let (p, rc) = get("PULSE ");
     assert_eq!(rc, "0", "{p}");
     for axis in ["x1", "y1", "x2", "y2", "z"] {
         let a = &p["axes"][axis];
         assert_eq!(a["pass"], true, "{axis}: {a}");
         let r = a["ratio"].as_f64().unwrap();
-        assert!((0.7..=1.4).contains(&r), "{axis}: ratio {r}");
+        assert!((0.9..=1.1).contains(&r), "{axis}: ratio {r}");
     }
     // A mirrored x1 axis (sensor and coil pair reversed: the controller
     // still levitates): the check fails x1 only, on its resting position.

@@ -86,8 +86,9 @@ pub enum BoardCmd {
         seconds: f64,
     },
     /// Sign and scale of each axis: the rotor's resting position against
-    /// gravity, then, levitated, a bounded current pulse per axis with the
-    /// currents otherwise held, against the rigid-rotor prediction.
+    /// gravity, then, levitated, a bounded current pulse per axis on top of
+    /// the running controller, against the linearised closed loop's
+    /// prediction.
     Pulse {
         #[command(flatten)]
         c: Common,
@@ -1001,6 +1002,60 @@ fn predict_um(
     ((x + b * l_sen[j]) * 1e6, mag[j].0, mag[j].1)
 }
 
+/// The displacement of `axis` at sample `at_sample`, um, that the
+/// linearised closed loop predicts when `di_a` is added to that axis'
+/// control current in the commands answering samples `1..=pulse_n` (sample
+/// 0 the last one before): the rig's plant linearised about the levitated,
+/// centred rotor and discretised exactly for the zero-order hold
+/// ([`amb_hil::sens::model`], the model `amb sensitivity` checks against
+/// the real loop), with one period of command delay, closed by the very
+/// controller code the pulse runs with (no quantisation). The loop stays
+/// closed during the pulse, so a lightly damped loop's ringing is in the
+/// prediction too.
+fn predict_closed_loop_um(
+    rig: &RigParams,
+    params: &amb_control::ControllerParams,
+    axis: usize,
+    di_a: f64,
+    pulse_n: u64,
+    at_sample: u64,
+) -> Result<f64> {
+    let model = amb_hil::sens::model(rig, params).map_err(|e| {
+        crate::usage::refused(format!(
+            "pulse check: no linearised closed-loop model to predict from: {e}"
+        ))
+    })?;
+    let mut cp = *params;
+    cp.start = amb_control::StartMode::Run;
+    let mut ctrl = Controller::new(&cp)?;
+    let zero = [0.0; AXES];
+    for _ in 0..10 {
+        ctrl.step_m(&zero, false);
+    }
+    let n = model.phi.nrows();
+    let mut x = nalgebra::DVector::<f64>::zeros(n);
+    let mut u_prev = nalgebra::DVector::<f64>::zeros(AXES);
+    let mut y_at = 0.0;
+    for j in 0..=at_sample {
+        let y = &model.c * &x;
+        if j == at_sample {
+            y_at = y[axis];
+            break;
+        }
+        let ym: [f64; AXES] = core::array::from_fn(|k| y[k]);
+        let (coils, _) = ctrl.step_m(&ym, false);
+        let mut u =
+            nalgebra::DVector::<f64>::from_fn(AXES, |k, _| 0.5 * (coils[2 * k] - coils[2 * k + 1]));
+        if (1..=pulse_n).contains(&j) {
+            u[axis] += di_a;
+        }
+        // The command answering sample j acts over [t_{j+1}, t_{j+2}).
+        x = &model.phi * &x + &model.gamma * &u_prev;
+        u_prev = u;
+    }
+    Ok(y_at * 1e6)
+}
+
 fn pulse(
     c: &Common,
     o: &CtrlOpts,
@@ -1040,17 +1095,25 @@ fn pulse(
         expected[k] = x;
         gains[k] = (ki, ks);
     }
-    let mut s = Session::open(c)?;
     let rate = p.loop_rate_hz;
+    let pulse_n = ((duration_ms * 1e-3 * rate).round() as u64).max(1);
+    let di_counts = (current_a / p.scaling.current_a_per_count).round() as i32;
+    let di_q_a = di_counts as f64 * p.scaling.current_a_per_count;
+    // What the closed loop does with the pulse (the pass criterion); the
+    // held-currents figure above only bounds the excursion.
+    let mut predicted = [f64::NAN; AXES];
+    for &k in &which {
+        predicted[k] =
+            predict_closed_loop_um(&rig, ctrl.params(), k, di_q_a, pulse_n, pulse_n + 2)?;
+    }
+    let mut s = Session::open(c)?;
     let rest: [f64; AXES] = s.first.adc_counts.map(|n| s.um(n));
     let scaling = p.scaling;
     let um = |n: i16| scaling.counts_to_displacement_m(n) * 1e6;
-    let di_counts = (current_a / scaling.current_a_per_count).round() as i32;
-    let pulse_n = ((duration_ms * 1e-3 * rate).round() as u64).max(1);
     let settle = (0.3 * rate).round() as u64;
     let base_n = ((0.01 * rate).round() as u64).max(5);
-    // Per pulsed axis: the excursion over the pulse minus the free drift of
-    // the same hold without a pulse (the null trial just before it).
+    // Per pulsed axis: the excursion over the pulse minus the drift over
+    // the same samples without a pulse (the null trial just before it).
     let mut measured = [f64::NAN; AXES];
     let mut drift = [f64::NAN; AXES];
     let mut idx = 0usize; // which[idx] is being pulsed
@@ -1058,7 +1121,6 @@ fn pulse(
     let mut phase = 0u8; // 0 lift, 1 settle, 2 baseline, 3 hold (+ pulse), 4 recover, 5 land
     let mut trial_pulse = false; // false: the null trial, true: the pulse
     let mut base = Stat::NEW;
-    let mut held = CurrentCommand::ready();
     let mut fault = None;
     let mut n = 0u64;
     let done = drive(&mut s, &mut ctrl, |x, ctrl, cmd| {
@@ -1088,31 +1150,23 @@ fn pulse(
             }
             2 => {
                 base.add(um(x.adc_counts[k]));
-                held = *cmd;
                 if since >= base_n {
                     phase = 3;
                     since = 0;
                 }
             }
             3 => {
-                // Commands 1..=n+1 hold every current where it was, 1..=n
-                // with the pulse on axis k; the board applies a command one
-                // period after the sample it answers, so sample n+2 is the
-                // state after the n pulsed periods.
-                if since <= pulse_n + 1 {
-                    let mut c2 = held;
-                    c2.answers_tick = cmd.answers_tick;
-                    c2.flags = cmd.flags;
-                    if trial_pulse && since <= pulse_n {
-                        let (pi, ni) = (2 * k, 2 * k + 1);
-                        c2.coil_counts[pi] = (c2.coil_counts[pi] as i32 + di_counts)
-                            .clamp(0, u16::MAX as i32)
-                            as u16;
-                        c2.coil_counts[ni] = (c2.coil_counts[ni] as i32 - di_counts)
-                            .clamp(0, u16::MAX as i32)
-                            as u16;
-                    }
-                    *cmd = c2;
+                // The controller keeps control; the commands answering
+                // samples 1..=n carry the pulse on axis k on top of its
+                // currents. The board applies a command one period after
+                // the sample it answers, so sample n+2 is the state after
+                // the n pulsed periods.
+                if trial_pulse && since <= pulse_n {
+                    let (pi, ni) = (2 * k, 2 * k + 1);
+                    cmd.coil_counts[pi] =
+                        (cmd.coil_counts[pi] as i32 + di_counts).clamp(0, u16::MAX as i32) as u16;
+                    cmd.coil_counts[ni] =
+                        (cmd.coil_counts[ni] as i32 - di_counts).clamp(0, u16::MAX as i32) as u16;
                 }
                 if since == pulse_n + 2 {
                     let d = um(x.adc_counts[k]) - base.mean();
@@ -1151,14 +1205,14 @@ fn pulse(
     let checks = rest_check(&rig, &rest);
     let (lo, hi) = (0.5, 2.0);
     let mut lines = vec![format!(
-        "pulse check of {} on {}: {current_a} A for {duration_ms} ms per axis ({pulse_n} periods at {rate} Hz), currents otherwise held, minus the drift of the same hold without a pulse; pass: resting position as gravity says, and the excursion of the sign and {lo}x ..= {hi}x the rigid-rotor prediction",
+        "pulse check of {} on {}: {current_a} A for {duration_ms} ms per axis ({pulse_n} periods at {rate} Hz) on top of the running controller, minus the drift of the same samples without a pulse; pass: resting position as gravity says, and the excursion of the sign and {lo}x ..= {hi}x the linearised closed loop's prediction",
         p.name, c.iface
     )];
     let mut per_axis = serde_json::Map::new();
     let mut all = true;
     for &k in &which {
         let m = measured[k];
-        let e = expected[k];
+        let e = predicted[k];
         let ratio = m / e;
         let sign_ok = m.is_finite() && m.signum() == e.signum() && m.abs() > 0.0;
         let scale_ok = ratio.is_finite() && (lo..=hi).contains(&ratio);
@@ -1191,7 +1245,7 @@ fn pulse(
         ));
         per_axis.insert(
             AXIS_NAMES[k].to_string(),
-            json!({"drift_um": if drift[k].is_finite() { json!(drift[k]) } else { Value::Null }, "measured_um": if m.is_finite() { json!(m) } else { Value::Null }, "expected_um": e, "ratio": if ratio.is_finite() { json!(ratio) } else { Value::Null }, "rest_um": rest[k], "rest_ok": checks[k].0, "sign_ok": sign_ok, "scale_ok": scale_ok, "pass": ok, "why": why}),
+            json!({"drift_um": if drift[k].is_finite() { json!(drift[k]) } else { Value::Null }, "measured_um": if m.is_finite() { json!(m) } else { Value::Null }, "expected_um": e, "held_currents_bound_um": expected[k], "ratio": if ratio.is_finite() { json!(ratio) } else { Value::Null }, "rest_um": rest[k], "rest_ok": checks[k].0, "sign_ok": sign_ok, "scale_ok": scale_ok, "pass": ok, "why": why}),
         );
     }
     lines.push(format!(
