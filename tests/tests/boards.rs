@@ -220,6 +220,7 @@ run CHECK1 $B/amb board check --board amb-ref-fd --iface vcan1 --json
 run CHECKX $B/amb board check --board amb-ref-fd --iface can7 --json
 emu; run SENS $B/amb board sensors --board amb-ref-classic --iface vcan0 --seconds 0.2 --json; stop
 emu; run LEV $B/amb board levitate --board amb-ref-classic --iface vcan0 --ctrl $C --gain-scale 0.9 --ramp-scale 0.5 --hold-s 0.3 --json; stop
+emu; run CPULSE $B/amb board pulse --board amb-ref-classic --iface vcan0 --ctrl $C --duration-ms 4 --gain-scale 0.9 --json; stop
 F=configs/boards/controllers/zhang2023-rigid-3khz.toml
 emufd() {{ $B/amb-plant --link can --board amb-ref-fd --iface vcan1 --ctrl $F --duration 30 "$@" >/dev/null 2>&1 & E=$!; }}
 emufd; run PULSE $B/amb board pulse --board amb-ref-fd --iface vcan1 --ctrl $F --duration-ms 3 --json; stop
@@ -312,6 +313,15 @@ sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seco
         assert_eq!(a["pass"], true, "{axis}: {a}");
         let r = a["ratio"].as_f64().unwrap();
         assert!((0.9..=1.1).contains(&r), "{axis}: ratio {r}");
+    }
+    // The same on the classic board (1 kHz loop, conservative gains):
+    // measured 0.98-1.01 with its lead-lag tuning (the PID before it,
+    // zone D by the model, failed x2 and y2 here).
+    let (p, rc) = get("CPULSE ");
+    assert_eq!(rc, "0", "{p}");
+    for axis in ["x1", "y1", "x2", "y2", "z"] {
+        let r = p["axes"][axis]["ratio"].as_f64().unwrap();
+        assert!((0.9..=1.1).contains(&r), "classic {axis}: ratio {r}");
     }
     // A mirrored x1 axis (sensor and coil pair reversed: the controller
     // still levitates): the check fails x1 only, on its resting position.
