@@ -96,3 +96,53 @@ fn bad_sensitivity_options_exit_2_naming_option_value_and_range() {
         assert!(stderr.contains(want), "{args:?}: {stderr}");
     }
 }
+
+/// At a board profile's loop rate and scaling (`--board`): the 1 kHz
+/// classic board's controller (a lead-lag, tuned on the model) is zone B on
+/// the radial axes and the measurement agrees with the model there too; a
+/// range past the board's Nyquist limit is refused.
+#[test]
+fn sensitivity_at_a_board_profiles_rate_agrees_with_the_model() {
+    let v = amb_json(&[
+        "sensitivity",
+        "--board",
+        "amb-ref-classic",
+        "--ctrl",
+        "configs/boards/controllers/zhang2023-rigid-1khz.toml",
+        "--axes",
+        "x1,y1,z",
+        "--f-max-hz",
+        "450",
+        "--points-per-decade",
+        "5",
+        "--json",
+    ]);
+    for a in v["axes"].as_array().unwrap() {
+        assert!(a["max_abs_diff_db"].as_f64().unwrap() < 1.0, "{a}");
+        let pk = a["peak_db_measured"].as_f64().unwrap();
+        let fine = a["peak_db_model_fine"].as_f64().unwrap();
+        assert!((pk - fine).abs() < 1.0, "{a}");
+        if a["axis"] == "z" {
+            assert_eq!(a["zone"], "A", "{a}");
+        } else {
+            assert_eq!(a["zone"], "B", "{a}");
+        }
+    }
+    let out = Command::new(bin_dir().join("amb"))
+        .current_dir(root())
+        .args([
+            "sensitivity",
+            "--board",
+            "amb-ref-classic",
+            "--ctrl",
+            "configs/boards/controllers/zhang2023-rigid-1khz.toml",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--f-max-hz 2000 is out of range (allowed > 0 ..= 450 Hz"),
+        "{err}"
+    );
+}

@@ -25,6 +25,12 @@ pub struct SensitivityArgs {
         default_value = "configs/controllers/zhang2023-rigid.toml"
     )]
     pub ctrl: PathBuf,
+    /// Board profile (`configs/boards/NAME.toml`, or a path): measure at
+    /// the board's loop rate and scaling, as the emulated board runs (the
+    /// link stays in-process). `--f-max-hz` must then be within 0.45 times
+    /// the board's loop rate.
+    #[arg(long)]
+    pub board: Option<PathBuf>,
     /// Axes to measure, comma-separated (x1, y1, x2, y2, z).
     #[arg(long, default_value = "x1,y1,x2,y2,z")]
     pub axes: String,
@@ -80,7 +86,10 @@ fn peak(freq_hz: &[f64], db: &[f64]) -> (f64, f64) {
 /// Runs `amb sensitivity`; the JSON result.
 pub fn run(a: &SensitivityArgs) -> Result<Value> {
     let rig_file = resolve(&a.rig);
-    let rig = amb_config::load_rig(&rig_file)?;
+    let mut rig = amb_config::load_rig(&rig_file)?;
+    if let Some(b) = &a.board {
+        crate::board::load(b)?.apply_to_rig(&mut rig, &rig_file.display().to_string())?;
+    }
     let cp = amb_config::load_controller(&resolve(&a.ctrl), &rig)?;
     let axes = parse_axes(&a.axes)?;
     let nyq = 0.45 * rig.exchange_rate_hz;
