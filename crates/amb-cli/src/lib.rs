@@ -401,7 +401,6 @@ pub fn plant_loop_config(
         refuse!("--duration {duration_s} is out of range (allowed > 0 ..= 86400 s)");
     }
     let period_ns = (rig.period_s() * 1e9).round() as u64;
-    let radial_gap = rig.radial_amb[0].air_gap_m.min(rig.radial_amb[1].air_gap_m);
     Ok(PlantLoopConfig {
         mode,
         steps: (duration_s * rig.exchange_rate_hz).round().max(1.0) as u64,
@@ -412,19 +411,9 @@ pub fn plant_loop_config(
         answer_poll_ns: period_ns / 2,
         min_answer_wait_ns: (period_ns / 5).min(period_ns / 2),
         overrun: amb_rt::OverrunPolicy::CatchUp,
-        watchdog_periods: rig.amplifier.command_watchdog_periods,
-        blowup_limit_m: [
-            radial_gap,
-            radial_gap,
-            radial_gap,
-            radial_gap,
-            rig.axial_amb.air_gap_m,
-        ],
-        max_coil_counts: (rig.amplifier.max_current_a / rig.scaling.current_a_per_count)
-            .ceil()
-            .min(u16::MAX as f64) as u16,
         ..Default::default()
-    })
+    }
+    .with_rig_limits(rig))
 }
 
 /// Checks `--fault` for a run of `duration_s` over `link` (exit code 2 on

@@ -73,6 +73,30 @@ pub struct PlantLoopConfig {
     pub status_interval: u64,
 }
 
+impl PlantLoopConfig {
+    /// `self` with the limits the rig sets: the board's command watchdog
+    /// ([`amb_plant::AmplifierParams::command_watchdog_periods`]), the
+    /// blow-up limit at the AMB air gaps, and the largest valid coil
+    /// command at the amplifier's current limit.
+    pub fn with_rig_limits(self, rig: &amb_plant::RigParams) -> Self {
+        let radial_gap_m = rig.radial_amb[0].air_gap_m.min(rig.radial_amb[1].air_gap_m);
+        Self {
+            watchdog_periods: rig.amplifier.command_watchdog_periods,
+            blowup_limit_m: [
+                radial_gap_m,
+                radial_gap_m,
+                radial_gap_m,
+                radial_gap_m,
+                rig.axial_amb.air_gap_m,
+            ],
+            max_coil_counts: (rig.amplifier.max_current_a / rig.scaling.current_a_per_count)
+                .ceil()
+                .min(u16::MAX as f64) as u16,
+            ..self
+        }
+    }
+}
+
 impl Default for PlantLoopConfig {
     /// Lockstep, one tick, generous timeouts, no faults, watchdog of 3
     /// periods, no blow-up limit below 1 m, every command count valid.

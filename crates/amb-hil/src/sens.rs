@@ -284,15 +284,25 @@ pub fn lead_in_s(cp: &ControllerParams) -> f64 {
 /// The slowest coil's slew limit at the amplifier's current limit,
 /// `(V - R i_max) / L`, A/s.
 pub fn slew_limit_a_per_s(rig: &RigParams) -> f64 {
-    let a = &rig.amplifier;
-    let coil = |r: f64, l: f64| (a.supply_voltage_v - r * a.max_current_a) / l;
-    let r = &rig.radial_amb;
-    coil(r[0].coil_resistance_ohm, r[0].coil_inductance_h)
-        .min(coil(r[1].coil_resistance_ohm, r[1].coil_inductance_h))
-        .min(coil(
+    (0..AXES)
+        .map(|k| coil_slew_a_per_s(rig, k, rig.amplifier.max_current_a))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The fastest a coil of `axis` can change its current at `current_a`,
+/// A/s: the supply voltage left over the coil's resistive drop, over its
+/// inductance.
+fn coil_slew_a_per_s(rig: &RigParams, axis: usize, current_a: f64) -> f64 {
+    let (r_ohm, l_h) = if axis < 4 {
+        let a = &rig.radial_amb[axis / 2];
+        (a.coil_resistance_ohm, a.coil_inductance_h)
+    } else {
+        (
             rig.axial_amb.coil_resistance_ohm,
             rig.axial_amb.coil_inductance_h,
-        ))
+        )
+    };
+    (rig.amplifier.supply_voltage_v - r_ohm * current_a) / l_h
 }
 
 /// Least-squares fit of one tone's window: `e` and `d` on
@@ -394,16 +404,11 @@ pub fn measure_axis(
     };
     let mut plant = Plant::new(rig).map_err(|e| e.to_string())?;
     let ctrl = Controller::new(&run_params(cp)).map_err(|e| e.to_string())?;
-    let gap = rig.radial_amb[0].air_gap_m.min(rig.radial_amb[1].air_gap_m);
     let pcfg = PlantLoopConfig {
         steps,
-        watchdog_periods: rig.amplifier.command_watchdog_periods,
-        blowup_limit_m: [gap, gap, gap, gap, rig.axial_amb.air_gap_m],
-        max_coil_counts: (rig.amplifier.max_current_a / rig.scaling.current_a_per_count)
-            .ceil()
-            .min(u16::MAX as f64) as u16,
         ..Default::default()
-    };
+    }
+    .with_rig_limits(rig);
     let ccfg = CtrlLoopConfig {
         injection: Some(inj.clone()),
         // As `amb hil` runs it: the gain schedule follows the rig's spin.
@@ -415,16 +420,6 @@ pub fn measure_axis(
     let a_per_count = rig.scaling.current_a_per_count;
     let lead = inj.segments.first().map_or(0, |s| s.start_tick);
     let amp = &rig.amplifier;
-    let coil_r = if axis < 4 {
-        rig.radial_amb[axis / 2].coil_resistance_ohm
-    } else {
-        rig.axial_amb.coil_resistance_ohm
-    };
-    let coil_l = if axis < 4 {
-        rig.radial_amb[axis / 2].coil_inductance_h
-    } else {
-        rig.axial_amb.coil_inductance_h
-    };
     let t0 = Instant::now();
     let (res, acc) = std::thread::scope(|s| {
         let consumer = s.spawn(|| {
@@ -451,7 +446,7 @@ pub fn measure_axis(
                         }
                         if let Some(p) = prev {
                             for k in 0..2 {
-                                let slew = (amp.supply_voltage_v - coil_r * p[k]) / coil_l;
+                                let slew = coil_slew_a_per_s(rig, axis, p[k]);
                                 if (cur[k] - p[k]).abs() >= 0.9 * slew * period_s {
                                     slew_rows += 1;
                                 }
