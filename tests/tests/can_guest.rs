@@ -35,12 +35,12 @@ fn amb_link_test_binary() -> String {
 }
 
 #[test]
-fn link_socket_tests_pass_on_a_real_vcan_in_the_guest() {
+fn link_socket_tests_and_the_link_conformance_suite_pass_on_a_real_vcan_in_the_guest() {
     let _serial = serial();
     let Some(g) = guest() else { return };
     let bin = amb_link_test_binary();
     let out = Command::new(g)
-        .args([&bin, "--test-threads=1", "can::"])
+        .args([&bin, "--test-threads=1", "can::", "conformance::"])
         .current_dir(root())
         .output()
         .unwrap();
@@ -53,7 +53,10 @@ fn link_socket_tests_pass_on_a_real_vcan_in_the_guest() {
     );
     assert!(
         text.contains("vcan_injected_faults_classic ... ok")
-            && text.contains("vcan_injected_faults_fd ... ok"),
+            && text.contains("vcan_injected_faults_fd ... ok")
+            && text.contains("conformance::can_classic ... ok")
+            && text.contains("conformance::can_fd ... ok")
+            && text.contains("conformance::iceoryx2 ... ok"),
         "{text}"
     );
 }

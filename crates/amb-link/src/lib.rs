@@ -13,6 +13,10 @@
 //! - `send` and `try_recv` never block, never allocate after construction and
 //!   take no lock shared with another real-time thread.
 //!
+//! The suite in `conformance.rs` checks this contract the same way on every
+//! implementation (the same frame sequence, the same injected faults, the
+//! same counters and digests).
+//!
 //! Implementations: [`inproc`] (crossbeam channels, one process),
 //! [`iox`] (iceoryx2 publish-subscribe, shared memory), [`can`] (SocketCAN,
 //! classic CAN or CAN FD, E2E-protected frames).
@@ -23,6 +27,8 @@ use amb_signals::{CurrentCommand, SensorSample};
 
 #[cfg(feature = "can")]
 pub mod can;
+#[cfg(test)]
+mod conformance;
 pub mod faults;
 pub mod inproc;
 #[cfg(feature = "iceoryx2")]
