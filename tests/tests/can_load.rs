@@ -102,7 +102,7 @@ fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
             "--json",
         ],
     );
-    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert_eq!(out.status.code(), Some(5), "a link that fails: {err}");
     assert!(!err.contains("bus load"), "{err}");
     assert!(err.contains(NO_IFACE), "{err}");
 }
@@ -132,6 +132,6 @@ fn lockstep_is_not_limited_by_wire_time() {
             "--link", "can", "--iface", NO_IFACE, "--mode", "lockstep", "--rate", "10000",
         ],
     );
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(out.status.code(), Some(5), "a link that fails: {err}");
     assert!(!err.contains("bus load") && err.contains(NO_IFACE), "{err}");
 }

@@ -102,7 +102,7 @@ fn amb_motion_check_refuses_a_45_degree_roll_on_the_seed_robot() {
             .unwrap()
     };
     let bad = run("configs/motion/zhang2023-case2-45deg-5s.toml");
-    assert_eq!(bad.status.code(), Some(3));
+    assert_eq!(bad.status.code(), Some(4), "infeasible is exit code 4");
     let v: serde_json::Value = serde_json::from_slice(&bad.stdout).unwrap();
     assert_eq!(v["feasible"], false);
     assert!(

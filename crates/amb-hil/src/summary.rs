@@ -326,3 +326,35 @@ pub fn merge(link: &str, mode: &str, plant: &Value, ctrl: &Value) -> Value {
     out["ctrl"] = ctrl.clone();
     out
 }
+
+/// Touchdown statistics as JSON, with the penetration bound of a drop:
+/// a free fall through the radial clearance `g1` onto a TDB of stiffness
+/// `k` with the rigid-body effective mass `m_eff` at that plane hits at
+/// `v = sqrt(2 g g1)` and penetrates by at most `v sqrt(m_eff / k) + m_eff g / k`
+/// (the spring's energy and static sag; damping only lowers it). The
+/// bound reported is twice that for the heavier TDB plane (margin for the
+/// rotor's whirl energy at speed and the magnets' decaying pull).
+pub fn touchdown(rig: &amb_plant::RigParams, td: &amb_plant::TouchdownStats) -> Value {
+    let c = amb_plant::tdb::Contact::new(rig);
+    let g = amb_motion::GRAVITY_I_M_S2[0].abs();
+    let m = c.effective_mass_kg[0].max(c.effective_mass_kg[1]);
+    let k = c.p.stiffness_n_per_m;
+    let v = (2.0 * g * c.clearance_m).sqrt();
+    let bound_m = 2.0 * (v * (m / k).sqrt() + m * g / k);
+    let um = |x: f64| x * 1e6;
+    let t = |x: f64| if x < 0.0 { None } else { Some(x) };
+    json!({
+        "contacts": td.total_contacts(),
+        "contacts_per_tdb": {"tdb1": td.contacts[0], "tdb2": td.contacts[1], "axial": td.contacts[2]},
+        "max_penetration_um": um(td.max_penetration_m.iter().cloned().fold(0.0, f64::max)),
+        "max_penetration_um_per_tdb": {"tdb1": um(td.max_penetration_m[0]), "tdb2": um(td.max_penetration_m[1]), "axial": um(td.max_penetration_m[2])},
+        "penetration_bound_um": um(bound_m),
+        "max_contact_force_n": td.max_normal_force_n.iter().cloned().fold(0.0, f64::max),
+        "max_contact_force_n_per_tdb": {"tdb1": td.max_normal_force_n[0], "tdb2": td.max_normal_force_n[1], "axial": td.max_normal_force_n[2]},
+        "first_contact_s": t(td.first_contact_s),
+        "last_contact_s": t(td.last_contact_s),
+        "contact_time_s": td.contact_time_s,
+        "race_speed_rpm": td.race_speed_rad_s.map(|w| w * 30.0 / std::f64::consts::PI),
+        "contact_steps": td.fine_steps,
+    })
+}

@@ -25,6 +25,27 @@ pub enum TxFault {
     },
 }
 
+/// A fault probability outside 0 ..= 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BadProbability {
+    /// Which one: `drop` or `corrupt`.
+    pub name: &'static str,
+    /// The value given.
+    pub value: f64,
+}
+
+impl std::fmt::Display for BadProbability {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} probability {} is out of range (allowed 0 ..= 1)",
+            self.name, self.value
+        )
+    }
+}
+
+impl std::error::Error for BadProbability {}
+
 /// Sender-side fault injection: per frame, drop with probability
 /// `drop_p`, else flip one random bit with probability `corrupt_p`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,14 +71,11 @@ impl TxFaults {
         corrupted: 0,
     };
 
-    /// Faults with these probabilities and seed. Errors name the value and
-    /// the allowed range.
-    pub fn new(drop_p: f64, corrupt_p: f64, seed: u64) -> Result<Self, String> {
+    /// Faults with these probabilities (0 ..= 1 each) and seed.
+    pub fn new(drop_p: f64, corrupt_p: f64, seed: u64) -> Result<Self, BadProbability> {
         for (name, p) in [("drop", drop_p), ("corrupt", corrupt_p)] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(format!(
-                    "{name} probability {p} is out of range (allowed 0 ..= 1)"
-                ));
+                return Err(BadProbability { name, value: p });
             }
         }
         Ok(Self {

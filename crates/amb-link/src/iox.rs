@@ -52,8 +52,13 @@ impl Default for IoxSettings {
 }
 
 impl IoxSettings {
-    /// Checks the instance name and buffer size.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the instance name and buffer size; the error names the value
+    /// and what is allowed.
+    pub fn validate(&self) -> Result<(), LinkError> {
+        let invalid = |reason: String| LinkError::Open {
+            what: "iceoryx2 link".into(),
+            reason,
+        };
         let ok = !self.instance.is_empty()
             && self.instance.len() <= 64
             && self
@@ -61,16 +66,16 @@ impl IoxSettings {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
         if !ok {
-            return Err(format!(
+            return Err(invalid(format!(
                 "iceoryx2 instance name {:?} is invalid (allowed: 1..=64 of [A-Za-z0-9_-])",
                 self.instance
-            ));
+            )));
         }
         if !(1..=1024).contains(&self.buffer_size) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "iceoryx2 buffer_size = {} is out of range (allowed 1 ..= 1024)",
                 self.buffer_size
-            ));
+            )));
         }
         Ok(())
     }
@@ -220,10 +225,7 @@ impl<Tx: Wire, Rx: Wire> IoxEnd<Tx, Rx> {
         tx_dir: &str,
         rx_dir: &str,
     ) -> Result<Self, LinkError> {
-        settings.validate().map_err(|e| LinkError::Open {
-            what: "iceoryx2 link".into(),
-            reason: e,
-        })?;
+        settings.validate()?;
         let node_name = format!("amb-{role}-{}", settings.instance);
         let node_name_v: NodeName = node_name
             .as_str()

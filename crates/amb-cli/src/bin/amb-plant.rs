@@ -1,14 +1,13 @@
 //! `amb-plant`: the plant process. Stands in for amplifier board, coils,
 //! sensors and rotor; owns time; prints its summary as one JSON line.
-//!
-//! Exit codes: 0 success, 1 run failed (message on stderr), 2 usage error.
+//! Exit codes: the table of [`amb_launch::ExitKind`] (`--help` lists it).
 use clap::Parser;
 
-use amb_cli::{exit_with, run_plant_process, PlantArgs};
+use amb_cli::{exit_with, PlantArgs};
 
 /// The AMB plant process.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version, about, after_help = amb_launch::exit_code_table())]
 struct Cli {
     #[command(flatten)]
     plant: PlantArgs,
@@ -19,5 +18,6 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    exit_with("amb-plant", run_plant_process(&cli.plant), cli.pretty)
+    let r = amb_launch::process::run_plant_process(&cli.plant);
+    exit_with("amb-plant", r, cli.pretty)
 }

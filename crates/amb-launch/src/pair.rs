@@ -1,0 +1,395 @@
+//! Starting, supervising and stopping the plant/controller pair: two
+//! threads over the in-process link, or two processes (`amb-plant`,
+//! `amb-ctrl`) over iceoryx2 or SocketCAN, with process faults (kill and
+//! restart of the controller) and signals passed on to the plant.
+use std::io::Read;
+use std::os::unix::process::ExitStatusExt;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+use amb_hil::faults::{self, FaultKind};
+use amb_hil::trace::{Recorder, TraceSink};
+use amb_hil::{sim, summary, Mode};
+
+use crate::args::{CommonArgs, LinkKind, PlantArgs};
+use crate::error::ExitKind;
+use crate::{setup, LaunchError, Result};
+
+/// A run of the pair: the plant's run specification, and how long past
+/// the expected end the pair may take before it is killed.
+#[derive(Clone, Debug)]
+pub struct PairSpec {
+    /// What the plant runs (files, link, mode, duration, faults, trace).
+    pub run: PlantArgs,
+    /// Kill the pair if it has not finished this long after the expected
+    /// end, s (> 0).
+    pub grace_s: f64,
+}
+
+/// Runs the pair as `spec` says and returns the merged run summary
+/// (`link`, `mode`, `steps`, `levitated`, `trace_digest`, `plant`, `ctrl`,
+/// `faults`, ...). A run stopped by the blow-up guard returns its summary
+/// with `plant.blow_up` set: see [`blow_up`].
+pub fn run(spec: &PairSpec) -> Result<Value> {
+    match spec.run.common.link {
+        LinkKind::Inproc => run_inproc(&spec.run),
+        _ => run_two_processes(spec),
+    }
+}
+
+/// The blow-up record of a run summary, if the plant stopped on one.
+pub fn blow_up(summary: &Value) -> Option<&Value> {
+    let b = &summary["plant"]["blow_up"];
+    (!b.is_null()).then_some(b)
+}
+
+/// Two threads of this process over the in-process link.
+fn run_inproc(a: &PlantArgs) -> Result<Value> {
+    amb_hil::signal::install();
+    let rig = setup::load_rig(&a.common)?;
+    let ctrl = setup::load_ctrl(&a.common, &rig)?;
+    let mut plant = setup::build_plant(&a.common, &rig)?;
+    let mut pcfg = setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
+    if let Some(b) = &a.common.board {
+        // The board's rig, limits and resting start; no wire format here.
+        let p = amb_config::board::load(b)?;
+        amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
+            .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
+    }
+    setup::check_faults(&a.common, a.duration)?;
+    pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
+    let ccfg = setup::ctrl_loop_config(a.mode, &rig, &ctrl);
+    let sink = TraceSink::new(setup::levitation_check(&rig), a.trace.as_deref())
+        .map_err(|e| LaunchError::io("opening the trace", e))?;
+    let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
+    let (pcpu, ccpu) = setup::pair_cpus(&a.common);
+    let rt = setup::rt_setup_on(a.mode, &a.common, pcpu);
+    let crt = setup::rt_request(a.mode, &a.common, ccpu);
+    let r = sim::run_inproc(&mut plant, ctrl, &pcfg, &ccfg, crt, &tx);
+    let t = rec
+        .finish()
+        .map_err(|e| LaunchError::io("writing the trace", e))?;
+    let (prep, crep, crt) = r.map_err(LaunchError::Peer)?;
+    let mut p = summary::plant(&prep, &t, &rt);
+    p["touchdown_stats"] = summary::touchdown(&rig, &plant.touchdown());
+    let c = summary::ctrl(&crep, &setup::rt_text(crt));
+    let mut v = summary::merge("inproc", a.mode.as_str(), &p, &c);
+    v["faults"] = summary::faults(&a.common.faults, rig.period_s(), &p, &[c]);
+    Ok(v)
+}
+
+/// The command that starts process `role` (`plant` or `ctrl`): the
+/// `amb-<role>` binary next to the running executable, or else the running
+/// executable's own `<role>` subcommand (the same code), so `cargo run --bin
+/// amb -- hil` works too.
+fn process_command(role: &str) -> Result<Command> {
+    let exe = std::env::current_exe()
+        .map_err(|e| LaunchError::io("locating the running executable", e))?;
+    let sibling = exe.with_file_name(format!("amb-{role}"));
+    Ok(if sibling.exists() {
+        Command::new(sibling)
+    } else {
+        let mut c = Command::new(exe);
+        c.arg(role);
+        c
+    })
+}
+
+/// The command-line arguments that give a child process the same files,
+/// link, instance and mode.
+pub fn child_args(c: &CommonArgs, mode: Option<Mode>, instance: &str) -> Vec<String> {
+    let mut v = vec![
+        "--rig".into(),
+        c.files.rig.display().to_string(),
+        "--ctrl".into(),
+        c.files.ctrl.display().to_string(),
+        "--can-config".into(),
+        c.can_config.display().to_string(),
+        "--link".into(),
+        c.link.as_str().into(),
+        "--iface".into(),
+        c.iface.clone(),
+        "--instance".into(),
+        instance.into(),
+        "--rt-priority".into(),
+        c.rt_priority.to_string(),
+    ];
+    if let Some(m) = mode {
+        v.extend(["--mode".into(), m.as_str().into()]);
+    }
+    if c.can_fd {
+        v.push("--can-fd".into());
+    }
+    if let Some(b) = &c.board {
+        v.push("--board".into());
+        v.push(b.display().to_string());
+    }
+    if let Some(m) = &c.motion {
+        v.push("--motion".into());
+        v.push(m.display().to_string());
+    }
+    if let Some(r) = c.rate_hz {
+        v.push("--rate".into());
+        v.push(r.to_string());
+    }
+    v
+}
+
+/// Checks the configs of a two-process run in this process first: one
+/// clear error instead of one per child.
+fn precheck(a: &PlantArgs) -> Result<amb_plant::RigParams> {
+    let rig = setup::load_rig(&a.common)?;
+    setup::load_ctrl(&a.common, &rig)?;
+    setup::build_plant(&a.common, &rig)?;
+    setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
+    if a.common.link == LinkKind::Can {
+        crate::can::layout(&a.common)?;
+    }
+    crate::can::check_bus_load(&a.common, a.mode, rig.exchange_rate_hz)?;
+    setup::check_faults(&a.common, a.duration)?;
+    Ok(rig)
+}
+
+/// SIGTERM to a child: it flushes its records and prints its summary.
+fn term(c: &Child) {
+    // SAFETY: kill(2) on a child's pid.
+    unsafe {
+        libc::kill(c.id() as i32, libc::SIGTERM);
+    }
+}
+
+/// The last JSON line of a child's stdout.
+fn last_json(s: &str, who: &str) -> Result<Value> {
+    let line = s
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or("");
+    serde_json::from_str(line)
+        .map_err(|_| LaunchError::Peer(format!("{who} printed no JSON summary: {s:?}")))
+}
+
+/// Two processes over iceoryx2 or SocketCAN.
+fn run_two_processes(spec: &PairSpec) -> Result<Value> {
+    let a = &spec.run;
+    let rig = precheck(a)?;
+    let faults = &a.common.faults;
+    // A fresh instance per run unless one was asked for: two runs never collide.
+    let instance = if a.common.instance == "default" {
+        format!("hil-{}", std::process::id())
+    } else {
+        a.common.instance.clone()
+    };
+    let mut cargs = child_args(&a.common, Some(a.mode), &instance);
+    for f in faults {
+        cargs.extend(["--fault".into(), f.to_string()]);
+    }
+    let mut pargs = cargs.clone();
+    let (pcpu, ccpu) = setup::pair_cpus(&a.common);
+    if let Some(c) = pcpu {
+        pargs.extend(["--cpu".into(), c.to_string()]);
+    }
+    if let Some(c) = ccpu {
+        cargs.extend(["--cpu".into(), c.to_string()]);
+    }
+    pargs.extend(["--duration".into(), a.duration.to_string()]);
+    pargs.extend(["--busy-tail-us".into(), a.common.busy_tail_us.to_string()]);
+    if let Some(t) = &a.trace {
+        pargs.extend(["--trace".into(), t.display().to_string()]);
+    }
+    if !a.miswire.is_empty() {
+        pargs.extend(["--miswire".into(), a.miswire.join(",")]);
+    }
+    pargs.extend([
+        "--handshake-timeout".into(),
+        a.handshake_timeout_s.to_string(),
+    ]);
+    let spawn_ctrl = || -> Result<Child> {
+        process_command("ctrl")?
+            .args(&cargs)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| LaunchError::io("starting amb-ctrl", e))
+    };
+    let mut ctrls = vec![spawn_ctrl()?];
+    pargs.extend(["--ctrl-pid".into(), ctrls[0].id().to_string()]);
+    let mut plant = match process_command("plant")?
+        .args(&pargs)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = ctrls[0].kill();
+            return Err(LaunchError::io("starting amb-plant", e));
+        }
+    };
+    // The plant's stdout, line by line: fault events while it runs, the
+    // summary last.
+    let (line_tx, line_rx) = std::sync::mpsc::channel::<String>();
+    let pout = plant.stdout.take();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut summary = String::new();
+        if let Some(o) = pout {
+            for line in std::io::BufReader::new(o).lines().map_while(|l| l.ok()) {
+                if line.starts_with("{\"event\"") {
+                    let _ = line_tx.send(line);
+                } else {
+                    summary.push_str(&line);
+                    summary.push('\n');
+                }
+            }
+        }
+        summary
+    });
+    let mut pstdin = plant.stdin.take();
+    let kills = faults
+        .iter()
+        .filter(|f| f.kind == FaultKind::KillCtrl)
+        .count();
+    let limit = Duration::from_secs_f64(a.duration * 20.0 + spec.grace_s);
+    let start = Instant::now();
+    let mut pdone: Option<ExitStatus> = None;
+    let mut cdone: Vec<Option<ExitStatus>> = vec![None];
+    let killed_by_fault =
+        |st: &ExitStatus, i: usize| i < kills && st.signal() == Some(libc::SIGKILL);
+    let mut terminated = false;
+    let wait = |c: &mut Child| {
+        c.try_wait()
+            .map_err(|e| LaunchError::io("waiting for a child", e))
+    };
+    // SIGINT / SIGTERM to the launcher: passed on to the plant, which ends
+    // the run (END to the controller), flushes its trace and prints its
+    // summary.
+    amb_hil::signal::install();
+    loop {
+        if amb_hil::signal::stop_requested() && !terminated && pdone.is_none() {
+            term(&plant);
+            terminated = true;
+        }
+        while let Ok(ev) = line_rx.try_recv() {
+            if ev.contains("\"restart-ctrl\"") {
+                let c = spawn_ctrl()?;
+                if let Some(w) = pstdin.as_mut() {
+                    use std::io::Write;
+                    let _ = writeln!(w, "ctrl-pid {}", c.id());
+                    let _ = w.flush();
+                }
+                ctrls.push(c);
+                cdone.push(None);
+            }
+        }
+        if pdone.is_none() {
+            pdone = wait(&mut plant)?;
+        }
+        for (i, c) in ctrls.iter_mut().enumerate() {
+            if cdone[i].is_none() {
+                cdone[i] = wait(c)?;
+            }
+        }
+        let ctrl_failed = cdone
+            .iter()
+            .enumerate()
+            .any(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, i)));
+        // A child that failed leaves its peer waiting for it: stop the peer
+        // (the plant with SIGTERM, so that it still writes its trace).
+        if pdone.is_some_and(|st| !st.success()) {
+            for (i, c) in ctrls.iter_mut().enumerate() {
+                if cdone[i].is_none() {
+                    let _ = c.kill();
+                }
+            }
+        }
+        if ctrl_failed && pdone.is_none() && !terminated {
+            term(&plant);
+            terminated = true;
+        }
+        if pdone.is_some() && cdone.iter().all(|d| d.is_some()) {
+            break;
+        }
+        if start.elapsed() > limit {
+            let _ = plant.kill();
+            for c in ctrls.iter_mut() {
+                let _ = c.kill();
+            }
+            return Err(LaunchError::Peer(format!(
+                "the plant/controller pair did not finish within {:.0} s: killed",
+                limit.as_secs_f64()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(pstdin);
+    let pout = reader.join().unwrap_or_default();
+    let read = |c: &mut Child| -> String {
+        let mut s = String::new();
+        if let Some(mut o) = c.stdout.take() {
+            let _ = o.read_to_string(&mut s);
+        }
+        s
+    };
+    let couts: Vec<String> = ctrls.iter_mut().map(read).collect();
+    let ps = pdone.expect("the loop ends when the plant has exited");
+    let blown = ps.code() == Some(ExitKind::BlowUp.code().into());
+    let bad_ctrl = cdone
+        .iter()
+        .enumerate()
+        .find(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, *i)));
+    if (!ps.success() && !blown) || bad_ctrl.is_some() {
+        let cs = bad_ctrl
+            .and_then(|(_, s)| *s)
+            .or(cdone[0])
+            .expect("the loop ends when every controller has exited");
+        let msg =
+            format!("plant exited with {ps}, controller with {cs} (their messages are above)");
+        let refused = [ps.code(), cs.code()].contains(&Some(ExitKind::BadInput.code().into()));
+        return Err(if refused {
+            LaunchError::Refused(msg)
+        } else {
+            LaunchError::Peer(msg)
+        });
+    }
+    let p = last_json(&pout, "amb-plant")?;
+    // Controllers killed by a fault print no summary.
+    let cs: Vec<Value> = couts
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !cdone[*i].is_some_and(|st| killed_by_fault(&st, *i)))
+        .map(|(_, o)| last_json(o, "amb-ctrl"))
+        .collect::<Result<_>>()?;
+    let board = a
+        .common
+        .board
+        .as_deref()
+        .map(amb_config::board::load)
+        .transpose()?;
+    let fd = a.common.can_fd || board.as_ref().is_some_and(|p| p.layout.fd);
+    let link = if a.common.link == LinkKind::Can && fd {
+        "canfd"
+    } else {
+        a.common.link.as_str()
+    };
+    let null = Value::Null;
+    let c = cs.last().unwrap_or(&null);
+    let mut v = summary::merge(link, a.mode.as_str(), &p, c);
+    v["instance"] = json!(instance);
+    v["faults"] = summary::faults(faults, rig.period_s(), &p, &cs);
+    v["ctrl_processes"] = json!(ctrls.len());
+    if ctrls.len() > 1 {
+        v["ctrls"] = json!(cs);
+    }
+    if blown {
+        v["blow_up"] = p["blow_up"].clone();
+    }
+    if board.is_some() {
+        v["board"] = p["board"].clone();
+        v["ctrl_board"] = c["board"].clone();
+    }
+    Ok(v)
+}
