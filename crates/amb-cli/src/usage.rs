@@ -68,12 +68,7 @@ mod tests {
         let e = refused("x.toml: a = 1 is out of range (allowed 2 ..= 3)");
         assert!(is_refusal(&e));
         assert!(is_refusal(&e.context("loading")));
-        let c: anyhow::Error = amb_config::ConfigError {
-            file: "f".into(),
-            key: "k".into(),
-            message: "m".into(),
-        }
-        .into();
+        let c: anyhow::Error = amb_config::ConfigError::new("f", "k", "m").into();
         assert!(is_refusal(&c));
         let r: Result<(), anyhow::Error> = Err(anyhow::anyhow!("link down"));
         let r = r.context("running");
