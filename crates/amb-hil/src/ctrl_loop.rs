@@ -46,10 +46,6 @@ pub struct CtrlLoopConfig {
     /// sample's plant time `tick * period`
     /// ([`Controller::set_speed_rpm`]); `None`: the speed stays 0.
     pub speed_from_spin: Option<(amb_plant::SpinProfile, f64)>,
-    /// A disturbance added to one axis' control current after
-    /// [`Controller::step`] (the sensitivity measurement,
-    /// [`crate::sens`]); `None`: off, and the loop is unchanged.
-    pub injection: Option<crate::sens::Injection>,
 }
 
 impl Default for CtrlLoopConfig {
@@ -64,7 +60,6 @@ impl Default for CtrlLoopConfig {
             tx_faults: TxFaults::NONE,
             heartbeat_interval: 100,
             speed_from_spin: None,
-            injection: None,
         }
     }
 }
@@ -103,11 +98,23 @@ pub struct CtrlLoopReport {
     pub plant_silent: PlantSilentReport,
     /// The board's status frames (CAN), `None` on other links.
     pub peer: Option<PeerStatus>,
-    /// With an injection: commands where the controller's own control
-    /// current was at its limit or a coil reference with the disturbance
-    /// had to be clamped to `[0, max_coil_current_a]` (the loop was not
-    /// linear there).
-    pub injection_clamped: u64,
+}
+
+/// A hook the controller loop calls on every command it computes: after
+/// [`Controller::step`], before the command is sent (and inside the timed
+/// compute span). It may change the command; it must not allocate or
+/// block (it runs in the hot loop). The sensitivity measurement adds its
+/// disturbance here; [`run`] uses `()`, which does nothing and compiles
+/// away.
+pub trait CommandHook {
+    /// `cmd` is what `ctrl` just computed for the sample `cmd.answers_tick`.
+    fn on_command(&mut self, ctrl: &Controller, cmd: &mut CurrentCommand);
+}
+
+/// No hook: the command goes out as the controller computed it.
+impl CommandHook for () {
+    #[inline(always)]
+    fn on_command(&mut self, _ctrl: &Controller, _cmd: &mut CurrentCommand) {}
 }
 
 /// What the controller's plant watchdog saw.
@@ -165,6 +172,16 @@ pub fn run<L: CtrlEnd>(
     link: &mut L,
     cfg: &CtrlLoopConfig,
 ) -> Result<CtrlLoopReport, CtrlLoopError> {
+    run_with_hook(ctrl, link, cfg, &mut ())
+}
+
+/// [`run`], handing every command to `hook` before it is sent.
+pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
+    ctrl: &mut Controller,
+    link: &mut L,
+    cfg: &CtrlLoopConfig,
+    hook: &mut H,
+) -> Result<CtrlLoopReport, CtrlLoopError> {
     let mut rep = CtrlLoopReport::default();
     // Handshake: READY until the first sample.
     let start = Instant::now();
@@ -186,7 +203,6 @@ pub fn run<L: CtrlEnd>(
     let mut last_tick: Option<u32> = None;
     let mut last_cmd = CurrentCommand::ready();
     let mut rx_ns = monotonic_ns();
-    let mut injection_cursor = 0usize;
     loop {
         let mut skip = sample.flags & !known != 0;
         if skip {
@@ -223,14 +239,7 @@ pub fn run<L: CtrlEnd>(
             ctrl.set_speed_rpm(spin_rpm(spin, sample.tick, *period_s));
         }
         let mut cmd = ctrl.step(&sample);
-        if let Some(inj) = &cfg.injection {
-            inj.apply(
-                ctrl,
-                &mut cmd,
-                &mut injection_cursor,
-                &mut rep.injection_clamped,
-            );
-        }
+        hook.on_command(ctrl, &mut cmd);
         rep.compute.record_ns(monotonic_ns() - t0);
         link.send(&cmd)?;
         last_cmd = cmd;

@@ -5,14 +5,16 @@
 //!
 //! A disturbance `d` is added at the controller's output to the control
 //! current of one axis `k`: the coils get `i+- = i0 +- (ic + d)` (the
-//! [`Injection`] hook of the controller loop, applied to the
-//! [`CurrentCommand`] after [`Controller::step`]). `e = ic + d` is the
+//! [`Injection`], run as the controller loop's [`CommandHook`] by
+//! [`InjectionHook`], applied to the [`CurrentCommand`] after
+//! [`Controller::step`]). `e = ic + d` is the
 //! signal after the summing point, what the plant receives: it is taken
 //! from the coil counts the plant actually applied, `(i+ - i-) / 2` in A.
 //! `S_kk = E / D` at the injection frequency, with `E` and `D` the
 //! single-frequency DFTs of `e` and `d` over an integer number of periods
 //! of a stepped sine (each tone settles first). Plant loop and controller
-//! loop run over the in-process link in lockstep ([`crate::sim::run_inproc`]).
+//! loop run over the in-process link in lockstep
+//! ([`crate::sim::run_inproc_with_hook`]).
 //!
 //! # Model
 //!
@@ -41,7 +43,7 @@ use amb_plant::force::MagnetAxis;
 use amb_plant::{Plant, RigParams};
 use amb_signals::{command_flags, CurrentCommand, AXES, AXIS_NAMES};
 
-use crate::ctrl_loop::CtrlLoopConfig;
+use crate::ctrl_loop::{CommandHook, CtrlLoopConfig};
 use crate::plant_loop::PlantLoopConfig;
 use crate::trace::RecordTx;
 
@@ -159,6 +161,39 @@ impl Injection {
         let sc = ctrl.params().scaling;
         cmd.coil_counts[2 * self.axis] = sc.current_to_counts(ip.clamp(0.0, lim));
         cmd.coil_counts[2 * self.axis + 1] = sc.current_to_counts(im.clamp(0.0, lim));
+    }
+}
+
+/// One run of an [`Injection`] as the controller loop's [`CommandHook`]
+/// (`ctrl_loop::run_with_hook`): the tone cursor and the clamp count.
+#[derive(Clone, Debug)]
+pub struct InjectionHook<'a> {
+    /// The disturbance.
+    pub injection: &'a Injection,
+    /// The tone of the last command (see [`Injection::disturbance_a`]).
+    cursor: usize,
+    /// Commands where the controller's own control current was at its
+    /// limit or a coil reference with the disturbance had to be clamped to
+    /// `[0, max_coil_current_a]` (the loop was not linear there).
+    pub clamped: u64,
+}
+
+impl<'a> InjectionHook<'a> {
+    /// A hook at the start of a run (no command seen yet).
+    pub fn new(injection: &'a Injection) -> Self {
+        Self {
+            injection,
+            cursor: 0,
+            clamped: 0,
+        }
+    }
+}
+
+impl CommandHook for InjectionHook<'_> {
+    #[inline]
+    fn on_command(&mut self, ctrl: &Controller, cmd: &mut CurrentCommand) {
+        self.injection
+            .apply(ctrl, cmd, &mut self.cursor, &mut self.clamped);
     }
 }
 
@@ -409,8 +444,8 @@ pub fn measure_axis(
         ..Default::default()
     }
     .with_rig_limits(rig);
+    let mut hook = InjectionHook::new(&inj);
     let ccfg = CtrlLoopConfig {
-        injection: Some(inj.clone()),
         // As `amb hil` runs it: the gain schedule follows the rig's spin.
         speed_from_spin: Some((rig.spin, rig.period_s())),
         ..Default::default()
@@ -480,7 +515,8 @@ pub fn measure_axis(
             }
             (fits, limit_rows, slew_rows, gap_clamped)
         });
-        let r = crate::sim::run_inproc(&mut plant, ctrl, &pcfg, &ccfg, None, &tx);
+        let r =
+            crate::sim::run_inproc_with_hook(&mut plant, ctrl, &pcfg, &ccfg, None, &tx, &mut hook);
         done.store(true, Ordering::Release);
         let acc = consumer
             .join()
@@ -488,7 +524,7 @@ pub fn measure_axis(
         (r, acc)
     });
     let wall_s = t0.elapsed().as_secs_f64();
-    let (prep, crep, _) = res?;
+    let (prep, _crep, _) = res?;
     let (fits, limit_rows, slew_rows, gap_clamped) = acc?;
     if let Some(b) = prep.blow_up {
         return Err(format!(
@@ -507,7 +543,7 @@ pub fn measure_axis(
         freq_hz: inj.segments.iter().map(|s| s.freq_hz).collect(),
         amplitude_a: inj.segments.iter().map(|s| s.amplitude_a).collect(),
         s: fits.iter().map(ToneFit::ratio).collect(),
-        injection_clamped: crep.injection_clamped,
+        injection_clamped: hook.clamped,
         coil_limit_rows: limit_rows,
         slew_limited_rows: slew_rows,
         gap_clamped,

@@ -10,7 +10,7 @@ use amb_control::Controller;
 use amb_plant::PlantModel;
 use amb_signals::{sample_flags, CurrentCommand, SensorSample};
 
-use crate::ctrl_loop::{self, CtrlLoopConfig, CtrlLoopReport};
+use crate::ctrl_loop::{self, CommandHook, CtrlLoopConfig, CtrlLoopReport};
 use crate::plant_loop::{self, PlantLoopConfig, PlantLoopError, PlantLoopReport};
 use crate::trace::{RecordTx, TraceRow, TraceSink};
 
@@ -83,17 +83,31 @@ pub fn run_direct_scripted<P: PlantModel>(
 /// controller's thread (its report is returned); the caller sets up its own.
 pub fn run_inproc<P: PlantModel>(
     plant: &mut P,
-    mut ctrl: Controller,
+    ctrl: Controller,
     pcfg: &PlantLoopConfig,
     ccfg: &CtrlLoopConfig,
     ctrl_rt: Option<amb_rt::RtSetup>,
     rec: &RecordTx,
 ) -> Result<(PlantLoopReport, CtrlLoopReport, Option<amb_rt::RtReport>), String> {
+    run_inproc_with_hook(plant, ctrl, pcfg, ccfg, ctrl_rt, rec, &mut ())
+}
+
+/// [`run_inproc`], the controller loop handing every command to `hook`
+/// before it is sent ([`ctrl_loop::run_with_hook`]).
+pub fn run_inproc_with_hook<P: PlantModel, H: CommandHook + Send + ?Sized>(
+    plant: &mut P,
+    mut ctrl: Controller,
+    pcfg: &PlantLoopConfig,
+    ccfg: &CtrlLoopConfig,
+    ctrl_rt: Option<amb_rt::RtSetup>,
+    rec: &RecordTx,
+    hook: &mut H,
+) -> Result<(PlantLoopReport, CtrlLoopReport, Option<amb_rt::RtReport>), String> {
     let (mut pe, mut ce) = amb_link::inproc::pair(64);
     std::thread::scope(|s| {
         let ctrl_thread = s.spawn(move || {
             let rt = ctrl_rt.map(|r| r.apply());
-            ctrl_loop::run(&mut ctrl, &mut ce, ccfg).map(|r| (r, rt))
+            ctrl_loop::run_with_hook(&mut ctrl, &mut ce, ccfg, hook).map(|r| (r, rt))
         });
         let prep = plant_loop::handshake(&mut pe, pcfg.handshake_timeout)
             .and_then(|_| plant_loop::run(plant, &mut pe, pcfg, rec));
