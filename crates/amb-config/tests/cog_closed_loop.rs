@@ -4,8 +4,9 @@
 //! sensor readings stay within a count or two of the f64 loop's.
 use amb_config::{load_controller, load_rig};
 use amb_control::{Controller, ControllerOf, Real, SupervisorState};
-use amb_plant::{PlantModel, RigidPlant};
-use amb_signals::{CurrentCommand, SensorSample, AXES};
+use amb_plant::RigidPlant;
+use amb_signals::{CurrentCommand, AXES};
+use amb_testkit::OnePeriodDelay;
 use std::path::Path;
 
 fn configs() -> std::path::PathBuf {
@@ -15,10 +16,10 @@ fn configs() -> std::path::PathBuf {
 /// Sensor counts of every tick (drop at 0.3 s, lift-off at 0.6 s).
 fn run<R: Real>(ctrl: &mut ControllerOf<R>, rig: &amb_plant::RigParams) -> Vec<[i16; AXES]> {
     let mut plant = RigidPlant::new(rig).unwrap();
-    let mut applied = CurrentCommand {
+    let mut lp = OnePeriodDelay::new(CurrentCommand {
         answers_tick: u32::MAX,
         ..Default::default()
-    };
+    });
     let steps = (1.5 * rig.exchange_rate_hz) as u64;
     let mut out = Vec::with_capacity(steps as usize);
     for k in 0..steps {
@@ -30,15 +31,7 @@ fn run<R: Real>(ctrl: &mut ControllerOf<R>, rig: &amb_plant::RigParams) -> Vec<[
         if k == 6000 {
             ctrl.levitate();
         }
-        let s = SensorSample {
-            tick: k as u32,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        out.push(s.adc_counts);
-        let answer = ctrl.step(&s);
-        plant.step(&applied);
-        applied = answer;
+        out.push(lp.step(&mut plant, ctrl).sample.adc_counts);
     }
     out
 }

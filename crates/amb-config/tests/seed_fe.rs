@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use amb_control::Controller;
 use amb_motion::Motion;
 use amb_plant::{FlexPlant, PlantModel, RigParams};
-use amb_signals::{CurrentCommand, SensorSample, AXES};
+use amb_signals::{CurrentCommand, AXES};
+use amb_testkit::OnePeriodDelay;
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -114,19 +115,11 @@ fn closed_loop(rig: &RigParams, motion: &Motion, secs: f64) -> Vec<[f64; AXES]> 
     let mut ctrl = Controller::new(&cp).unwrap();
     let mut plant = FlexPlant::new(rig).unwrap();
     plant.set_motion(Some(motion.clone()));
-    let mut applied = CurrentCommand::default();
     let mut out = Vec::new();
-    for k in 0..(secs * rig.exchange_rate_hz) as u32 {
-        let s = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        let answer = ctrl.step(&s);
-        plant.step(&applied);
-        applied = answer;
-        out.push(plant.observe().sensor_displacement_m);
-    }
+    let ticks = (secs * rig.exchange_rate_hz) as u32;
+    OnePeriodDelay::new(CurrentCommand::default()).run(&mut plant, &mut ctrl, ticks, |p, _, _| {
+        out.push(p.observe().sensor_displacement_m)
+    });
     out
 }
 

@@ -7,30 +7,9 @@ use amb_control::{
     Ramp, StartMode, SupervisorState,
 };
 use amb_signals::{command_flags, sample_flags, Scaling, SensorSample, AXES, COILS};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    // Per thread: the harness and other tests allocate on other threads.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.with(|c| c.get()) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: amb_testkit::CountingAlloc = amb_testkit::CountingAlloc;
 
 const T: f64 = 1e-4;
 const SC: Scaling = Scaling {
@@ -367,36 +346,36 @@ fn levitation_parameters_are_validated_with_field_and_range() {
 #[test]
 fn lift_run_land_cycle_does_not_allocate() {
     let mut c = Controller::new(&params(StartMode::Levitate)).unwrap();
-    let before = ALLOCS.with(|a| a.get());
-    COUNTING.with(|f| f.set(true));
     let mut tick = 0;
     let mut states = [0u32; 4];
-    for cycle in 0..2 {
-        if cycle == 1 {
-            c.levitate();
-        }
-        while c.state() == SupervisorState::Levitate {
+    let ((), allocated) = amb_testkit::count_allocations(|| {
+        for cycle in 0..2 {
+            if cycle == 1 {
+                c.levitate();
+            }
+            while c.state() == SupervisorState::Levitate {
+                c.step(&sample(tick, REST));
+                tick += 1;
+                states[0] += 1;
+            }
+            for _ in 0..100 {
+                c.step(&sample(tick, [3, -2, 1, 0, 5]));
+                tick += 1;
+                states[1] += 1;
+            }
+            c.land();
+            while c.state() == SupervisorState::Land {
+                c.step(&sample(tick, REST));
+                tick += 1;
+                states[2] += 1;
+            }
             c.step(&sample(tick, REST));
             tick += 1;
-            states[0] += 1;
+            states[3] += 1;
         }
-        for _ in 0..100 {
-            c.step(&sample(tick, [3, -2, 1, 0, 5]));
-            tick += 1;
-            states[1] += 1;
-        }
-        c.land();
-        while c.state() == SupervisorState::Land {
-            c.step(&sample(tick, REST));
-            tick += 1;
-            states[2] += 1;
-        }
-        c.step(&sample(tick, REST));
-        tick += 1;
-        states[3] += 1;
-    }
-    COUNTING.with(|f| f.set(false));
-    assert_eq!(ALLOCS.with(|a| a.get()) - before, 0);
+    });
+    assert_eq!(allocated, 0);
+    amb_testkit::assert_counter_counts();
     assert!(states.iter().all(|&n| n > 0), "{states:?}");
     assert_eq!(c.state(), SupervisorState::Idle);
 }

@@ -1,5 +1,5 @@
 //! Stepping never allocates: a counting global allocator around `System`
-//! counts every alloc and realloc while f64 and f32 controllers, with every
+//! counts every alloc and realloc (of this thread) while f64 and f32 controllers, with every
 //! filter kind, COG coordinates and a gain schedule, go through levitate,
 //! run (speed sweep, bias change), land, fault, reset, amplifier-off
 //! recovery and a silent plant. Construction may allocate (it does not
@@ -7,33 +7,11 @@
 mod common;
 use amb_control::{Controller, ControllerOf, Real, StartMode, SupervisorState};
 use amb_signals::{sample_flags, SensorSample, AXES};
+use amb_testkit::{count_allocations, CountingAlloc};
 use common::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc_zeroed(l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 /// Drive `c` through every state; returns the states seen (bit mask).
 fn exercise<R: Real>(c: &mut ControllerOf<R>, counts: bool) -> u32 {
@@ -127,13 +105,10 @@ fn stepping_allocates_nothing_in_f64_and_f32_in_every_state() {
         let mut c64 = Controller::new(&p).unwrap();
         let mut c32 = Controller::<f32>::build(&p).unwrap();
         for counts in [true, false] {
-            let before = ALLOCS.load(Ordering::SeqCst);
-            let s64 = exercise(&mut c64, counts);
-            let s32 = exercise(&mut c32, counts);
-            let after = ALLOCS.load(Ordering::SeqCst);
+            let ((s64, s32), allocated) =
+                count_allocations(|| (exercise(&mut c64, counts), exercise(&mut c32, counts)));
             assert_eq!(
-                after - before,
-                0,
+                allocated, 0,
                 "cog {cog} counts {counts}: allocations while stepping"
             );
             assert_eq!(s64, 0b11111, "states seen {s64:b}");
@@ -143,8 +118,6 @@ fn stepping_allocates_nothing_in_f64_and_f32_in_every_state() {
         }
     }
     // The counter does count (the test can fail).
-    let before = ALLOCS.load(Ordering::SeqCst);
-    let v = std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > before && v.len() == 16);
+    amb_testkit::assert_counter_counts();
     assert_eq!(runs, 4);
 }

@@ -16,6 +16,7 @@ use amb_link::iox::{IoxCtrlEnd, IoxPlantEnd, IoxSettings};
 use amb_link::Endpoint;
 use amb_plant::{seed_rig, PlantModel, RigidPlant};
 use amb_signals::{CurrentCommand, SensorSample};
+use amb_testkit::OnePeriodDelay;
 
 const REPS: usize = 15;
 
@@ -204,17 +205,9 @@ fn main() {
     let mut plant = RigidPlant::new(&rig).unwrap();
     let mut ctrl = controller();
     // A representative operating point: levitated, currents flowing.
-    let mut cmd = CurrentCommand::default();
-    for k in 0..2000u32 {
-        let s = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        let next = ctrl.step(&s);
-        plant.step(&cmd);
-        cmd = next;
-    }
+    let mut lp = OnePeriodDelay::new(CurrentCommand::default());
+    lp.run(&mut plant, &mut ctrl, 2000, |_, _, _| {});
+    let cmd = lp.pending;
     let plant_ns = report(
         &format!("plant step ({} RK4 sub-steps)", rig.substeps),
         measure(20_000, |n| {
@@ -233,17 +226,9 @@ fn main() {
         amb_motion::Motion::load(&cfg.join("motion/zhang2023-case2-15deg-5s.toml")).unwrap();
     let mut fe = amb_plant::FlexPlant::new(&frig).unwrap();
     let mut fctrl = Controller::new(&fctrl_p).unwrap();
-    let mut fcmd = CurrentCommand::default();
-    for k in 0..20_000u32 {
-        let s = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: fe.read_sensors(),
-        };
-        let next = fctrl.step(&s);
-        fe.step(&fcmd);
-        fcmd = next;
-    }
+    let mut lp = OnePeriodDelay::new(CurrentCommand::default());
+    lp.run(&mut fe, &mut fctrl, 20_000, |_, _, _| {});
+    let fcmd = lp.pending;
     let fe_ns = report(
         &format!(
             "FE plant step, base still ({} modes/plane, {} sub-steps)",

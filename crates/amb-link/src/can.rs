@@ -554,41 +554,8 @@ mod tests {
 
     /// Counts heap allocations per thread, to check that `send`, `try_recv`
     /// and `recv_until` allocate nothing.
-    struct CountingAlloc;
-
-    std::thread_local! {
-        static ALLOCATIONS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
-    }
-
-    fn count_allocation() {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-    }
-
-    fn allocations() -> u64 {
-        ALLOCATIONS.with(|c| c.get())
-    }
-
-    // SAFETY: delegates every call to the system allocator unchanged.
-    unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
-        unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
-            count_allocation();
-            unsafe { std::alloc::System.alloc(layout) }
-        }
-        unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
-            count_allocation();
-            unsafe { std::alloc::System.alloc_zeroed(layout) }
-        }
-        unsafe fn realloc(&self, p: *mut u8, layout: std::alloc::Layout, size: usize) -> *mut u8 {
-            count_allocation();
-            unsafe { std::alloc::System.realloc(p, layout, size) }
-        }
-        unsafe fn dealloc(&self, p: *mut u8, layout: std::alloc::Layout) {
-            unsafe { std::alloc::System.dealloc(p, layout) }
-        }
-    }
-
     #[global_allocator]
-    static GLOBAL: CountingAlloc = CountingAlloc;
+    static GLOBAL: amb_testkit::CountingAlloc = amb_testkit::CountingAlloc;
 
     /// vcan tests share one bus: run them one at a time.
     static BUS: Mutex<()> = Mutex::new(());
@@ -664,9 +631,7 @@ mod tests {
     #[test]
     fn open_errors_name_the_interface_and_say_what_to_do() {
         // (The allocation counter used by the vcan tests does count.)
-        let before = allocations();
-        drop(std::hint::black_box(Vec::<u8>::with_capacity(8)));
-        assert!(allocations() > before);
+        amb_testkit::assert_counter_counts();
 
         let e = open_plant("ambnosuch0", &CanLayout::CLASSIC)
             .err()
@@ -714,30 +679,30 @@ mod tests {
         let mut s = 0x5EED_0001;
         let n = 300u32;
         let mut ok = true;
-        let before = allocations();
-        for k in 0..n {
-            let smp = sample(&mut s, k);
-            plant.send(&smp).unwrap();
-            ok &= ctrl.recv_until(soon()).unwrap() == Some(smp);
-            let cmd = command(&mut s, k);
-            ctrl.send(&cmd).unwrap();
-            // Half the answers through try_recv, spinning, half sleeping.
-            let got = if k % 2 == 0 {
-                plant.recv_until(soon()).unwrap()
-            } else {
-                let end = soon();
-                loop {
-                    if let Some(m) = plant.try_recv().unwrap() {
-                        break Some(m);
+        let ((), allocated) = amb_testkit::count_allocations(|| {
+            for k in 0..n {
+                let smp = sample(&mut s, k);
+                plant.send(&smp).unwrap();
+                ok &= ctrl.recv_until(soon()).unwrap() == Some(smp);
+                let cmd = command(&mut s, k);
+                ctrl.send(&cmd).unwrap();
+                // Half the answers through try_recv, spinning, half sleeping.
+                let got = if k % 2 == 0 {
+                    plant.recv_until(soon()).unwrap()
+                } else {
+                    let end = soon();
+                    loop {
+                        if let Some(m) = plant.try_recv().unwrap() {
+                            break Some(m);
+                        }
+                        if Instant::now() > end {
+                            break None;
+                        }
                     }
-                    if Instant::now() > end {
-                        break None;
-                    }
-                }
-            };
-            ok &= got == Some(cmd);
-        }
-        let allocated = allocations() - before;
+                };
+                ok &= got == Some(cmd);
+            }
+        });
         assert!(
             ok,
             "a message arrived changed or not at all: {:?} / {:?}",

@@ -1,32 +1,9 @@
 //! `Motion::state` must not allocate (the plant calls it every 100 us):
 //! counted with a global allocator, for every motion file.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    // Per thread: the test harness's own threads allocate too (a
-    // process-wide count saw 4 of theirs on a loaded machine).
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocs() -> usize {
-    ALLOCS.with(|a| a.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|a| a.set(a.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
+// Counted per thread: the test harness's own threads allocate too (a
+// process-wide count saw 4 of theirs on a loaded machine).
 #[global_allocator]
-static A: Counting = Counting;
+static A: amb_testkit::CountingAlloc = amb_testkit::CountingAlloc;
 
 #[test]
 fn state_does_not_allocate_for_any_motion_file() {
@@ -39,14 +16,15 @@ fn state_does_not_allocate_for_any_motion_file() {
         }
     }
     let mut sink = 0.0;
-    let before = allocs();
-    for m in &motions {
-        for k in 0..10_000 {
-            let s = m.state(k as f64 * 1e-3);
-            sink += s.accel_b_m_s2[0];
+    let ((), allocated) = amb_testkit::count_allocations(|| {
+        for m in &motions {
+            for k in 0..10_000 {
+                let s = m.state(k as f64 * 1e-3);
+                sink += s.accel_b_m_s2[0];
+            }
         }
-    }
-    let after = allocs();
+    });
     assert!(sink.is_finite());
-    assert_eq!(after - before, 0, "Motion::state allocated");
+    assert_eq!(allocated, 0, "Motion::state allocated");
+    amb_testkit::assert_counter_counts();
 }

@@ -5,7 +5,8 @@
 //! (optional overrides of the radial gains, A/m, A/(m s), A s/m, Hz).
 use amb_control::{seed_controller, Controller};
 use amb_plant::{seed_rig, PlantModel, RigidPlant};
-use amb_signals::{command_flags, CurrentCommand, SensorSample, AXES, AXIS_NAMES, COILS};
+use amb_signals::{AXES, AXIS_NAMES};
+use amb_testkit::{bias_command, OnePeriodDelay};
 
 fn main() {
     let args: Vec<f64> = std::env::args()
@@ -30,15 +31,7 @@ fn main() {
     }
     let mut plant = RigidPlant::new(&rig).unwrap();
     let mut ctrl = Controller::new(&cp).unwrap();
-    let mut prev = CurrentCommand {
-        answers_tick: u32::MAX,
-        flags: command_flags::ENABLE,
-        coil_counts: [0; COILS],
-    };
-    for k in 0..AXES {
-        prev.coil_counts[2 * k] = rig.scaling.current_to_counts(cp.axes[k].bias_current_a);
-        prev.coil_counts[2 * k + 1] = prev.coil_counts[2 * k];
-    }
+    let mut lp = OnePeriodDelay::new(bias_command(&cp));
     let n = (2.0 * rig.exchange_rate_hz) as u32;
     let mut max_after = [0.0f64; AXES];
     let mut peak = [0.0f64; AXES];
@@ -48,15 +41,8 @@ fn main() {
     let mut last_out = 0.0;
     let mut fsum = 0.0;
     let mut fcount = 0;
-    for k in 0..n {
-        let s = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        let cmd = ctrl.step(&s);
-        plant.step(&prev);
-        prev = cmd;
+    for _ in 0..n {
+        lp.step(&mut plant, &mut ctrl);
         let o = plant.observe();
         let t = plant.time_s();
         for a in 0..AXES {

@@ -3,23 +3,10 @@
 //! step. The first period applies a command with ENABLE and the bias
 //! currents (what the controller would answer to a centred rotor).
 #![allow(clippy::needless_range_loop)]
-use amb_control::{seed_controller, Controller, ControllerParams, SupervisorState};
+use amb_control::{seed_controller, Controller, SupervisorState};
 use amb_plant::{seed_rig, PlantModel, RigParams, RigidPlant, RigidState};
-use amb_signals::{command_flags, CurrentCommand, SensorSample, AXES, COILS};
-
-fn bias_command(cp: &ControllerParams) -> CurrentCommand {
-    let mut c = CurrentCommand {
-        answers_tick: u32::MAX,
-        flags: command_flags::ENABLE,
-        coil_counts: [0; COILS],
-    };
-    for k in 0..AXES {
-        let n = cp.scaling.current_to_counts(cp.axes[k].bias_current_a);
-        c.coil_counts[2 * k] = n;
-        c.coil_counts[2 * k + 1] = n;
-    }
-    c
-}
+use amb_signals::{command_flags, CurrentCommand, AXES};
+use amb_testkit::{bias_command, OnePeriodDelay};
 
 /// Run `periods` exchange periods; `each(k, plant, applied command)` after
 /// every step.
@@ -29,19 +16,11 @@ fn run(
     periods: u32,
     mut each: impl FnMut(u32, &RigidPlant, &CurrentCommand),
 ) {
-    let mut pending = bias_command(ctrl.params());
-    for k in 0..periods {
-        let sample = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        let answer = ctrl.step(&sample);
-        assert_eq!(answer.answers_tick, k);
-        plant.step(&pending);
-        each(k, plant, &pending);
-        pending = answer;
-    }
+    let mut lp = OnePeriodDelay::new(bias_command(ctrl.params()));
+    lp.run(plant, ctrl, periods, |p, _, t| {
+        assert_eq!(t.answer.answers_tick, t.sample.tick);
+        each(t.sample.tick, p, &t.applied);
+    });
 }
 
 fn seed_pair(rig: &RigParams) -> (RigidPlant, Controller) {

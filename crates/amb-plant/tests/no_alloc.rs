@@ -2,35 +2,11 @@
 //! wrapping global allocator over a closed-loop run.
 use amb_control::{seed_controller, Controller};
 use amb_plant::{seed_rig, FlexParams, Plant, PlantModel, SpinProfile, Unbalance};
-use amb_signals::{command_flags, CurrentCommand, SensorSample, COILS};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    // Per thread: the harness and other tests allocate on other threads.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn allocs() -> u64 {
-    ALLOCS.with(|a| a.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.with(|c| c.get()) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+use amb_signals::{command_flags, CurrentCommand, COILS};
+use amb_testkit::{count_allocations, CountingAlloc, OnePeriodDelay};
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn plant_and_controller_steps_do_not_allocate() {
@@ -70,34 +46,20 @@ fn fe_plant_steps_do_not_allocate_spinning_on_a_moving_base() {
 /// Allocations made by 2000 closed-loop steps (plant, controller, observation).
 fn steps_allocations(mut plant: Plant, rig: &amb_plant::RigParams) -> u64 {
     let mut ctrl = Controller::new(&seed_controller(rig.period_s(), rig.scaling)).unwrap();
-    let mut pending = CurrentCommand {
+    let mut lp = OnePeriodDelay::new(CurrentCommand {
         answers_tick: u32::MAX,
         flags: command_flags::ENABLE,
         coil_counts: [1300; COILS],
-    };
-    let before = allocs();
-    COUNTING.with(|c| c.set(true));
-    for k in 0..2000 {
-        let s = SensorSample {
-            tick: k,
-            flags: 0,
-            adc_counts: plant.read_sensors(),
-        };
-        let answer = ctrl.step(&s);
-        plant.step(&pending);
-        let _ = std::hint::black_box(plant.observe());
-        pending = answer;
-    }
-    COUNTING.with(|c| c.set(false));
-    allocs() - before
+    });
+    count_allocations(|| {
+        lp.run(&mut plant, &mut ctrl, 2000, |p, _, _| {
+            let _ = std::hint::black_box(p.observe());
+        })
+    })
+    .1
 }
 
 #[test]
 fn the_counter_sees_an_allocation() {
-    let before = allocs();
-    COUNTING.with(|c| c.set(true));
-    let v: Vec<u8> = std::hint::black_box(Vec::with_capacity(16));
-    COUNTING.with(|c| c.set(false));
-    drop(v);
-    assert!(allocs() > before);
+    amb_testkit::assert_counter_counts();
 }
