@@ -109,16 +109,22 @@ enum Form<R: Real> {
     #[default]
     Pass,
     /// Second-order state-variable form.
-    Svf {
-        b1: R,
-        a2: R,
-        a3: R,
-        m0: R,
-        m1: R,
-        m2: R,
-    },
+    Svf(Svf<R>),
     /// First-order (trapezoidal one-pole) form.
     OnePole { c: R, m0: R, m2: R },
+}
+
+/// The coefficients of the second-order state-variable form: the
+/// integrator gains `b1` (`1 - a1`), `a2`, `a3` and the output mix `m0`
+/// (input), `m1` (band), `m2` (low).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Svf<R: Real> {
+    b1: R,
+    a2: R,
+    a3: R,
+    m0: R,
+    m1: R,
+    m2: R,
 }
 
 /// A discrete filter section in float type `R` (see the module docs for the
@@ -160,25 +166,25 @@ impl<R: Real> BiquadOf<R> {
                 depth,
             } => {
                 let (b1, a2, a3, k) = svf(freq_hz, damping, period_s);
-                Form::Svf {
+                Form::Svf(Svf {
                     b1: r(b1),
                     a2: r(a2),
                     a3: r(a3),
                     m0: R::ONE,
                     m1: r(-(1.0 - depth) * k),
                     m2: R::ZERO,
-                }
+                })
             }
             Filter::LowPass2 { freq_hz, damping } => {
                 let (b1, a2, a3, _) = svf(freq_hz, damping, period_s);
-                Form::Svf {
+                Form::Svf(Svf {
                     b1: r(b1),
                     a2: r(a2),
                     a3: r(a3),
                     m0: R::ZERO,
                     m1: R::ZERO,
                     m2: R::ONE,
-                }
+                })
             }
             Filter::LeadLag { zero_hz, pole_hz } => {
                 let (wz, wp) = (2.0 * PI * zero_hz, 2.0 * PI * pole_hz);
@@ -203,7 +209,7 @@ impl<R: Real> BiquadOf<R> {
     pub fn prime(&mut self, x: R) {
         self.s = match self.form {
             Form::Pass => [R::ZERO; 2],
-            Form::Svf { .. } => [R::ZERO, x],
+            Form::Svf(_) => [R::ZERO, x],
             Form::OnePole { .. } => [x, R::ZERO],
         };
     }
@@ -218,14 +224,14 @@ impl<R: Real> BiquadOf<R> {
     pub fn update(&mut self, x: R) -> R {
         match self.form {
             Form::Pass => x,
-            Form::Svf {
+            Form::Svf(Svf {
                 b1,
                 a2,
                 a3,
                 m0,
                 m1,
                 m2,
-            } => {
+            }) => {
                 let [s1, s2] = self.s;
                 let v3 = x - s2;
                 let v1 = (s1 - b1 * s1) + a2 * v3;
@@ -253,17 +259,10 @@ impl<R: Real> BiquadOf<R> {
     fn state_space(&self) -> StateSpace {
         match self.form {
             Form::Pass => ([[0.0; 2]; 2], [0.0; 2], [0.0; 2], 1.0),
-            Form::Svf {
-                b1,
-                a2,
-                a3,
-                m0,
-                m1,
-                m2,
-            } => {
-                let (b1, a2, a3) = (b1.to_f64(), a2.to_f64(), a3.to_f64());
+            Form::Svf(c) => {
+                let [b1, a2, a3, m0, m1, m2] =
+                    [c.b1, c.a2, c.a3, c.m0, c.m1, c.m2].map(|v| v.to_f64());
                 let a1 = 1.0 - b1;
-                let (m0, m1, m2) = (m0.to_f64(), m1.to_f64(), m2.to_f64());
                 (
                     [[1.0 - 2.0 * b1, -2.0 * a2], [2.0 * a2, 1.0 - 2.0 * a3]],
                     [2.0 * a2, 2.0 * a3],

@@ -107,13 +107,7 @@ impl Ramp {
     fn still(h: f64) -> Self {
         Self {
             h: if h.is_finite() { h } else { 0.0 },
-            j: 0.0,
-            tj: 0.0,
-            ta: 0.0,
-            tv: 0.0,
-            t: 0.0,
-            a_lim: 0.0,
-            v_lim: 0.0,
+            ..Self::ZERO
         }
     }
 

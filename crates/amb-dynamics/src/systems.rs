@@ -80,31 +80,41 @@ impl Lorenz {
     }
 }
 
-impl Flow for Lorenz {
-    fn dim(&self) -> usize {
-        3
-    }
-    fn state(&self, out: &mut [f64]) {
-        for (o, v) in out.iter_mut().zip(self.xyz) {
-            *o = v / LORENZ_SCALE;
+/// [`Flow`] for an autonomous three-dimensional system with fields `xyz`
+/// (unscaled state), `dt` (RK4 step) and `steps_per_interval`, and a method
+/// `rhs(t, &[f64; 3])`: one interval is `steps_per_interval` RK4 steps, the
+/// scaled state is `xyz / $scale`.
+macro_rules! xyz_rk4_flow {
+    ($ty:ty, $scale:expr) => {
+        impl Flow for $ty {
+            fn dim(&self) -> usize {
+                3
+            }
+            fn state(&self, out: &mut [f64]) {
+                for (o, v) in out.iter_mut().zip(self.xyz) {
+                    *o = v / $scale;
+                }
+            }
+            fn advance(&mut self) {
+                let me = self.clone();
+                for _ in 0..self.steps_per_interval {
+                    rk4_step(&mut self.xyz, 0.0, self.dt, |t, s| me.rhs(t, s));
+                }
+            }
+            fn interval(&self) -> f64 {
+                self.dt * self.steps_per_interval as f64
+            }
+            fn displace_from(&mut self, reference: &Self, delta: &[f64]) {
+                *self = reference.clone();
+                for (v, d) in self.xyz.iter_mut().zip(delta) {
+                    *v += d * $scale;
+                }
+            }
         }
-    }
-    fn advance(&mut self) {
-        let me = self.clone();
-        for _ in 0..self.steps_per_interval {
-            rk4_step(&mut self.xyz, 0.0, self.dt, |t, s| me.rhs(t, s));
-        }
-    }
-    fn interval(&self) -> f64 {
-        self.dt * self.steps_per_interval as f64
-    }
-    fn displace_from(&mut self, reference: &Self, delta: &[f64]) {
-        *self = reference.clone();
-        for (v, d) in self.xyz.iter_mut().zip(delta) {
-            *v += d * LORENZ_SCALE;
-        }
-    }
+    };
 }
+
+xyz_rk4_flow!(Lorenz, LORENZ_SCALE);
 
 /// The Rössler system `x' = -y - z`, `y' = x + a y`, `z' = b + z (x - c)`
 /// (dimensionless time), RK4 with a fixed step. Scaled state: `(x, y, z) / 10`.
@@ -142,31 +152,7 @@ impl Rossler {
     }
 }
 
-impl Flow for Rossler {
-    fn dim(&self) -> usize {
-        3
-    }
-    fn state(&self, out: &mut [f64]) {
-        for (o, v) in out.iter_mut().zip(self.xyz) {
-            *o = v / 10.0;
-        }
-    }
-    fn advance(&mut self) {
-        let me = self.clone();
-        for _ in 0..self.steps_per_interval {
-            rk4_step(&mut self.xyz, 0.0, self.dt, |t, s| me.rhs(t, s));
-        }
-    }
-    fn interval(&self) -> f64 {
-        self.dt * self.steps_per_interval as f64
-    }
-    fn displace_from(&mut self, reference: &Self, delta: &[f64]) {
-        *self = reference.clone();
-        for (v, d) in self.xyz.iter_mut().zip(delta) {
-            *v += d * 10.0;
-        }
-    }
-}
+xyz_rk4_flow!(Rossler, 10.0);
 
 /// A damped, periodically forced oscillator (linear, or Duffing with
 /// `cubic != 0`):

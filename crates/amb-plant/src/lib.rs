@@ -486,6 +486,16 @@ impl PlantError {
     /// loader gives its own keys): `key = value is out of range (allowed
     /// min ..= max)`, `key: reason`, or `key = value relation limit note`.
     pub fn message_with(&self, key: &dyn Fn(&str) -> String) -> String {
+        self.message(key, &format_number)
+    }
+
+    /// [`PlantError::message_with`], the range of an `OutOfRange` written
+    /// by `range_number` (the value, min and max).
+    fn message(
+        &self,
+        key: &dyn Fn(&str) -> String,
+        range_number: &dyn Fn(f64) -> String,
+    ) -> String {
         match self {
             PlantError::OutOfRange {
                 field,
@@ -495,9 +505,9 @@ impl PlantError {
             } => format!(
                 "{} = {} is out of range (allowed {} ..= {})",
                 key(field),
-                format_number(*value),
-                format_number(*min),
-                format_number(*max)
+                range_number(*value),
+                range_number(*min),
+                range_number(*max)
             ),
             PlantError::Inconsistent { field, reason } => {
                 format!("{}: {}", key(field), fill_fields(reason, key))
@@ -522,19 +532,9 @@ impl PlantError {
 
 impl fmt::Display for PlantError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            PlantError::OutOfRange {
-                field,
-                value,
-                min,
-                max,
-            } => {
-                write!(f, "rig parameter {field} = {value:e} is out of range (allowed {min:e} ..= {max:e})")
-            }
-            PlantError::Inconsistent { .. } | PlantError::Bound { .. } => {
-                write!(f, "rig parameter {}", self.message_with(&|k| k.to_string()))
-            }
-        }
+        // The range in `{:e}` notation; the rest as in `message_with`.
+        let message = self.message(&|k| k.to_string(), &|v| format!("{v:e}"));
+        write!(f, "rig parameter {message}")
     }
 }
 
