@@ -95,3 +95,18 @@ pub fn guest_amb(args: &[&str]) -> Option<Value> {
         Command::new(g).arg(bin_dir().join("amb")).args(args),
     ))
 }
+
+/// `amb hil` over CAN (CAN FD with `fd`) on `vcan0` in lockstep for
+/// `duration_s` inside the vcan guest, with `extra` arguments; `None` when
+/// the guest is skipped.
+pub fn guest_can_lockstep(fd: bool, duration_s: &str, extra: &[&str]) -> Option<Value> {
+    let mut args = vec![
+        "hil", "--link", "can", "--iface", "vcan0", "--mode", "lockstep",
+    ];
+    args.extend(["--duration", duration_s, "--json"]);
+    args.extend_from_slice(extra);
+    if fd {
+        args.push("--can-fd");
+    }
+    guest_amb(&args)
+}

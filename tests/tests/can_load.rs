@@ -19,25 +19,29 @@ fn run(bin: &str, args: &[&str]) -> (Output, String) {
     (out, stderr)
 }
 
+/// `amb hil` over CAN (`--can-fd` with `fd`) in real time at `rate` Hz for
+/// 0.5 s on the missing interface.
+fn hil_realtime(fd: bool, rate: &str) -> (Output, String) {
+    let mut args = vec![
+        "hil", "--link", "can", "--iface", NO_IFACE, "--mode", "realtime",
+    ];
+    if fd {
+        args.insert(3, "--can-fd");
+    }
+    args.extend(["--rate", rate, "--duration", "0.5", "--json"]);
+    run("amb", &args)
+}
+
+/// `bin` (`amb-plant` or `amb-ctrl`) over CAN in `mode` at 10 kHz on the
+/// missing interface.
+fn process_at_10_khz(bin: &str, mode: &str) -> (Output, String) {
+    let args = ["--link", "can", "--iface", NO_IFACE, "--mode", mode];
+    run(bin, &[&args[..], &["--rate", "10000"]].concat())
+}
+
 #[test]
 fn classic_can_realtime_at_10_khz_is_refused_with_its_load() {
-    let (out, err) = run(
-        "amb",
-        &[
-            "hil",
-            "--link",
-            "can",
-            "--iface",
-            NO_IFACE,
-            "--mode",
-            "realtime",
-            "--rate",
-            "10000",
-            "--duration",
-            "0.5",
-            "--json",
-        ],
-    );
+    let (out, err) = hil_realtime(false, "10000");
     assert_eq!(out.status.code(), Some(2), "stderr: {err}");
     assert!(out.stdout.is_empty(), "nothing ran: {:?}", out.stdout);
     for part in [
@@ -59,24 +63,7 @@ fn classic_can_realtime_at_10_khz_is_refused_with_its_load() {
 
 #[test]
 fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
-    let (out, err) = run(
-        "amb",
-        &[
-            "hil",
-            "--link",
-            "can",
-            "--can-fd",
-            "--iface",
-            NO_IFACE,
-            "--mode",
-            "realtime",
-            "--rate",
-            "10000",
-            "--duration",
-            "0.5",
-            "--json",
-        ],
-    );
+    let (out, err) = hil_realtime(true, "10000");
     assert_eq!(out.status.code(), Some(2), "stderr: {err}");
     assert!(
         err.contains("CAN bus load 126.9 %") && err.contains("at most 6305 Hz"),
@@ -84,24 +71,7 @@ fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
     );
     // 5 kHz on CAN FD at 1/8 Mbit/s is 63.4 %: the processes start and fail
     // on the missing interface instead.
-    let (out, err) = run(
-        "amb",
-        &[
-            "hil",
-            "--link",
-            "can",
-            "--can-fd",
-            "--iface",
-            NO_IFACE,
-            "--mode",
-            "realtime",
-            "--rate",
-            "5000",
-            "--duration",
-            "0.5",
-            "--json",
-        ],
-    );
+    let (out, err) = hil_realtime(true, "5000");
     assert_eq!(out.status.code(), Some(1), "stderr: {err}");
     assert!(!err.contains("bus load"), "{err}");
     assert!(err.contains(NO_IFACE), "{err}");
@@ -110,12 +80,7 @@ fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
 #[test]
 fn plant_and_controller_processes_refuse_on_their_own() {
     for bin in ["amb-plant", "amb-ctrl"] {
-        let (out, err) = run(
-            bin,
-            &[
-                "--link", "can", "--iface", NO_IFACE, "--mode", "realtime", "--rate", "10000",
-            ],
-        );
+        let (out, err) = process_at_10_khz(bin, "realtime");
         assert_eq!(out.status.code(), Some(2), "{bin}: {err}");
         assert!(
             err.starts_with(&format!("{bin}: error: CAN bus load 810.0 %")),
@@ -126,12 +91,7 @@ fn plant_and_controller_processes_refuse_on_their_own() {
 
 #[test]
 fn lockstep_is_not_limited_by_wire_time() {
-    let (out, err) = run(
-        "amb-plant",
-        &[
-            "--link", "can", "--iface", NO_IFACE, "--mode", "lockstep", "--rate", "10000",
-        ],
-    );
+    let (out, err) = process_at_10_khz("amb-plant", "lockstep");
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(!err.contains("bus load") && err.contains(NO_IFACE), "{err}");
 }

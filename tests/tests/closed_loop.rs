@@ -3,7 +3,7 @@
 //! must be bit-identical across every link.
 use std::sync::OnceLock;
 
-use amb_integration_tests::{bin_dir, guest_amb, hil, run_json, serial};
+use amb_integration_tests::{bin_dir, guest_can_lockstep, hil, run_json, serial};
 use serde_json::Value;
 
 const DURATION: &str = "0.5";
@@ -99,23 +99,7 @@ fn standalone_processes_with_an_explicit_instance_close_the_loop() {
 /// `amb hil` over CAN (or CAN FD) in lockstep inside the vcan guest, with
 /// `extra` arguments; `None` when the guest is skipped.
 fn guest_hil_with(fd: bool, extra: &[&str]) -> Option<Value> {
-    let mut args = vec![
-        "hil",
-        "--link",
-        "can",
-        "--iface",
-        "vcan0",
-        "--mode",
-        "lockstep",
-        "--duration",
-        DURATION,
-        "--json",
-    ];
-    args.extend_from_slice(extra);
-    if fd {
-        args.push("--can-fd");
-    }
-    guest_amb(&args)
+    guest_can_lockstep(fd, DURATION, extra)
 }
 
 fn guest_hil(fd: bool) -> Option<Value> {

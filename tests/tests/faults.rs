@@ -4,7 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use amb_integration_tests::{amb_json, bin_dir, guest_amb, hil, root, serial};
+use amb_integration_tests::{amb_json, bin_dir, guest_can_lockstep, hil, root, serial};
 use serde_json::Value;
 
 fn fault<'a>(v: &'a Value, kind: &str) -> &'a Value {
@@ -132,20 +132,7 @@ fn lost_and_corrupted_frames_over_iceoryx2_are_rejected_and_change_nothing() {
 fn corrupted_can_frames_in_the_guest_are_all_rejected_and_none_is_applied() {
     let _serial = serial();
     let clean = hil("inproc", "lockstep", "1", &[]);
-    let Some(v) = guest_amb(&[
-        "hil",
-        "--link",
-        "can",
-        "--iface",
-        "vcan0",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--fault",
-        "corrupt-frames=0.01",
-        "--json",
-    ]) else {
+    let Some(v) = guest_can_lockstep(false, "1", &["--fault", "corrupt-frames=0.01"]) else {
         return;
     };
     let f = fault(&v, "corrupt-frames");

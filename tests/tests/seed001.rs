@@ -62,11 +62,18 @@ fn lambda_and_distinct(p: &Value) -> (f64, u64, f64) {
     (lambda, distinct, lambda * interval)
 }
 
+/// The point at `rpm`, checked to be classified `kind`, with its largest
+/// exponent, distinct section points and exponent per interval (per rev).
+fn point_of_kind(rpm: &str, kind: &str) -> (Value, f64, u64, f64) {
+    let (_, p) = point(rpm);
+    let (lambda, distinct, per_interval) = lambda_and_distinct(&p);
+    assert_eq!(p["kind"]["kind"], kind, "{p}");
+    (p, lambda, distinct, per_interval)
+}
+
 #[test]
 fn periodic_point_at_6250_rpm() {
-    let (_, p) = point("6250");
-    let (lambda, distinct, per_interval) = lambda_and_distinct(&p);
-    assert_eq!(p["kind"]["kind"], "periodic", "{p}");
+    let (p, lambda, distinct, per_interval) = point_of_kind("6250", "periodic");
     assert_eq!(p["kind"]["period"], 1, "{p}");
     assert_eq!(distinct, 1);
     // Clearly contracting: more than 1 % per revolution.
@@ -78,9 +85,7 @@ fn periodic_point_at_6250_rpm() {
 
 #[test]
 fn quasi_periodic_point_at_7250_rpm() {
-    let (_, p) = point("7250");
-    let (lambda, distinct, per_interval) = lambda_and_distinct(&p);
-    assert_eq!(p["kind"]["kind"], "quasi_periodic", "{p}");
+    let (p, lambda, distinct, per_interval) = point_of_kind("7250", "quasi_periodic");
     // Every one of the 300 section points distinct, the exponent neutral
     // (within 1 % per revolution), and the orbit round the whole clearance.
     assert!(distinct > 32, "{distinct}");
@@ -105,9 +110,7 @@ fn quasi_periodic_point_at_7250_rpm() {
 
 #[test]
 fn chaotic_point_at_3000_rpm() {
-    let (_, p) = point("3000");
-    let (lambda, distinct, per_interval) = lambda_and_distinct(&p);
-    assert_eq!(p["kind"]["kind"], "chaotic", "{p}");
+    let (_, lambda, distinct, per_interval) = point_of_kind("3000", "chaotic");
     assert!(distinct > 32, "{distinct}");
     assert!(per_interval > 0.1, "{lambda} ({per_interval} per rev)");
 }
