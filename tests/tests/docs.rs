@@ -108,49 +108,14 @@ fn blocks(file: &Path, text: &str) -> Vec<Block> {
     out
 }
 
-/// The quote state after `s`, starting from `q` (None: outside quotes).
-fn quote_state(s: &str, mut q: Option<char>) -> Option<char> {
-    let mut esc = false;
-    for c in s.chars() {
-        match q {
-            Some('\'') => {
-                if c == '\'' {
-                    q = None
-                }
-            }
-            Some(_) => {
-                if esc {
-                    esc = false
-                } else if c == '\\' {
-                    esc = true
-                } else if c == '"' {
-                    q = None
-                }
-            }
-            None => {
-                if esc {
-                    esc = false
-                } else if c == '\\' {
-                    esc = true
-                } else if c == '\'' || c == '"' {
-                    q = Some(c)
-                } else if c == '#' {
-                    // a comment: the rest of the line is no shell text
-                    break;
-                }
-            }
-        }
-    }
-    q
-}
-
-/// The byte index of the comment `#` of `cmd` (unquoted, at the start or
+/// Scans shell text `s` from quote state `q` (None: outside quotes) up to
+/// its comment: the quote state at the end (or where the comment starts)
+/// and the byte index of the comment's `#` (unquoted, at the start or
 /// after whitespace), if any.
-fn comment_start(cmd: &str) -> Option<usize> {
-    let mut q: Option<char> = None;
+fn scan(s: &str, mut q: Option<char>) -> (Option<char>, Option<usize>) {
     let mut esc = false;
     let mut prev_ws = true;
-    for (i, c) in cmd.char_indices() {
+    for (i, c) in s.char_indices() {
         match q {
             Some('\'') => {
                 if c == '\'' {
@@ -174,13 +139,23 @@ fn comment_start(cmd: &str) -> Option<usize> {
                 } else if c == '\'' || c == '"' {
                     q = Some(c)
                 } else if c == '#' && prev_ws {
-                    return Some(i);
+                    return (None, Some(i));
                 }
             }
         }
         prev_ws = c.is_whitespace();
     }
-    None
+    (q, None)
+}
+
+/// The quote state after the line `s`, starting from `q`.
+fn quote_state(s: &str, q: Option<char>) -> Option<char> {
+    scan(s, q).0
+}
+
+/// The byte index of the comment `#` of the command `cmd`, if any.
+fn comment_start(cmd: &str) -> Option<usize> {
+    scan(cmd, None).1
 }
 
 /// What a command's trailing comment asks for.
