@@ -1,8 +1,9 @@
 //! The docs cannot rot: every command in a fenced `sh` block of README.md
 //! and docs/*.md is run here, from the repository root, and must end with
 //! the exit status the doc gives it (0 unless marked). The README stays a
-//! front door of at most 400 lines, and every relative link in the docs
-//! points at a file (and heading) that exists.
+//! front door of at most 400 lines, every relative link in the docs
+//! points at a file (and heading) that exists, and every repository path
+//! the prose names exists.
 //!
 //! The conventions (written down for authors in docs/testing.md):
 //! - A block opened with ```` ```sh ```` holds commands; anything else
@@ -658,5 +659,81 @@ fn the_parser_splits_commands_and_reads_their_marks() {
     assert_eq!(
         anchor("Sensitivity (ISO 14839-3)"),
         "sensitivity-iso-14839-3"
+    );
+}
+
+/// Paths the docs name that are not in the checkout on purpose.
+const NOT_IN_THE_CHECKOUT: &[(&str, &str)] = &[
+    (
+        "configs/boards/myboard.toml",
+        "the reader's own board profile (board-bringup.md, step 2)",
+    ),
+    (
+        "configs/boards/myboard.dbc",
+        "the reader's own board's DBC (board-bringup.md, step 3)",
+    ),
+    ("hil/.cache", "made by hil/install-deps, gitignored"),
+    ("hil/.cache/last-console.log", "written by hil/vcan-guest"),
+];
+
+/// `a{b,c}d` as `abd`, `acd` (one brace group).
+fn expand_braces(p: &str) -> Vec<String> {
+    match (p.find('{'), p.find('}')) {
+        (Some(a), Some(b)) if a < b => p[a + 1..b]
+            .split(',')
+            .map(|alt| format!("{}{alt}{}", &p[..a], &p[b + 1..]))
+            .collect(),
+        _ => vec![p.to_string()],
+    }
+}
+
+/// The repository paths named in the prose of `text` (outside fences):
+/// words that start with a top-level directory of the checkout.
+fn named_paths(text: &str) -> Vec<(usize, String)> {
+    const TOP: &[&str] = &[
+        "crates/", "configs/", "tests/", "hil/", "systemd/", "docs/", ".ci/",
+    ];
+    let mut v = Vec::new();
+    let mut fence = false;
+    for (i, l) in text.lines().enumerate() {
+        if l.trim_start().starts_with("```") {
+            fence = !fence;
+            continue;
+        }
+        if fence {
+            continue;
+        }
+        for w in l.split(|c: char| c.is_whitespace() || "`()[]|\"'".contains(c)) {
+            let w = w.trim_end_matches([':', ',', '.', ';']);
+            if !TOP.iter().any(|t| w.starts_with(t)) || w.contains(['<', '*', '$']) {
+                continue;
+            }
+            v.extend(expand_braces(w).into_iter().map(|p| (i + 1, p)));
+        }
+    }
+    v
+}
+
+#[test]
+fn every_path_the_docs_name_exists() {
+    let mut bad = Vec::new();
+    let mut n = 0;
+    for f in doc_files() {
+        for (line, p) in named_paths(&read(&f)) {
+            n += 1;
+            let p = p.trim_end_matches('/');
+            if NOT_IN_THE_CHECKOUT.iter().any(|(q, _)| *q == p) {
+                continue;
+            }
+            if !root().join(p).exists() {
+                bad.push(format!("{}:{line}: {p}", f.display()));
+            }
+        }
+    }
+    assert!(n > 50, "only {n} paths found");
+    assert!(
+        bad.is_empty(),
+        "paths named in the docs that do not exist:\n{}",
+        bad.join("\n")
     );
 }
