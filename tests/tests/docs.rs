@@ -737,3 +737,58 @@ fn every_path_the_docs_name_exists() {
         bad.join("\n")
     );
 }
+
+/// The rows `| N | meaning |` of the README's "Exit codes" table.
+fn readme_exit_codes() -> Vec<(u8, String)> {
+    let text = read(Path::new("README.md"));
+    let section = text
+        .split("\n## Exit codes\n")
+        .nth(1)
+        .expect("README.md has an `## Exit codes` section");
+    let section = section.split("\n## ").next().unwrap();
+    section
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l
+                .trim()
+                .trim_matches('|')
+                .split('|')
+                .map(str::trim)
+                .collect();
+            let code = cells.first()?.parse().ok()?;
+            Some((code, cells.get(1)?.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_readme_exit_code_table_is_the_one_the_binaries_print() {
+    let table = readme_exit_codes();
+    let codes: Vec<u8> = table.iter().map(|r| r.0).collect();
+    let expected: Vec<u8> = (0..codes.len() as u8).collect();
+    assert_eq!(codes, expected, "README.md: codes 0.. in order, once each");
+    for bin in ["amb", "amb-plant", "amb-ctrl"] {
+        let out = Command::new(bin_dir().join(bin))
+            .arg("--help")
+            .current_dir(root())
+            .output()
+            .expect("spawn");
+        let help = String::from_utf8_lossy(&out.stdout);
+        let Some(rest) = help.split("Exit codes:\n").nth(1) else {
+            eprintln!("{bin} --help prints no exit-code table: README.md's table not compared");
+            continue;
+        };
+        let printed: Vec<(u8, String)> = rest
+            .lines()
+            .map_while(|l| {
+                let l = l.trim();
+                let (code, meaning) = l.split_once(char::is_whitespace)?;
+                Some((code.parse().ok()?, meaning.trim().to_string()))
+            })
+            .collect();
+        assert_eq!(
+            table, printed,
+            "README.md's exit codes against `{bin} --help`"
+        );
+    }
+}
