@@ -1,8 +1,9 @@
 //! The docs cannot rot: every command in a fenced `sh` block of README.md
 //! and docs/*.md is run here, from the repository root, and must end with
 //! the exit status the doc gives it (0 unless marked). The README stays a
-//! front door of at most 400 lines, and every relative link in the docs
-//! points at a file (and heading) that exists.
+//! front door of at most 400 lines, every relative link in the docs
+//! points at a file (and heading) that exists, and every repository path
+//! the prose names exists.
 //!
 //! The conventions (written down for authors in docs/testing.md):
 //! - A block opened with ```` ```sh ```` holds commands; anything else
@@ -108,49 +109,14 @@ fn blocks(file: &Path, text: &str) -> Vec<Block> {
     out
 }
 
-/// The quote state after `s`, starting from `q` (None: outside quotes).
-fn quote_state(s: &str, mut q: Option<char>) -> Option<char> {
-    let mut esc = false;
-    for c in s.chars() {
-        match q {
-            Some('\'') => {
-                if c == '\'' {
-                    q = None
-                }
-            }
-            Some(_) => {
-                if esc {
-                    esc = false
-                } else if c == '\\' {
-                    esc = true
-                } else if c == '"' {
-                    q = None
-                }
-            }
-            None => {
-                if esc {
-                    esc = false
-                } else if c == '\\' {
-                    esc = true
-                } else if c == '\'' || c == '"' {
-                    q = Some(c)
-                } else if c == '#' {
-                    // a comment: the rest of the line is no shell text
-                    break;
-                }
-            }
-        }
-    }
-    q
-}
-
-/// The byte index of the comment `#` of `cmd` (unquoted, at the start or
+/// Scans shell text `s` from quote state `q` (None: outside quotes) up to
+/// its comment: the quote state at the end (or where the comment starts)
+/// and the byte index of the comment's `#` (unquoted, at the start or
 /// after whitespace), if any.
-fn comment_start(cmd: &str) -> Option<usize> {
-    let mut q: Option<char> = None;
+fn scan(s: &str, mut q: Option<char>) -> (Option<char>, Option<usize>) {
     let mut esc = false;
     let mut prev_ws = true;
-    for (i, c) in cmd.char_indices() {
+    for (i, c) in s.char_indices() {
         match q {
             Some('\'') => {
                 if c == '\'' {
@@ -174,13 +140,23 @@ fn comment_start(cmd: &str) -> Option<usize> {
                 } else if c == '\'' || c == '"' {
                     q = Some(c)
                 } else if c == '#' && prev_ws {
-                    return Some(i);
+                    return (None, Some(i));
                 }
             }
         }
         prev_ws = c.is_whitespace();
     }
-    None
+    (q, None)
+}
+
+/// The quote state after the line `s`, starting from `q`.
+fn quote_state(s: &str, q: Option<char>) -> Option<char> {
+    scan(s, q).0
+}
+
+/// The byte index of the comment `#` of the command `cmd`, if any.
+fn comment_start(cmd: &str) -> Option<usize> {
+    scan(cmd, None).1
 }
 
 /// What a command's trailing comment asks for.
@@ -684,4 +660,135 @@ fn the_parser_splits_commands_and_reads_their_marks() {
         anchor("Sensitivity (ISO 14839-3)"),
         "sensitivity-iso-14839-3"
     );
+}
+
+/// Paths the docs name that are not in the checkout on purpose.
+const NOT_IN_THE_CHECKOUT: &[(&str, &str)] = &[
+    (
+        "configs/boards/myboard.toml",
+        "the reader's own board profile (board-bringup.md, step 2)",
+    ),
+    (
+        "configs/boards/myboard.dbc",
+        "the reader's own board's DBC (board-bringup.md, step 3)",
+    ),
+    ("hil/.cache", "made by hil/install-deps, gitignored"),
+    ("hil/.cache/last-console.log", "written by hil/vcan-guest"),
+];
+
+/// `a{b,c}d` as `abd`, `acd` (one brace group).
+fn expand_braces(p: &str) -> Vec<String> {
+    match (p.find('{'), p.find('}')) {
+        (Some(a), Some(b)) if a < b => p[a + 1..b]
+            .split(',')
+            .map(|alt| format!("{}{alt}{}", &p[..a], &p[b + 1..]))
+            .collect(),
+        _ => vec![p.to_string()],
+    }
+}
+
+/// The repository paths named in the prose of `text` (outside fences):
+/// words that start with a top-level directory of the checkout.
+fn named_paths(text: &str) -> Vec<(usize, String)> {
+    const TOP: &[&str] = &[
+        "crates/", "configs/", "tests/", "hil/", "systemd/", "docs/", ".ci/",
+    ];
+    let mut v = Vec::new();
+    let mut fence = false;
+    for (i, l) in text.lines().enumerate() {
+        if l.trim_start().starts_with("```") {
+            fence = !fence;
+            continue;
+        }
+        if fence {
+            continue;
+        }
+        for w in l.split(|c: char| c.is_whitespace() || "`()[]|\"'".contains(c)) {
+            let w = w.trim_end_matches([':', ',', '.', ';']);
+            if !TOP.iter().any(|t| w.starts_with(t)) || w.contains(['<', '*', '$']) {
+                continue;
+            }
+            v.extend(expand_braces(w).into_iter().map(|p| (i + 1, p)));
+        }
+    }
+    v
+}
+
+#[test]
+fn every_path_the_docs_name_exists() {
+    let mut bad = Vec::new();
+    let mut n = 0;
+    for f in doc_files() {
+        for (line, p) in named_paths(&read(&f)) {
+            n += 1;
+            let p = p.trim_end_matches('/');
+            if NOT_IN_THE_CHECKOUT.iter().any(|(q, _)| *q == p) {
+                continue;
+            }
+            if !root().join(p).exists() {
+                bad.push(format!("{}:{line}: {p}", f.display()));
+            }
+        }
+    }
+    assert!(n > 50, "only {n} paths found");
+    assert!(
+        bad.is_empty(),
+        "paths named in the docs that do not exist:\n{}",
+        bad.join("\n")
+    );
+}
+
+/// The rows `| N | meaning |` of the README's "Exit codes" table.
+fn readme_exit_codes() -> Vec<(u8, String)> {
+    let text = read(Path::new("README.md"));
+    let section = text
+        .split("\n## Exit codes\n")
+        .nth(1)
+        .expect("README.md has an `## Exit codes` section");
+    let section = section.split("\n## ").next().unwrap();
+    section
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l
+                .trim()
+                .trim_matches('|')
+                .split('|')
+                .map(str::trim)
+                .collect();
+            let code = cells.first()?.parse().ok()?;
+            Some((code, cells.get(1)?.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_readme_exit_code_table_is_the_one_the_binaries_print() {
+    let table = readme_exit_codes();
+    let codes: Vec<u8> = table.iter().map(|r| r.0).collect();
+    let expected: Vec<u8> = (0..codes.len() as u8).collect();
+    assert_eq!(codes, expected, "README.md: codes 0.. in order, once each");
+    for bin in ["amb", "amb-plant", "amb-ctrl"] {
+        let out = Command::new(bin_dir().join(bin))
+            .arg("--help")
+            .current_dir(root())
+            .output()
+            .expect("spawn");
+        let help = String::from_utf8_lossy(&out.stdout);
+        let Some(rest) = help.split("Exit codes:\n").nth(1) else {
+            eprintln!("{bin} --help prints no exit-code table: README.md's table not compared");
+            continue;
+        };
+        let printed: Vec<(u8, String)> = rest
+            .lines()
+            .map_while(|l| {
+                let l = l.trim();
+                let (code, meaning) = l.split_once(char::is_whitespace)?;
+                Some((code.parse().ok()?, meaning.trim().to_string()))
+            })
+            .collect();
+        assert_eq!(
+            table, printed,
+            "README.md's exit codes against `{bin} --help`"
+        );
+    }
 }
