@@ -1,5 +1,5 @@
-//! Fuzz tests of the CAN link file decoders (`can::parse_timing`,
-//! `can::parse_layout` for classic and FD), mutation-based from
+//! Fuzz tests of the CAN link file decoders (`amb_config::can_link`:
+//! `parse_timing`, `parse_layout` for classic and FD), mutation-based from
 //! `configs/links/can.toml`. Each input goes through all three.
 //!
 //! Inputs per target: `AMB_FUZZ_CASES` (see
@@ -13,13 +13,13 @@ mod fuzzkit;
 
 use std::path::Path;
 
-use amb_cli::can::{parse_layout, parse_timing, MAX_DATA_BITRATE, NOMINAL_BITRATE_RANGE};
+use amb_config::can_link::{parse_layout, parse_timing, MAX_DATA_BITRATE, NOMINAL_BITRATE_RANGE};
 use amb_signals::can::{CanLayout, Decoder, Encoder};
 use amb_signals::can_timing::bus_load;
 use amb_signals::{CurrentCommand, SensorSample};
 use fuzzkit::{fuzz_text, names_origin, seeds_in, Dialect, Seed, Verdict};
 
-fn judge_err(e: &anyhow::Error, origin: &str) -> Result<(), String> {
+fn judge_err(e: &amb_config::ConfigError, origin: &str) -> Result<(), String> {
     names_origin(&format!("{e:#}"), origin)
 }
 

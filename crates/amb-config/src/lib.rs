@@ -117,6 +117,11 @@
 //! amplifier's.
 #![forbid(unsafe_code)]
 
+pub mod board;
+pub mod can_link;
+mod paths;
+pub use paths::resolve;
+
 use amb_control::{
     AxisParams, CogParams, ControlError, ControllerParams, Coordinates, GainSchedule,
     LevitationParams, PidGains, StartMode,

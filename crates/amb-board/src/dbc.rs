@@ -1,29 +1,30 @@
-//! Board profiles: the shipped ones load, their DBC files describe exactly
-//! what the codec puts on the wire for them, and bad values are refused
-//! with file, key, value and range.
-use super::*;
-use amb_signals::can::{encode_status, Encoder, WireFrame};
+//! A DBC file checked against a board profile and the codec: the DBC
+//! beside each profile (`configs/boards/<name>.dbc`) must describe exactly
+//! what the codec puts on the wire for that profile.
+use amb_config::board::Profile;
+use amb_signals::can::{encode_status, CanId, Encoder, MessageKind, Status, WireFrame};
 use amb_signals::e2e::E2eTx;
-use amb_signals::{command_flags, sample_flags};
+use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample, AXIS_NAMES};
 
-fn boards_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/boards")
+/// A DBC that does not describe what the codec sends for a profile (or
+/// that cannot be read). Its `Display` names the message and signal.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DbcMismatch(pub String);
+
+impl std::fmt::Display for DbcMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
 }
 
-fn shipped() -> Vec<(String, String, String)> {
-    let mut v = Vec::new();
-    for e in std::fs::read_dir(boards_dir()).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "toml") {
-            let toml = std::fs::read_to_string(&p).unwrap();
-            let dbc = std::fs::read_to_string(p.with_extension("dbc"))
-                .unwrap_or_else(|_| panic!("{} has no .dbc beside it", p.display()));
-            v.push((p.display().to_string(), toml, dbc));
-        }
-    }
-    v.sort();
-    assert!(v.len() >= 2, "at least two board profiles");
-    v
+impl std::error::Error for DbcMismatch {}
+
+/// Checks a DBC against a profile and the codec: the frames (ids, kind,
+/// lengths, senders, frame format, E2E data ids), every bit covered once,
+/// byte order, signedness, factors and units, and the values of every
+/// signal in encoded frames.
+pub fn check_dbc(p: &Profile, dbc: &str) -> Result<(), DbcMismatch> {
+    check(p, dbc).map_err(DbcMismatch)
 }
 
 #[derive(Debug, Clone)]
@@ -232,7 +233,7 @@ fn expected(
 /// lengths, senders, frame format, E2E data ids), every bit covered once,
 /// byte order, signedness, factors and units, and the values of every
 /// signal in encoded frames.
-fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
+fn check(p: &Profile, dbc: &str) -> Result<(), String> {
     let (msgs, attrs) = parse_dbc(dbc)?;
     let l = &p.layout;
     let attr = |name: &str, id: CanId| {
@@ -409,169 +410,76 @@ fn check_dbc(p: &Profile, dbc: &str) -> Result<(), String> {
     Ok(())
 }
 
-#[test]
-fn profile_dbcs_match_the_codec() {
-    for (path, toml, dbc) in shipped() {
-        let p = parse(&toml, &path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        check_dbc(&p, &dbc).unwrap_or_else(|e| panic!("{path} vs its DBC: {e}"));
+#[cfg(test)]
+mod tests {
+    //! The shipped profiles' DBC files match the codec; a DBC that
+    //! disagrees with its profile fails the check.
+    use super::*;
+    use amb_config::board::parse;
+    use std::path::{Path, PathBuf};
+
+    fn boards_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/boards")
     }
-}
 
-#[test]
-fn a_dbc_that_disagrees_with_its_profile_fails_the_check() {
-    let (path, toml, dbc) = shipped()
-        .into_iter()
-        .find(|(p, _, _)| p.ends_with("amb-ref-fd.toml"))
-        .unwrap();
-    let p = parse(&toml, &path).unwrap();
-    // Byte order flipped in the profile.
-    let le = parse(
-        &toml.replace("byte_order = \"big\"", "byte_order = \"little\""),
-        &path,
-    )
-    .unwrap();
-    let e = check_dbc(&le, &dbc).unwrap_err();
-    assert!(e.contains("byte order"), "{e}");
-    // Another scaling in the profile.
-    let sc = parse(
-        &toml.replace("sensor_m_per_count = 5e-8", "sensor_m_per_count = 1e-7"),
-        &path,
-    )
-    .unwrap();
-    assert!(check_dbc(&sc, &dbc).unwrap_err().contains("factor"));
-    // Another id in the DBC.
-    let moved = dbc.replacen("BO_ 2364604672 ", "BO_ 2364604680 ", 1);
-    assert!(check_dbc(&p, &moved).unwrap_err().contains("no BO_"));
-    // A signal one bit off.
-    let off = dbc.replacen("SensFD_x1 : 39|16@0-", "SensFD_x1 : 38|16@0-", 1);
-    assert!(check_dbc(&p, &off).is_err());
-    // The classic DBC does not describe the FD profile.
-    let (_, _, classic_dbc) = shipped()
-        .into_iter()
-        .find(|(p, _, _)| p.ends_with("amb-ref-classic.toml"))
-        .unwrap();
-    assert!(check_dbc(&p, &classic_dbc).is_err());
-}
-
-#[test]
-fn the_profiles_differ_and_fit_their_buses() {
-    let ps: Vec<Profile> = shipped()
-        .iter()
-        .map(|(o, t, _)| parse(t, o).unwrap())
-        .collect();
-    let c = ps.iter().find(|p| p.name == "amb-ref-classic").unwrap();
-    let f = ps.iter().find(|p| p.name == "amb-ref-fd").unwrap();
-    assert!(!c.layout.fd && f.layout.fd);
-    assert!(!c.layout.big_endian && f.layout.big_endian);
-    assert!(!c.layout.sensor_base_id.is_extended() && f.layout.sensor_base_id.is_extended());
-    assert_ne!(c.scaling, f.scaling);
-    assert_eq!(c.layout.sensor_base_id, CanLayout::CLASSIC.sensor_base_id);
-    for p in &ps {
-        let l = p.bus_load().load() * 100.0;
-        assert!(l <= p.max_bus_load_percent, "{}: {l} %", p.name);
-    }
-    assert!((c.bus_load().load() - 0.81).abs() < 1e-9);
-    assert_eq!(c.max_coil_counts(), 3000);
-    assert_eq!(f.max_coil_counts(), 5600);
-    assert_eq!(f.heartbeat_interval(), 6);
-    assert_eq!(c.board_status_interval(), 10);
-}
-
-#[test]
-fn bad_profiles_name_file_key_value_and_range() {
-    let (path, toml, _) = shipped()
-        .into_iter()
-        .find(|(p, _, _)| p.ends_with("amb-ref-classic.toml"))
-        .unwrap();
-    let _ = path;
-    for (from, to, parts) in [
-        (
-            "loop_rate_hz = 1000.0",
-            "loop_rate_hz = 10000.0",
-            &["timing.loop_rate_hz = 10000", "10 ..= 1049 Hz", "810.0 %"][..],
-        ),
-        (
-            "kind = \"classic\"",
-            "kind = \"can2\"",
-            &["bus.kind = \"can2\"", "\"classic\", \"fd\""],
-        ),
-        (
-            "byte_order = \"little\"",
-            "byte_order = \"middle\"",
-            &["encoding.byte_order = \"middle\"", "\"little\", \"big\""],
-        ),
-        (
-            "board_status_id = 0x102",
-            "board_status_id = 0x103",
-            &["ids.board_status_id = 0x103", "must be 0x102"],
-        ),
-        (
-            "command_base_id = 0x200",
-            "command_base_id = 0x101",
-            &["[ids]", "overlap"],
-        ),
-        (
-            "sensor_base_id = 0x100",
-            "sensor_base_id = 0x900",
-            &["ids.sensor_base_id = 0x900", "0x7ff"],
-        ),
-        (
-            "max_coil_current_a = 3.0",
-            "max_coil_current_a = 70.0",
-            &["limits.max_coil_current_a = 70", "0.01 ..= 65.535"],
-        ),
-        (
-            "command_watchdog_periods = 3",
-            "command_watchdog_periods = 0",
-            &["limits.command_watchdog_periods = 0", "1 ..= 10000"],
-        ),
-        (
-            "max_delta_counter = 1",
-            "max_delta_counter = 15",
-            &["e2e.max_delta_counter = 15", "1 ..= 14"],
-        ),
-        (
-            "enabled = true",
-            "enabled = false",
-            &["e2e.enabled = false", "allowed: true"],
-        ),
-        (
-            "controller_heartbeat_timeout_ms = 50",
-            "controller_heartbeat_timeout_ms = 15",
-            &[
-                "heartbeat.controller_heartbeat_timeout_ms = 15",
-                "20 ..= 60000",
-            ],
-        ),
-        (
-            "sensor_m_per_count = 1e-7",
-            "sensor_m_per_count = 0.01",
-            &["encoding.sensor_m_per_count = 0.01", "1e-9 ..= 1e-4"],
-        ),
-        (
-            "nominal_bitrate_bps = 1_000_000",
-            "nominal_bitrate_bps = 2_000_000",
-            &["bus.nominal_bitrate_bps = 2000000", "10000 ..= 1000000"],
-        ),
-        (
-            "extended_ids = false",
-            "extended_ids = false\ndata_bitrate_bps = 2_000_000",
-            &["bus.data_bitrate_bps = 2000000", "not allowed"],
-        ),
-        (
-            "mode = \"enable-flag\"",
-            "mode = \"enable-frame\"",
-            &["enable.mode = \"enable-frame\"", "\"enable-flag\""],
-        ),
-    ] {
-        assert!(toml.contains(from), "{from}");
-        let t = toml.replacen(from, to, 1);
-        let e = parse(&t, "x.toml").unwrap_err().to_string();
-        assert!(e.starts_with("x.toml: "), "{e}");
-        for part in parts {
-            assert!(e.contains(part), "{part:?} missing in: {e}");
+    /// (path, profile text, DBC text) of every shipped profile.
+    fn shipped() -> Vec<(String, String, String)> {
+        let mut v = Vec::new();
+        for e in std::fs::read_dir(boards_dir()).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                let toml = std::fs::read_to_string(&p).unwrap();
+                let dbc = std::fs::read_to_string(p.with_extension("dbc"))
+                    .unwrap_or_else(|_| panic!("{} has no .dbc beside it", p.display()));
+                v.push((p.display().to_string(), toml, dbc));
+            }
         }
-        assert!(!e.contains('\n'), "one line: {e}");
-        assert_eq!(crate::exit_code_of(&parse(&t, "x.toml").unwrap_err()), 2);
+        v.sort();
+        assert!(v.len() >= 2, "at least two board profiles");
+        v
+    }
+
+    #[test]
+    fn profile_dbcs_match_the_codec() {
+        for (path, toml, dbc) in shipped() {
+            let p = parse(&toml, &path).unwrap_or_else(|e| panic!("{path}: {e}"));
+            check_dbc(&p, &dbc).unwrap_or_else(|e| panic!("{path} vs its DBC: {e}"));
+        }
+    }
+
+    #[test]
+    fn a_dbc_that_disagrees_with_its_profile_fails_the_check() {
+        let (path, toml, dbc) = shipped()
+            .into_iter()
+            .find(|(p, _, _)| p.ends_with("amb-ref-fd.toml"))
+            .unwrap();
+        let p = parse(&toml, &path).unwrap();
+        // Byte order flipped in the profile.
+        let le = parse(
+            &toml.replace("byte_order = \"big\"", "byte_order = \"little\""),
+            &path,
+        )
+        .unwrap();
+        let e = check_dbc(&le, &dbc).unwrap_err().0;
+        assert!(e.contains("byte order"), "{e}");
+        // Another scaling in the profile.
+        let sc = parse(
+            &toml.replace("sensor_m_per_count = 5e-8", "sensor_m_per_count = 1e-7"),
+            &path,
+        )
+        .unwrap();
+        assert!(check_dbc(&sc, &dbc).unwrap_err().0.contains("factor"));
+        // Another id in the DBC.
+        let moved = dbc.replacen("BO_ 2364604672 ", "BO_ 2364604680 ", 1);
+        assert!(check_dbc(&p, &moved).unwrap_err().0.contains("no BO_"));
+        // A signal one bit off.
+        let off = dbc.replacen("SensFD_x1 : 39|16@0-", "SensFD_x1 : 38|16@0-", 1);
+        assert!(check_dbc(&p, &off).is_err());
+        // The classic DBC does not describe the FD profile.
+        let (_, _, classic_dbc) = shipped()
+            .into_iter()
+            .find(|(p, _, _)| p.ends_with("amb-ref-classic.toml"))
+            .unwrap();
+        assert!(check_dbc(&p, &classic_dbc).is_err());
     }
 }
