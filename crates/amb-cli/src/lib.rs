@@ -10,7 +10,6 @@ pub use amb_launch::setup::resolve;
 pub use amb_launch::{CommonArgs, CtrlArgs, LinkKind, PlantArgs};
 
 pub mod analysis;
-pub mod board;
 pub mod board_cmd;
 pub mod can;
 pub mod dynamics;

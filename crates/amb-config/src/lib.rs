@@ -125,6 +125,8 @@
 //! amplifier's.
 #![forbid(unsafe_code)]
 
+pub mod board;
+pub mod can_link;
 pub mod controller;
 pub mod error;
 pub mod rig;

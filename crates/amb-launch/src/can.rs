@@ -5,7 +5,6 @@ use amb_hil::Mode;
 use amb_signals::can::CanLayout;
 
 use crate::args::{CommonArgs, LinkKind};
-use crate::setup::resolve;
 use crate::Result;
 
 /// The layout of the run: the board profile's, or the link file's
@@ -14,7 +13,7 @@ pub fn layout(args: &CommonArgs) -> Result<CanLayout> {
     if let Some(b) = &args.board {
         return Ok(amb_config::board::load(b)?.layout);
     }
-    let (text, origin) = amb_config::can_link::read_link_file(&resolve(&args.can_config))?;
+    let (text, origin) = amb_config::can_link::read_link_file(&args.can_config)?;
     Ok(amb_config::can_link::parse_layout(
         &text,
         &origin,
@@ -40,9 +39,7 @@ pub fn check_bus_load(args: &CommonArgs, mode: Mode, rate_hz: f64) -> Result<()>
         amb_board::bus_load::check_load(&p.layout, &t, rate_hz, &source)?;
         return Ok(());
     }
-    let (text, origin) = amb_config::can_link::read_link_file(&resolve(&args.can_config))?;
-    let layout = amb_config::can_link::parse_layout(&text, &origin, args.can_fd)?;
-    let timing = amb_config::can_link::parse_timing(&text, &origin)?;
+    let (layout, timing, origin) = amb_config::can_link::load(&args.can_config, args.can_fd)?;
     let source = format!("{origin}: max_bus_load_percent");
     amb_board::bus_load::check_load(&layout, &timing, rate_hz, &source)?;
     Ok(())

@@ -73,6 +73,16 @@ pub fn exit_code_table() -> String {
     s
 }
 
+/// The exit-code meaning of a board error's kind: bad input 2, a failed
+/// check 1, a link failure or a silent board 5.
+pub fn board_exit_kind(kind: amb_board::ErrorKind) -> ExitKind {
+    match kind {
+        amb_board::ErrorKind::BadInput => ExitKind::BadInput,
+        amb_board::ErrorKind::CheckFailed => ExitKind::CriteriaFailed,
+        amb_board::ErrorKind::Link => ExitKind::PeerOrLink,
+    }
+}
+
 /// Why a launch failed.
 #[derive(Debug)]
 pub enum LaunchError {
@@ -112,11 +122,7 @@ impl LaunchError {
                 ExitKind::BadInput
             }
             LaunchError::BusOverload(_) => ExitKind::BadInput,
-            LaunchError::Board(e) => match e.kind() {
-                amb_board::ErrorKind::BadInput => ExitKind::BadInput,
-                amb_board::ErrorKind::CheckFailed => ExitKind::CriteriaFailed,
-                amb_board::ErrorKind::Link => ExitKind::PeerOrLink,
-            },
+            LaunchError::Board(e) => board_exit_kind(e.kind()),
             LaunchError::Link(_)
             | LaunchError::Loop(_)
             | LaunchError::CtrlLoop(_)
@@ -222,11 +228,7 @@ mod tests {
 
     #[test]
     fn errors_map_to_their_codes() {
-        let c = LaunchError::Config(ConfigError {
-            file: "f".into(),
-            key: "k".into(),
-            message: "m".into(),
-        });
+        let c = LaunchError::Config(ConfigError::new("f", "k", "m"));
         assert_eq!(c.kind(), ExitKind::BadInput);
         assert_eq!(LaunchError::Refused("x".into()).kind().code(), 2);
         assert_eq!(LaunchError::Peer("x".into()).kind().code(), 5);

@@ -51,7 +51,8 @@ pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plan
     let mut plant = amb_plant::Plant::new(rig).map_err(|e| amb_config::rig_error(&origin, &e))?;
     if let Some(m) = &args.motion {
         let path = resolve(m);
-        let motion = amb_config::motion::load_motion(&path)?;
+        let motion = amb_motion::Motion::load(&path)
+            .map_err(|e| LaunchError::Refused(e.to_string()))?;
         motion
             .check_sampling(rig.exchange_rate_hz)
             .map_err(|e| LaunchError::Refused(format!("{}: {e}", path.display())))?;

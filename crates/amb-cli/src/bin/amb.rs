@@ -164,7 +164,7 @@ fn main() -> ExitCode {
         Cmd::Sensitivity(a) => amb_cli::sensitivity::main(&a),
         Cmd::Lyapunov(a) => return amb_cli::dynamics::lyapunov_main(a),
         Cmd::Sweep(a) => return amb_cli::dynamics::sweep_main(*a),
-        Cmd::CanLoad(a) => can_load(a),
+        Cmd::CanLoad(a) => return can_load(a),
         Cmd::Motion(MotionCmd::Plan { sample }) => {
             let mut input = String::new();
             let r = std::io::stdin()
@@ -206,13 +206,15 @@ fn main() -> ExitCode {
     }
 }
 
-fn can_load(a: CanLoadArgs) -> Result<()> {
-    let v = amb_cli::can::load_report(
-        &amb_cli::resolve(&a.can_config),
-        a.can_fd,
-        a.rate,
-        &a.timing,
-    )?;
+fn can_load(a: CanLoadArgs) -> ExitCode {
+    let file = amb_cli::resolve(&a.can_config);
+    let v = match amb_board::bus_load::load_report(&file, a.can_fd, a.rate, &a.timing.plain()) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("amb: error: {e}");
+            return ExitCode::from(amb_cli::board_cmd::exit_code(e.kind()));
+        }
+    };
     if a.json {
         print_json(&v, false);
     } else {
@@ -223,7 +225,7 @@ fn can_load(a: CanLoadArgs) -> Result<()> {
             v["max_rate_hz"].as_f64().unwrap_or(f64::NAN)
         );
     }
-    Ok(())
+    ExitCode::SUCCESS
 }
 
 fn human(v: &Value) {

@@ -4,32 +4,31 @@
 //! A profile fixes the bus (classic or FD, bit rates, sample points, id
 //! kind), the ids, the byte order, the scaling of the counts, the E2E
 //! options, the status/heartbeat periods, the current limit, the command
-//! watchdog and the loop rate. [`load`] checks every key (one error line
-//! naming file, key, value and allowed range, exit code 2) and the bus load
-//! at the loop rate (worst-case bit stuffing, [`amb_signals::can_timing`]).
+//! watchdog and the loop rate. [`load`] checks every key (one error naming
+//! file, key, value and allowed range) and the bus load at the loop rate
+//! (worst-case bit stuffing, [`amb_signals::can_timing`]).
 //!
-//! Both processes take `--board FILE`: the plant then emulates that board
-//! ([`Profile::apply_to_rig`]: loop rate, scaling, watchdog; commands over
-//! the current limit rejected and counted; the rotor starting on its
-//! touchdown bearings), the controller speaks its frames and clamps every
-//! coil current to the limit ([`Clamped`]).
+//! What the processes do with a profile (the emulated board, the clamped
+//! controller end, the bring-up steps) is the `amb-board` crate's.
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
-use std::time::Instant;
 
-use anyhow::Result;
 use serde::Deserialize;
-use serde_json::{json, Value};
 
-use amb_link::{Endpoint, LinkError, LinkStats, PeerStatus};
 use amb_plant::RigParams;
-use amb_signals::can::{CanId, CanLayout, DataIds, MessageKind, Status};
+use amb_signals::can::{CanId, CanLayout, DataIds, MessageKind};
 use amb_signals::can_timing::{bus_load, Bitrates, BusLoad};
-use amb_signals::{CurrentCommand, Scaling, SensorSample, AXES, AXIS_NAMES};
+use amb_signals::Scaling;
 
-use crate::refuse;
-use crate::usage::refused;
+use crate::can_link::{refusal, MAX_DATA_BITRATE, NOMINAL_BITRATE_RANGE};
+use crate::ConfigError;
+
+/// Returns early with a [`ConfigError`] of `file`'s `key`, the message
+/// built like `format!`.
+macro_rules! refuse {
+    ($file:expr, $key:expr, $($arg:tt)*) => {
+        return Err(refusal($file, &$key, format!($($arg)*)))
+    };
+}
 
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
@@ -208,49 +207,23 @@ impl Profile {
     /// sub-steps scaled to keep its integration step), the board's scaling
     /// and command watchdog. Checked again as a rig (errors name the
     /// profile).
-    pub fn apply_to_rig(&self, rig: &mut RigParams, rig_origin: &str) -> Result<()> {
+    pub fn apply_to_rig(&self, rig: &mut RigParams, rig_origin: &str) -> Result<(), ConfigError> {
         let h_s = 1.0 / (rig.exchange_rate_hz * rig.substeps as f64);
         rig.exchange_rate_hz = self.loop_rate_hz;
         rig.substeps = ((1.0 / (self.loop_rate_hz * h_s)).round() as u32).clamp(1, 10_000);
         rig.scaling = self.scaling;
         rig.amplifier.command_watchdog_periods = self.command_watchdog_periods;
-        amb_config::check_rig(rig, rig_origin).map_err(|e| {
-            refused(format!(
-                "{e} (with the board profile {}: timing.loop_rate_hz = {}, encoding.*_per_count)",
-                self.origin, self.loop_rate_hz
-            ))
+        crate::check_rig(rig, rig_origin).map_err(|e| {
+            refusal(
+                &e.file,
+                &e.key,
+                format!(
+                    "{} (with the board profile {}: timing.loop_rate_hz = {}, encoding.*_per_count)",
+                    e.message, self.origin, self.loop_rate_hz
+                ),
+            )
         })?;
         Ok(())
-    }
-
-    /// The profile as JSON (for reports).
-    pub fn to_json(&self) -> Value {
-        let l = &self.layout;
-        let load = self.bus_load();
-        json!({
-            "file": self.origin,
-            "name": self.name,
-            "vendor": self.vendor,
-            "bus": self.bus_kind(),
-            "nominal_bitrate_bps": self.bitrates.nominal_bps,
-            "data_bitrate_bps": self.bitrates.data_bps,
-            "bit_rate_switch": l.fd && l.fd_brs,
-            "extended_ids": l.sensor_base_id.is_extended(),
-            "byte_order": if l.big_endian { "big" } else { "little" },
-            "sensor_ids": (0..l.frames(MessageKind::Sensor)).map(|k| l.frame_id(MessageKind::Sensor, k).to_string()).collect::<Vec<_>>(),
-            "command_ids": (0..l.frames(MessageKind::Command)).map(|k| l.frame_id(MessageKind::Command, k).to_string()).collect::<Vec<_>>(),
-            "board_status_id": l.status_id(MessageKind::Sensor).to_string(),
-            "controller_heartbeat_id": l.status_id(MessageKind::Command).to_string(),
-            "sensor_m_per_count": self.scaling.sensor_m_per_count,
-            "current_a_per_count": self.scaling.current_a_per_count,
-            "max_coil_current_a": self.max_coil_current_a,
-            "max_coil_counts": self.max_coil_counts(),
-            "command_watchdog_periods": self.command_watchdog_periods,
-            "loop_rate_hz": self.loop_rate_hz,
-            "bus_load_percent": load.load() * 100.0,
-            "max_bus_load_percent": self.max_bus_load_percent,
-            "max_rate_hz_at_limit": load.max_rate_hz(self.max_bus_load_percent / 100.0),
-        })
     }
 }
 
@@ -266,10 +239,19 @@ fn num(v: f64) -> String {
     }
 }
 
-fn in_range(origin: &str, key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
+fn in_range(
+    origin: &str,
+    key: &str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<(), ConfigError> {
     if !(v.is_finite() && v >= lo && v <= hi) {
         refuse!(
-            "{origin}: {key} = {} is out of range (allowed {} ..= {} {unit})",
+            origin,
+            key,
+            "{key} = {} is out of range (allowed {} ..= {} {unit})",
             num(v),
             num(lo),
             num(hi)
@@ -279,41 +261,47 @@ fn in_range(origin: &str, key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Re
 }
 
 /// Parses a profile's text; `origin` names it in errors.
-pub fn parse(text: &str, origin: &str) -> Result<Profile> {
-    let raw: RawProfile = amb_config::parse_toml(text, origin)?;
+pub fn parse(text: &str, origin: &str) -> Result<Profile, ConfigError> {
+    let raw: RawProfile = crate::parse_toml(text, origin)?;
     let o = origin;
     if raw.board.name.trim().is_empty() {
-        refuse!("{o}: board.name = \"\" is empty (allowed: a non-empty name)");
+        refuse!(
+            o,
+            "board.name",
+            "board.name = \"\" is empty (allowed: a non-empty name)"
+        );
     }
     let b = &raw.bus;
     let fd = match b.kind.as_str() {
         "classic" => false,
         "fd" => true,
-        k => refuse!("{o}: bus.kind = \"{k}\" is not a bus kind (allowed: \"classic\", \"fd\")"),
+        k => refuse!(
+            o,
+            "bus.kind",
+            "bus.kind = \"{k}\" is not a bus kind (allowed: \"classic\", \"fd\")"
+        ),
     };
-    let (lo, hi) = (
-        *crate::can::NOMINAL_BITRATE_RANGE.start(),
-        *crate::can::NOMINAL_BITRATE_RANGE.end(),
-    );
+    let (lo, hi) = (*NOMINAL_BITRATE_RANGE.start(), *NOMINAL_BITRATE_RANGE.end());
     if !(lo..=hi).contains(&b.nominal_bitrate_bps) {
         refuse!(
-            "{o}: bus.nominal_bitrate_bps = {} is out of range (allowed {lo} ..= {hi} bit/s)",
+            o,
+            "bus.nominal_bitrate_bps",
+            "bus.nominal_bitrate_bps = {} is out of range (allowed {lo} ..= {hi} bit/s)",
             b.nominal_bitrate_bps
         );
     }
     let data = match (fd, b.data_bitrate_bps) {
         (true, Some(d)) => {
-            if !(b.nominal_bitrate_bps..=crate::can::MAX_DATA_BITRATE).contains(&d) {
-                refuse!(
-                    "{o}: bus.data_bitrate_bps = {d} is out of range (allowed {} ..= {} bit/s: at least the nominal bit rate)",
+            if !(b.nominal_bitrate_bps..=MAX_DATA_BITRATE).contains(&d) {
+                refuse!(o, "bus.data_bitrate_bps", "bus.data_bitrate_bps = {d} is out of range (allowed {} ..= {} bit/s: at least the nominal bit rate)",
                     b.nominal_bitrate_bps,
-                    crate::can::MAX_DATA_BITRATE
+                    MAX_DATA_BITRATE
                 );
             }
             d
         }
-        (true, None) => refuse!("{o}: bus.data_bitrate_bps is missing (required for bus.kind = \"fd\", {} ..= {} bit/s)", b.nominal_bitrate_bps, crate::can::MAX_DATA_BITRATE),
-        (false, Some(d)) => refuse!("{o}: bus.data_bitrate_bps = {d} is not allowed for bus.kind = \"classic\" (classic CAN has one bit rate)"),
+        (true, None) => refuse!(o, "bus.data_bitrate_bps", "bus.data_bitrate_bps is missing (required for bus.kind = \"fd\", {} ..= {} bit/s)", b.nominal_bitrate_bps, MAX_DATA_BITRATE),
+        (false, Some(d)) => refuse!(o, "bus.data_bitrate_bps", "bus.data_bitrate_bps = {d} is not allowed for bus.kind = \"classic\" (classic CAN has one bit rate)"),
         (false, None) => b.nominal_bitrate_bps,
     };
     if !fd {
@@ -325,7 +313,11 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
             ),
         ] {
             if set {
-                refuse!("{o}: {key} is not allowed for bus.kind = \"classic\" (CAN FD only)");
+                refuse!(
+                    o,
+                    key,
+                    "{key} is not allowed for bus.kind = \"classic\" (CAN FD only)"
+                );
             }
         }
     }
@@ -339,16 +331,17 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
         && b.max_bus_load_percent <= 100.0)
     {
         refuse!(
-            "{o}: bus.max_bus_load_percent = {} is out of range (allowed > 0 ..= 100 %)",
+            o,
+            "bus.max_bus_load_percent",
+            "bus.max_bus_load_percent = {} is out of range (allowed > 0 ..= 100 %)",
             b.max_bus_load_percent
         );
     }
 
     let max_id = if b.extended_ids { 0x1FFF_FFFF } else { 0x7FF };
-    let id = |key: &str, v: u32| -> Result<CanId> {
+    let id = |key: &str, v: u32| -> Result<CanId, ConfigError> {
         if v > max_id {
-            refuse!(
-                "{o}: ids.{key} = {v:#x} is out of range (allowed 0x0 ..= {max_id:#x} with bus.extended_ids = {})",
+            refuse!(o, &format!("ids.{key}"), "ids.{key} = {v:#x} is out of range (allowed 0x0 ..= {max_id:#x} with bus.extended_ids = {})",
                 b.extended_ids
             );
         }
@@ -360,11 +353,13 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     };
     let e = &raw.e2e;
     if !e.enabled {
-        refuse!("{o}: e2e.enabled = false is not supported (allowed: true; every frame of this codec carries CRC and alive counter in bytes 0-1)");
+        refuse!(o, "e2e.enabled", "e2e.enabled = false is not supported (allowed: true; every frame of this codec carries CRC and alive counter in bytes 0-1)");
     }
     if !(1..=14).contains(&e.max_delta_counter) {
         refuse!(
-            "{o}: e2e.max_delta_counter = {} is out of range (allowed 1 ..= 14)",
+            o,
+            "e2e.max_delta_counter",
+            "e2e.max_delta_counter = {} is out of range (allowed 1 ..= 14)",
             e.max_delta_counter
         );
     }
@@ -374,20 +369,22 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
         e.command_data_id_base,
     ) {
         ("frame-id", None, None) => DataIds::FromFrameIds,
-        ("frame-id", _, _) => refuse!("{o}: e2e.sensor_data_id_base / command_data_id_base are only allowed with e2e.data_id = \"explicit\""),
+        ("frame-id", _, _) => refuse!(o, "e2e.sensor_data_id_base", "e2e.sensor_data_id_base / command_data_id_base are only allowed with e2e.data_id = \"explicit\""),
         ("explicit", Some(s), Some(c)) => DataIds::Explicit {
             sensor_base: s,
             command_base: c,
         },
-        ("explicit", _, _) => refuse!("{o}: e2e.data_id = \"explicit\" needs e2e.sensor_data_id_base and e2e.command_data_id_base (0 ..= 0xFFFF)"),
-        (d, _, _) => refuse!("{o}: e2e.data_id = \"{d}\" is not a data-id rule (allowed: \"frame-id\", \"explicit\")"),
+        ("explicit", _, _) => refuse!(o, "e2e.data_id", "e2e.data_id = \"explicit\" needs e2e.sensor_data_id_base and e2e.command_data_id_base (0 ..= 0xFFFF)"),
+        (d, _, _) => refuse!(o, "e2e.data_id", "e2e.data_id = \"{d}\" is not a data-id rule (allowed: \"frame-id\", \"explicit\")"),
     };
     let enc = &raw.encoding;
     let big_endian = match enc.byte_order.as_str() {
         "little" => false,
         "big" => true,
         x => refuse!(
-            "{o}: encoding.byte_order = \"{x}\" is not a byte order (allowed: \"little\", \"big\")"
+            o,
+            "encoding.byte_order",
+            "encoding.byte_order = \"{x}\" is not a byte order (allowed: \"little\", \"big\")"
         ),
     };
     let layout = CanLayout {
@@ -401,7 +398,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     };
     layout
         .validate()
-        .map_err(|err| refused(format!("{o}: [ids]: {err}")))?;
+        .map_err(|err| refusal(o, "ids", format!("[ids]: {err}")))?;
     for (key, kind, v) in [
         (
             "board_status_id",
@@ -416,8 +413,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     ] {
         let want = layout.status_id(kind);
         if id(key, v)? != want {
-            refuse!(
-                "{o}: ids.{key} = {v:#x} must be {want} (allowed: the id after the {} frames, {}_base_id + {})",
+            refuse!(o, &format!("ids.{key}"), "ids.{key} = {v:#x} must be {want} (allowed: the id after the {} frames, {}_base_id + {})",
                 kind.name(),
                 kind.name(),
                 layout.frames(kind)
@@ -466,8 +462,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
         "ms: at least 2 heartbeat periods",
     )?;
     if raw.enable.mode != "enable-flag" {
-        refuse!(
-            "{o}: enable.mode = \"{}\" is not supported (allowed: \"enable-flag\": bit 5 of byte 1 of the first command frame in every command)",
+        refuse!(o, "enable.mode", "enable.mode = \"{}\" is not supported (allowed: \"enable-flag\": bit 5 of byte 1 of the first command frame in every command)",
             raw.enable.mode
         );
     }
@@ -483,7 +478,9 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     )?;
     if !(1..=10_000).contains(&l.command_watchdog_periods) {
         refuse!(
-            "{o}: limits.command_watchdog_periods = {} is out of range (allowed 1 ..= 10000)",
+            o,
+            "limits.command_watchdog_periods",
+            "limits.command_watchdog_periods = {} is out of range (allowed 1 ..= 10000)",
             l.command_watchdog_periods
         );
     }
@@ -522,8 +519,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
     let load = p.bus_load();
     if load.load() * 100.0 > p.max_bus_load_percent {
         let limit = p.max_bus_load_percent / 100.0;
-        refuse!(
-            "{o}: timing.loop_rate_hz = {} is out of range (allowed 10 ..= {:.0} Hz: the worst-case bus load there is {:.1} %, over bus.max_bus_load_percent = {} with {} frames of {} us per period)",
+        refuse!(o, "timing.loop_rate_hz", "timing.loop_rate_hz = {} is out of range (allowed 10 ..= {:.0} Hz: the worst-case bus load there is {:.1} %, over bus.max_bus_load_percent = {} with {} frames of {} us per period)",
             p.loop_rate_hz,
             load.max_rate_hz(limit).floor(),
             load.load() * 100.0,
@@ -536,7 +532,8 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile> {
 }
 
 /// Where a `--board` value points: a path as given, or a profile name
-/// under `configs/boards/` (`amb-ref-fd` = `configs/boards/amb-ref-fd.toml`).
+/// under `configs/boards/` (`amb-ref-fd` = `configs/boards/amb-ref-fd.toml`),
+/// each found with [`crate::resolve`].
 pub fn profile_path(board: &Path) -> PathBuf {
     let direct = crate::resolve(board);
     if direct.exists() || board.extension().is_some() || board.components().count() > 1 {
@@ -545,203 +542,158 @@ pub fn profile_path(board: &Path) -> PathBuf {
     crate::resolve(&Path::new("configs/boards").join(format!("{}.toml", board.display())))
 }
 
-/// Loads and checks the profile `--board` names.
-pub fn load(board: &Path) -> Result<Profile> {
+/// Loads and checks the profile `--board` names ([`profile_path`]).
+pub fn load(board: &Path) -> Result<Profile, ConfigError> {
     let path = profile_path(board);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        refused(format!(
-            "{}: cannot read the board profile: {e}",
-            path.display()
-        ))
-    })?;
-    parse(&text, &path.display().to_string())
-}
-
-/// The controller's end with the board's current limit: every coil
-/// reference above `max_counts` is clamped to it before it is sent (the
-/// board would reject the whole command); the clamped commands are counted
-/// in a shared counter. No allocation, no lock.
-pub struct Clamped<L> {
-    inner: L,
-    max_counts: u16,
-    clamped: Arc<AtomicU64>,
-}
-
-impl<L> Clamped<L> {
-    /// Wraps `inner`; `clamped` counts the commands that needed it.
-    pub fn new(inner: L, max_counts: u16, clamped: Arc<AtomicU64>) -> Self {
-        Self {
-            inner,
-            max_counts,
-            clamped,
-        }
-    }
-}
-
-impl<L: Endpoint<Tx = CurrentCommand, Rx = SensorSample>> Endpoint for Clamped<L> {
-    type Tx = CurrentCommand;
-    type Rx = SensorSample;
-    #[inline]
-    fn send(&mut self, msg: &CurrentCommand) -> Result<(), LinkError> {
-        if msg.coil_counts.iter().any(|&c| c > self.max_counts) {
-            let mut m = *msg;
-            for c in m.coil_counts.iter_mut() {
-                *c = (*c).min(self.max_counts);
-            }
-            self.clamped.fetch_add(1, Ordering::Relaxed);
-            return self.inner.send(&m);
-        }
-        self.inner.send(msg)
-    }
-    fn try_recv(&mut self) -> Result<Option<SensorSample>, LinkError> {
-        self.inner.try_recv()
-    }
-    fn recv_until(&mut self, deadline: Instant) -> Result<Option<SensorSample>, LinkError> {
-        self.inner.recv_until(deadline)
-    }
-    fn stats(&self) -> LinkStats {
-        self.inner.stats()
-    }
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-    fn set_tx_faults(&mut self, f: amb_link::faults::TxFaults) -> Result<(), LinkError> {
-        self.inner.set_tx_faults(f)
-    }
-    fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
-        self.inner.send_status(status)
-    }
-    fn peer_status(&self) -> Option<PeerStatus> {
-        self.inner.peer_status()
-    }
-}
-
-/// Axis index of a name (`x1`, `y1`, `x2`, `y2`, `z`).
-pub fn axis_index(name: &str) -> Result<usize> {
-    AXIS_NAMES.iter().position(|a| *a == name).ok_or_else(|| {
-        refused(format!(
-            "axis \"{name}\" is not an axis (allowed: {})",
-            AXIS_NAMES.join(", ")
-        ))
-    })
-}
-
-/// The emulated board's wiring fault: the listed axes are wired mirrored,
-/// sensor and coil pair both reversed (the sensor reports minus the
-/// displacement, the + and - coil commands are swapped), as a board whose
-/// axis connector is turned round. The loop still closes, so a controller
-/// still levitates; only the world's reference (gravity at rest) shows it.
-/// Wraps the plant's end; no allocation.
-pub struct Miswired<L> {
-    inner: L,
-    flip: [bool; AXES],
-}
-
-impl<L> Miswired<L> {
-    /// Wraps `inner`, flipping the axes set in `flip`.
-    pub fn new(inner: L, flip: [bool; AXES]) -> Self {
-        Self { inner, flip }
-    }
-    #[inline]
-    fn swap(&self, mut c: CurrentCommand) -> CurrentCommand {
-        for (k, f) in self.flip.iter().enumerate() {
-            if *f {
-                c.coil_counts.swap(2 * k, 2 * k + 1);
-            }
-        }
-        c
-    }
-}
-
-impl<L: Endpoint<Tx = SensorSample, Rx = CurrentCommand>> Endpoint for Miswired<L> {
-    type Tx = SensorSample;
-    type Rx = CurrentCommand;
-    #[inline]
-    fn send(&mut self, msg: &SensorSample) -> Result<(), LinkError> {
-        let mut m = *msg;
-        for (c, f) in m.adc_counts.iter_mut().zip(self.flip) {
-            if f {
-                *c = c.saturating_neg();
-            }
-        }
-        self.inner.send(&m)
-    }
-    fn try_recv(&mut self) -> Result<Option<CurrentCommand>, LinkError> {
-        Ok(self.inner.try_recv()?.map(|c| self.swap(c)))
-    }
-    fn recv_until(&mut self, deadline: Instant) -> Result<Option<CurrentCommand>, LinkError> {
-        Ok(self.inner.recv_until(deadline)?.map(|c| self.swap(c)))
-    }
-    fn stats(&self) -> LinkStats {
-        self.inner.stats()
-    }
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-    fn set_tx_faults(&mut self, f: amb_link::faults::TxFaults) -> Result<(), LinkError> {
-        self.inner.set_tx_faults(f)
-    }
-    fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
-        self.inner.send_status(status)
-    }
-    fn peer_status(&self) -> Option<PeerStatus> {
-        self.inner.peer_status()
-    }
-}
-
-/// The plant as this board: the rotor starts resting on its touchdown
-/// bearings, commands with a coil above the board's limit are rejected and
-/// counted (`rejected_range`), the status frame goes out at the profile's
-/// period.
-pub fn emulate(
-    p: &Profile,
-    plant: &mut amb_plant::Plant,
-    cfg: &mut amb_hil::plant_loop::PlantLoopConfig,
-) -> Result<(), amb_plant::PlantError> {
-    plant.rest_on_touchdown_bearings()?;
-    cfg.max_coil_counts = cfg.max_coil_counts.min(p.max_coil_counts());
-    cfg.status_interval = p.board_status_interval();
-    Ok(())
-}
-
-/// `--miswire` as a mask; refused without `--board` or for a bad axis.
-pub fn miswire_mask(axes: &[String], board: bool) -> Result<[bool; AXES]> {
-    let mut m = [false; AXES];
-    if !axes.is_empty() && !board {
-        refuse!("--miswire emulates a miswired board: it needs --board PROFILE");
-    }
-    for a in axes {
-        m[axis_index(a.trim()).map_err(|e| refused(format!("--miswire: {e}")))?] = true;
-    }
-    Ok(m)
-}
-
-/// The emulator's part of the plant summary: the profile and what the
-/// board counted.
-pub fn emulator_json(
-    p: &Profile,
-    rep: &amb_hil::plant_loop::PlantLoopReport,
-    miswire: &[String],
-) -> Value {
-    let s = rep.link;
-    json!({
-        "name": p.name,
-        "file": p.origin,
-        "bus": p.bus_kind(),
-        "loop_rate_hz": p.loop_rate_hz,
-        "bus_load_percent": p.bus_load().load() * 100.0,
-        "commands_received": s.received,
-        "samples_sent": s.sent,
-        "rejected_over_limit_or_range": rep.rejected_range,
-        "rejected_frames": s.rejected(),
-        "rejected_crc": s.rejected_crc,
-        "rejected_length": s.rejected_length,
-        "rejected_counter": s.rejected_repeated + s.rejected_sequence,
-        "foreign_ignored": s.foreign_ignored,
-        "watchdog_trips": rep.watchdog.trips,
-        "miswired_axes": miswire,
-    })
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| refusal(&origin, "", format!("cannot read the board profile: {e}")))?;
+    parse(&text, &origin)
 }
 
 #[cfg(test)]
-mod tests;
+mod tests {
+    //! The shipped profiles load and differ; bad values are refused with
+    //! file, key, value and range.
+    use super::*;
+
+    /// (path, text) of every shipped profile.
+    fn shipped() -> Vec<(String, String)> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/boards");
+        let mut v = Vec::new();
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                v.push((
+                    p.display().to_string(),
+                    std::fs::read_to_string(&p).unwrap(),
+                ));
+            }
+        }
+        v.sort();
+        assert!(v.len() >= 2, "at least two board profiles");
+        v
+    }
+
+    #[test]
+    fn the_profiles_differ_and_fit_their_buses() {
+        let ps: Vec<Profile> = shipped()
+            .iter()
+            .map(|(o, t)| parse(t, o).unwrap())
+            .collect();
+        let c = ps.iter().find(|p| p.name == "amb-ref-classic").unwrap();
+        let f = ps.iter().find(|p| p.name == "amb-ref-fd").unwrap();
+        assert!(!c.layout.fd && f.layout.fd);
+        assert!(!c.layout.big_endian && f.layout.big_endian);
+        assert!(!c.layout.sensor_base_id.is_extended() && f.layout.sensor_base_id.is_extended());
+        assert_ne!(c.scaling, f.scaling);
+        assert_eq!(c.layout.sensor_base_id, CanLayout::CLASSIC.sensor_base_id);
+        for p in &ps {
+            let l = p.bus_load().load() * 100.0;
+            assert!(l <= p.max_bus_load_percent, "{}: {l} %", p.name);
+        }
+        assert!((c.bus_load().load() - 0.81).abs() < 1e-9);
+        assert_eq!(c.max_coil_counts(), 3000);
+        assert_eq!(f.max_coil_counts(), 5600);
+        assert_eq!(f.heartbeat_interval(), 6);
+        assert_eq!(c.board_status_interval(), 10);
+    }
+
+    #[test]
+    fn bad_profiles_name_file_key_value_and_range() {
+        let (path, toml) = shipped()
+            .into_iter()
+            .find(|(p, _)| p.ends_with("amb-ref-classic.toml"))
+            .unwrap();
+        let _ = path;
+        for (from, to, parts) in [
+            (
+                "loop_rate_hz = 1000.0",
+                "loop_rate_hz = 10000.0",
+                &["timing.loop_rate_hz = 10000", "10 ..= 1049 Hz", "810.0 %"][..],
+            ),
+            (
+                "kind = \"classic\"",
+                "kind = \"can2\"",
+                &["bus.kind = \"can2\"", "\"classic\", \"fd\""],
+            ),
+            (
+                "byte_order = \"little\"",
+                "byte_order = \"middle\"",
+                &["encoding.byte_order = \"middle\"", "\"little\", \"big\""],
+            ),
+            (
+                "board_status_id = 0x102",
+                "board_status_id = 0x103",
+                &["ids.board_status_id = 0x103", "must be 0x102"],
+            ),
+            (
+                "command_base_id = 0x200",
+                "command_base_id = 0x101",
+                &["[ids]", "overlap"],
+            ),
+            (
+                "sensor_base_id = 0x100",
+                "sensor_base_id = 0x900",
+                &["ids.sensor_base_id = 0x900", "0x7ff"],
+            ),
+            (
+                "max_coil_current_a = 3.0",
+                "max_coil_current_a = 70.0",
+                &["limits.max_coil_current_a = 70", "0.01 ..= 65.535"],
+            ),
+            (
+                "command_watchdog_periods = 3",
+                "command_watchdog_periods = 0",
+                &["limits.command_watchdog_periods = 0", "1 ..= 10000"],
+            ),
+            (
+                "max_delta_counter = 1",
+                "max_delta_counter = 15",
+                &["e2e.max_delta_counter = 15", "1 ..= 14"],
+            ),
+            (
+                "enabled = true",
+                "enabled = false",
+                &["e2e.enabled = false", "allowed: true"],
+            ),
+            (
+                "controller_heartbeat_timeout_ms = 50",
+                "controller_heartbeat_timeout_ms = 15",
+                &[
+                    "heartbeat.controller_heartbeat_timeout_ms = 15",
+                    "20 ..= 60000",
+                ],
+            ),
+            (
+                "sensor_m_per_count = 1e-7",
+                "sensor_m_per_count = 0.01",
+                &["encoding.sensor_m_per_count = 0.01", "1e-9 ..= 1e-4"],
+            ),
+            (
+                "nominal_bitrate_bps = 1_000_000",
+                "nominal_bitrate_bps = 2_000_000",
+                &["bus.nominal_bitrate_bps = 2000000", "10000 ..= 1000000"],
+            ),
+            (
+                "extended_ids = false",
+                "extended_ids = false\ndata_bitrate_bps = 2_000_000",
+                &["bus.data_bitrate_bps = 2000000", "not allowed"],
+            ),
+            (
+                "mode = \"enable-flag\"",
+                "mode = \"enable-frame\"",
+                &["enable.mode = \"enable-frame\"", "\"enable-flag\""],
+            ),
+        ] {
+            assert!(toml.contains(from), "{from}");
+            let t = toml.replacen(from, to, 1);
+            let e = parse(&t, "x.toml").unwrap_err().to_string();
+            assert!(e.starts_with("x.toml: "), "{e}");
+            for part in parts {
+                assert!(e.contains(part), "{part:?} missing in: {e}");
+            }
+            assert!(!e.contains('\n'), "one line: {e}");
+        }
+    }
+}
