@@ -5,6 +5,8 @@
 
 use std::f64::consts::PI;
 
+use amb_dynamics::fft::{fft, Complex};
+
 /// Zero-phase low-pass: a second-order Butterworth section (bilinear
 /// transform with pre-warping) run forward and then backward, so the
 /// result has no delay and a magnitude response `|H|^2` (-6 dB at
@@ -67,50 +69,10 @@ pub fn peak_to_peak(x: &[f64]) -> f64 {
     }
 }
 
-/// In-place iterative radix-2 FFT; `re.len()` must be a power of two.
-fn fft(re: &mut [f64], im: &mut [f64]) {
-    let n = re.len();
-    let mut j = 0;
-    for i in 1..n {
-        let mut bit = n >> 1;
-        while j & bit != 0 {
-            j ^= bit;
-            bit >>= 1;
-        }
-        j |= bit;
-        if i < j {
-            re.swap(i, j);
-            im.swap(i, j);
-        }
-    }
-    // Twiddles e^{-2 pi i k / n}, k < n/2, computed once; a stage of
-    // length `len` uses every (n/len)-th.
-    let tw: Vec<(f64, f64)> = (0..n / 2)
-        .map(|k| (-2.0 * PI * k as f64 / n as f64).sin_cos())
-        .collect();
-    let mut len = 2;
-    while len <= n {
-        let stride = n / len;
-        for start in (0..n).step_by(len) {
-            for k in 0..len / 2 {
-                let (s, c) = tw[k * stride];
-                let (a, b) = (start + k, start + k + len / 2);
-                let tr = re[b] * c - im[b] * s;
-                let ti = re[b] * s + im[b] * c;
-                re[b] = re[a] - tr;
-                im[b] = im[a] - ti;
-                re[a] += tr;
-                im[a] += ti;
-            }
-        }
-        len <<= 1;
-    }
-}
-
 /// One-sided amplitude spectrum of `x` (mean removed, Hann window, zero
 /// padded to at least 8 times its length): `(frequency_hz, amplitude)`
 /// pairs, amplitude in the unit of `x` (a sine of amplitude A shows as ~A
-/// at its bin).
+/// at its bin). The transform is [`amb_dynamics::fft::fft`] (radix-2 here).
 pub fn amplitude_spectrum(x: &[f64], dt_s: f64) -> Vec<(f64, f64)> {
     let n = x.len();
     if n < 4 {
@@ -118,19 +80,22 @@ pub fn amplitude_spectrum(x: &[f64], dt_s: f64) -> Vec<(f64, f64)> {
     }
     let mean = x.iter().sum::<f64>() / n as f64;
     let m = (8 * n).next_power_of_two();
-    let mut re = vec![0.0; m];
-    let mut im = vec![0.0; m];
+    let mut z = vec![Complex::default(); m];
     let mut wsum = 0.0;
     for i in 0..n {
         let w = 0.5 - 0.5 * (2.0 * PI * i as f64 / (n - 1) as f64).cos();
-        re[i] = (x[i] - mean) * w;
+        z[i].re = (x[i] - mean) * w;
         wsum += w;
     }
-    fft(&mut re, &mut im);
+    // `m` is a power of two: the radix-2 path of the one FFT.
+    let z = fft(&z);
     (0..=m / 2)
         .map(|k| {
             let f = k as f64 / (m as f64 * dt_s);
-            (f, 2.0 * (re[k] * re[k] + im[k] * im[k]).sqrt() / wsum)
+            (
+                f,
+                2.0 * (z[k].re * z[k].re + z[k].im * z[k].im).sqrt() / wsum,
+            )
         })
         .collect()
 }
