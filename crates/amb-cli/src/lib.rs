@@ -343,7 +343,6 @@ pub mod board;
 pub mod board_cmd;
 pub mod can;
 pub mod dynamics;
-pub mod rigflow;
 pub mod sensitivity;
 pub mod usage;
 use usage::OrRefused;

@@ -1,6 +1,9 @@
 //! The plant loop and the controller loop over any link, in lockstep or
 //! real-time mode; the recorder and trace digest; the one-process runners
-//! used by `amb sim` and `amb hil --link inproc`; JSON summaries.
+//! used by `amb sim` and `amb hil --link inproc`; JSON summaries; the
+//! analyses behind `amb sim`'s figures ([`series`]), `amb modal`
+//! ([`modal`]), `amb sensitivity` ([`sens_report`]) and `amb lyapunov` /
+//! `amb sweep` over a rig's closed loop ([`rigflow`], [`nonlinear`]).
 //!
 //! Timing rule, everywhere: the plant owns time. At tick k it publishes
 //! sample k; the command answering sample k is applied from tick k+1 on.
@@ -11,7 +14,9 @@
 pub mod analysis;
 pub mod ctrl_loop;
 pub mod faults;
+pub mod nonlinear;
 pub mod plant_loop;
+pub mod rigflow;
 pub mod sens;
 pub mod signal;
 pub mod sim;
