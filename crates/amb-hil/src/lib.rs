@@ -18,6 +18,7 @@ pub mod nonlinear;
 pub mod plant_loop;
 pub mod rigflow;
 pub mod sens;
+pub mod series;
 pub mod signal;
 pub mod sim;
 pub mod summary;
