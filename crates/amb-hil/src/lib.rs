@@ -14,6 +14,7 @@
 pub mod analysis;
 pub mod ctrl_loop;
 pub mod faults;
+pub mod modal;
 pub mod nonlinear;
 pub mod plant_loop;
 pub mod rigflow;

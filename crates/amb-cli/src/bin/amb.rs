@@ -539,126 +539,41 @@ fn jitter_cmd(a: JitterArgs) -> Result<()> {
 }
 
 fn modal_cmd(a: ModalArgs) -> Result<()> {
+    use amb_hil::modal::{ModalErrorKind, ModalModel};
+    let refuse_input = |e: amb_hil::modal::ModalError| match e.kind() {
+        ModalErrorKind::Input => amb_cli::usage::refused(e),
+        ModalErrorKind::Failed => anyhow::Error::msg(e.to_string()),
+    };
     let rig_file = amb_cli::resolve(&a.rig);
     let rig = amb_config::load_rig(&rig_file)?;
-    let Some(fx) = &rig.flexible else {
-        refuse!(
-            "{}: this rig has a rigid rotor ([rotor]); modal analysis needs a finite-element rotor ([shaft])",
-            a.rig.display()
-        );
-    };
-    let plant = amb_plant::FlexPlant::new(&rig)
-        .map_err(|e| amb_config::rig_error(&rig_file.display().to_string(), &e))?;
-    let mut model = fx.rotor.clone();
-    model.stations_z_m.extend(rig.planes_z_m());
-    let asm = model
-        .assemble()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.rig.display()))?;
-    let ff = amb_rotor::free_free_modes(&asm);
-    // The two rigid-body modes come first (~0 Hz).
-    let bending: Vec<f64> = ff.freq_hz.iter().skip(2).take(a.modes).copied().collect();
-    // Bending mode shapes: translation along the rotor, scaled to a largest
-    // |x| of 1, and their values at the AMB and sensor planes (a sensor and
-    // its actuator on opposite sides of a node see the mode with opposite
-    // signs: non-collocation).
-    let stations = [
-        ("amb1", rig.radial_amb[0].z_m),
-        ("amb2", rig.radial_amb[1].z_m),
-        ("sensor1", rig.sensors.plane_z_m[0]),
-        ("sensor2", rig.sensors.plane_z_m[1]),
-    ];
-    let shapes: Vec<Value> = (2..ff.freq_hz.len().min(a.modes + 2))
-        .map(|m| {
-            let x: Vec<f64> = (0..asm.node_z_m.len())
-                .map(|i| ff.shapes[(2 * i, m)])
-                .collect();
-            let big = x.iter().fold(0.0f64, |b, v| b.max(v.abs())).max(1e-300);
-            let x: Vec<f64> = x.iter().map(|v| v / big).collect();
-            let at: serde_json::Map<String, Value> = stations
-                .iter()
-                .filter_map(|(n, z)| asm.node_at(*z).map(|i| (n.to_string(), json!(x[i]))))
-                .collect();
-            json!({"freq_hz": ff.freq_hz[m], "at": at, "x": x})
-        })
-        .collect();
-    let mut v = json!({
-        "rig": rig.name,
-        "node_z_m": asm.node_z_m,
-        "free_free_shapes": shapes,
-        "mass_kg": asm.mass_kg,
-        "length_m": asm.length_m,
-        "center_of_mass_z_m": asm.center_of_mass_z_m,
-        "diametral_inertia_kg_m2": asm.diametral_inertia_kg_m2,
-        "polar_inertia_kg_m2": asm.polar_inertia_kg_m2,
-        "nodes": asm.node_z_m.len(),
-        "free_free_hz": bending,
-        "reduced": {
-            "modes_per_plane": plant.modal_dofs(),
-            "max_freq_hz": fx.reduction_max_freq_hz,
-            "frequencies_hz": plant.modal_frequencies_hz(),
-        },
-    });
+    let model = ModalModel::new(
+        &rig,
+        &a.rig.display().to_string(),
+        &rig_file.display().to_string(),
+    )
+    .map_err(refuse_input)?;
+    let mut r = model.free_free(a.modes);
     if let Some(c) = &a.ctrl {
         let p = amb_config::load_controller(&amb_cli::resolve(c), &rig)?;
-        let mut supports = Vec::new();
-        let mut stiff = Vec::new();
-        for j in 0..2 {
-            let amb = &rig.radial_amb[j];
-            let m = amb_plant::force::MagnetAxis::new(
-                amb.air_gap_m,
-                amb.pole_area_m2,
-                amb.turns_per_coil,
-                amb.pole_angle_deg,
-            );
-            let ax = &p.axes[2 * j];
-            let k =
-                m.ki_n_per_a(ax.bias_current_a) * ax.kp_a_per_m - m.ks_n_per_m(ax.bias_current_a);
-            let c = m.ki_n_per_a(ax.bias_current_a) * ax.kd_a_s_per_m;
-            stiff.push(json!({"z_m": amb.z_m, "stiffness_n_per_m": k, "damping_n_s_per_m": c}));
-            supports.push(amb_rotor::Support {
-                z_m: amb.z_m,
-                stiffness_n_per_m: k,
-                damping_n_s_per_m: c,
-            });
-        }
-        let sm = amb_rotor::supported_modes(&asm, &supports)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", a.rig.display()))?;
-        v["supports"] = json!(stiff);
-        v["supported_hz"] = json!(sm.freq_hz.iter().take(a.modes + 2).collect::<Vec<_>>());
-        if a.campbell_max_rpm > 0.0 {
-            let n = a.campbell_steps.max(2);
-            let speeds: Vec<f64> = (0..n)
-                .map(|i| {
-                    a.campbell_max_rpm * i as f64 / (n - 1) as f64 * std::f64::consts::PI / 30.0
-                })
-                .collect();
-            let cd = amb_rotor::campbell(&asm, &supports, &speeds, a.modes + 2)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", a.rig.display()))?;
-            v["campbell"] = json!(cd
-                .iter()
-                .map(|p| json!({
-                    "speed_rpm": p.speed_rad_s * 30.0 / std::f64::consts::PI,
-                    "whirl_hz": p.whirl.iter().map(|w| w.0).collect::<Vec<_>>(),
-                    "forward": p.whirl.iter().map(|w| w.1).collect::<Vec<_>>(),
-                }))
-                .collect::<Vec<_>>());
-        }
+        model
+            .add_supported(&mut r, &p, a.modes, a.campbell_max_rpm, a.campbell_steps)
+            .map_err(refuse_input)?;
     }
+    let v = serde_json::to_value(&r)?;
     if a.json {
         print_json(&v, false);
     } else {
         println!(
             "{}: {:.3} kg, {:.3} m, {} nodes; free-free bending Hz: {}",
-            rig.name,
-            asm.mass_kg,
-            asm.length_m,
-            asm.node_z_m.len(),
-            v["free_free_hz"]
+            r.rig, r.mass_kg, r.length_m, r.nodes, v["free_free_hz"]
         );
         if let Some(s) = v.get("supported_hz") {
             println!("supported Hz (AMB stiffness ki kp - ks): {s}");
         }
-        println!("reduced model: {} modes per plane", plant.modal_dofs());
+        println!(
+            "reduced model: {} modes per plane",
+            r.reduced.modes_per_plane
+        );
     }
     Ok(())
 }
