@@ -1,15 +1,15 @@
 //! `amb sensitivity`: the ISO 14839-3 sensitivity function per axis,
 //! measured through the real loop (plant loop and controller loop over the
 //! in-process link, lockstep) and computed from the linearised closed-loop
-//! model ([`amb_hil::sens`]).
+//! model: the report is [`amb_hil::sens_report`]; this module parses the
+//! flags and prints.
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::Result;
-use serde_json::{json, Value};
+use serde_json::json;
 
-use amb_hil::sens::{self, MeasureConfig};
-use amb_signals::{AXES, AXIS_NAMES};
+use amb_hil::sens_report::{self, SensReport, SensReportErrorKind, SensRequest};
+use amb_signals::AXIS_NAMES;
 
 use crate::{print_json, refuse, resolve, usage};
 
@@ -72,227 +72,84 @@ fn parse_axes(s: &str) -> Result<Vec<usize>> {
     Ok(out)
 }
 
-/// Index and value of the largest `|S|` (dB) of a list.
-fn peak(freq_hz: &[f64], db: &[f64]) -> (f64, f64) {
-    let mut best = (f64::NEG_INFINITY, f64::NAN);
-    for (f, d) in freq_hz.iter().zip(db) {
-        if *d > best.0 {
-            best = (*d, *f);
-        }
-    }
-    best
-}
-
-/// Runs `amb sensitivity`; the JSON result.
-pub fn run(a: &SensitivityArgs) -> Result<Value> {
+/// Runs `amb sensitivity`; the report.
+pub fn run(a: &SensitivityArgs) -> Result<SensReport> {
     let rig_file = resolve(&a.rig);
     let mut rig = amb_config::load_rig(&rig_file)?;
     if let Some(b) = &a.board {
         crate::board::load(b)?.apply_to_rig(&mut rig, &rig_file.display().to_string())?;
     }
     let cp = amb_config::load_controller(&resolve(&a.ctrl), &rig)?;
-    let axes = parse_axes(&a.axes)?;
-    let nyq = 0.45 * rig.exchange_rate_hz;
-    if !(a.f_max_hz.is_finite() && a.f_max_hz > 0.0 && a.f_max_hz <= nyq) {
-        refuse!(
-            "--f-max-hz {} is out of range (allowed > 0 ..= {} Hz, 0.45 times the exchange rate)",
-            a.f_max_hz,
-            nyq
-        );
-    }
-    if !(a.f_min_hz.is_finite() && a.f_min_hz >= 0.1 && a.f_min_hz < a.f_max_hz) {
-        refuse!(
-            "--f-min-hz {} is out of range (allowed 0.1 ..< --f-max-hz {} Hz)",
-            a.f_min_hz,
-            a.f_max_hz
-        );
-    }
-    if !(1.0..=100.0).contains(&a.points_per_decade) {
-        refuse!(
-            "--points-per-decade {} is out of range (allowed 1 ..= 100)",
-            a.points_per_decade
-        );
-    }
-    let max_amp = axes
-        .iter()
-        .map(|&k| cp.axes[k].max_control_current_a)
-        .fold(f64::INFINITY, f64::min)
-        / 3.0;
-    if !(a.amplitude_a >= 1e-3 && a.amplitude_a <= max_amp) {
-        refuse!(
-            "--amplitude-a {} is out of range (allowed 0.001 ..= {} A, a third of the measured axes' max_control_current_a)",
-            a.amplitude_a,
-            amb_plant::round_significant(max_amp, 3, false)
-        );
-    }
-    if !(0.01..=10.0).contains(&a.settle_s) {
-        refuse!(
-            "--settle-s {} is out of range (allowed 0.01 ..= 10 s)",
-            a.settle_s
-        );
-    }
-    let model = sens::model(&rig, &cp).map_err(|e| {
-        usage::refused(format!(
-            "{} with {}: no linearised model: {e}",
-            a.rig.display(),
-            a.ctrl.display()
-        ))
-    })?;
-    let cfg = MeasureConfig {
+    let req = SensRequest {
+        axes: parse_axes(&a.axes)?,
         f_min_hz: a.f_min_hz,
         f_max_hz: a.f_max_hz,
         points_per_decade: a.points_per_decade,
         amplitude_a: a.amplitude_a,
         settle_s: a.settle_s,
-        ..Default::default()
     };
-    let t0 = Instant::now();
-    let mut out = Vec::with_capacity(AXES);
-    for &k in &axes {
-        // The model's peak on a fine grid (200 per decade) between the
-        // same limits: the true peak the tones may straddle. It is
-        // measured too, as one more tone, so the measured peak is the peak.
-        let decades = (a.f_max_hz / a.f_min_hz).log10();
-        let nf = (decades * 200.0).ceil() as usize + 1;
-        let fine: Vec<f64> = (0..nf)
-            .map(|i| a.f_min_hz * 10f64.powf(decades * i as f64 / (nf - 1) as f64))
-            .collect();
-        let fine_db: Vec<f64> = fine.iter().map(|f| sens::db(model.s_kk(k, *f))).collect();
-        let (pk_f, pk_f_hz) = peak(&fine, &fine_db);
-        let cfg = MeasureConfig {
-            extra_tone_hz: Some(pk_f_hz),
-            ..cfg
-        };
-        let m = sens::measure_axis(&rig, &cp, k, &cfg).map_err(anyhow::Error::msg)?;
-        let sm: Vec<_> = m.freq_hz.iter().map(|f| model.s_kk(k, *f)).collect();
-        let meas_db: Vec<f64> = m.s.iter().map(|s| sens::db(*s)).collect();
-        let model_db: Vec<f64> = sm.iter().map(|s| sens::db(*s)).collect();
-        let (pk_m, pk_m_hz) = peak(&m.freq_hz, &meas_db);
-        let (pk_k, pk_k_hz) = peak(&m.freq_hz, &model_db);
-        let diff = meas_db
-            .iter()
-            .zip(&model_db)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
-        let lin = |db: f64| 10f64.powf(db / 20.0);
-        let round = |v: &[f64], d: i32| -> Vec<f64> {
-            let s = 10f64.powi(d);
-            v.iter().map(|x| (x * s).round() / s).collect()
-        };
-        out.push(json!({
-            "axis": AXIS_NAMES[k],
-            "freq_hz": round(&m.freq_hz, 4),
-            "amplitude_a": round(&m.amplitude_a, 5),
-            "measured_db": round(&meas_db, 3),
-            "measured_phase_deg": round(&m.s.iter().map(|s| s.arg().to_degrees()).collect::<Vec<_>>(), 2),
-            "model_db": round(&model_db, 3),
-            "model_phase_deg": round(&sm.iter().map(|s| s.arg().to_degrees()).collect::<Vec<_>>(), 2),
-            "peak_db_measured": pk_m,
-            "peak_hz_measured": pk_m_hz,
-            "peak_abs_measured": lin(pk_m),
-            "peak_db_model": pk_k,
-            "peak_hz_model": pk_k_hz,
-            "peak_db_model_fine": pk_f,
-            "peak_hz_model_fine": pk_f_hz,
-            "max_abs_diff_db": diff,
-            "zone": sens::zone(lin(pk_m)),
-            "zone_model": sens::zone(lin(pk_f)),
-            "injection_clamped": m.injection_clamped,
-            "coil_limit_rows": m.coil_limit_rows,
-            "slew_limited_rows": m.slew_limited_rows,
-            "gap_clamped": m.gap_clamped,
-            "command_faults": m.command_faults,
-            "simulated_s": m.simulated_s,
-            "wall_s": m.wall_s,
-        }));
-    }
-    let lin_model: Vec<Value> = model
-        .magnets
-        .iter()
-        .zip(AXIS_NAMES)
-        .map(|(m, n)| {
-            json!({"axis": n, "ki_n_per_a": m.ki_n_per_a, "ks_n_per_m": m.kss_n_per_m, "static_control_current_a": m.ic0_a})
-        })
-        .collect();
-    Ok(json!({
-        "rig": rig.name,
-        "ctrl": a.ctrl.display().to_string(),
-        "link": "inproc",
-        "mode": "lockstep",
-        "injection": "control current after the controller, e = ic + d from the applied coil counts",
-        "f_min_hz": a.f_min_hz,
-        "f_max_hz": a.f_max_hz,
-        "points_per_decade": a.points_per_decade,
-        "amplitude_a": a.amplitude_a,
-        "settle_s": a.settle_s,
-        "operating_point": lin_model,
-        "axes": out,
-        "wall_s": t0.elapsed().as_secs_f64(),
-    }))
+    let (rig_name, ctrl_name) = (a.rig.display().to_string(), a.ctrl.display().to_string());
+    sens_report::run(&rig, &cp, &req, &rig_name, &ctrl_name).map_err(|e| match e.kind() {
+        SensReportErrorKind::Input => usage::refused(e),
+        SensReportErrorKind::Failed => anyhow::Error::msg(e.to_string()),
+    })
 }
 
 /// `amb sensitivity`: runs and prints (a table, or JSON with `--json`).
 pub fn main(a: &SensitivityArgs) -> Result<()> {
-    let v = run(a)?;
+    let r = run(a)?;
     if a.json {
-        print_json(&v, false);
+        print_json(&serde_json::to_value(&r)?, false);
         return Ok(());
     }
+    // As the JSON reads: a number that is not finite is null there, NaN here.
+    let n = |x: f64| if x.is_finite() { x } else { f64::NAN };
     println!(
         "sensitivity of {} ({} link, {}), {} .. {} Hz",
-        v["rig"], v["link"], v["mode"], a.f_min_hz, a.f_max_hz
+        json!(r.rig),
+        json!(r.link),
+        json!(r.mode),
+        a.f_min_hz,
+        a.f_max_hz
     );
-    for ax in v["axes"].as_array().into_iter().flatten() {
+    for ax in &r.axes {
         println!(
             "\naxis {}: peak measured {:.2} dB at {:.0} Hz (zone {}), model {:.2} dB at {:.0} Hz (fine grid {:.2} dB at {:.0} Hz, zone {}), max |diff| {:.3} dB; clamped {}, coil-limit rows {}, slew-limited rows {}, gap clamps {}; {:.1} s simulated in {:.1} s",
-            ax["axis"].as_str().unwrap_or("?"),
-            ax["peak_db_measured"].as_f64().unwrap_or(f64::NAN),
-            ax["peak_hz_measured"].as_f64().unwrap_or(f64::NAN),
-            ax["zone"].as_str().unwrap_or("?"),
-            ax["peak_db_model"].as_f64().unwrap_or(f64::NAN),
-            ax["peak_hz_model"].as_f64().unwrap_or(f64::NAN),
-            ax["peak_db_model_fine"].as_f64().unwrap_or(f64::NAN),
-            ax["peak_hz_model_fine"].as_f64().unwrap_or(f64::NAN),
-            ax["zone_model"].as_str().unwrap_or("?"),
-            ax["max_abs_diff_db"].as_f64().unwrap_or(f64::NAN),
-            ax["injection_clamped"],
-            ax["coil_limit_rows"],
-            ax["slew_limited_rows"],
-            ax["gap_clamped"],
-            ax["simulated_s"].as_f64().unwrap_or(f64::NAN),
-            ax["wall_s"].as_f64().unwrap_or(f64::NAN),
+            ax.axis,
+            n(ax.peak_db_measured),
+            n(ax.peak_hz_measured),
+            ax.zone,
+            n(ax.peak_db_model),
+            n(ax.peak_hz_model),
+            n(ax.peak_db_model_fine),
+            n(ax.peak_hz_model_fine),
+            ax.zone_model,
+            n(ax.max_abs_diff_db),
+            ax.injection_clamped,
+            ax.coil_limit_rows,
+            ax.slew_limited_rows,
+            ax.gap_clamped,
+            n(ax.simulated_s),
+            n(ax.wall_s),
         );
         println!(
             "{:>10} {:>9} {:>11} {:>12} {:>11} {:>12} {:>9}",
             "freq_hz", "amp_a", "meas_db", "meas_deg", "model_db", "model_deg", "diff_db"
         );
-        let col = |k: &str| -> Vec<f64> {
-            ax[k]
-                .as_array()
-                .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-                .unwrap_or_default()
-        };
-        let (f, amp, md, mp, kd, kp) = (
-            col("freq_hz"),
-            col("amplitude_a"),
-            col("measured_db"),
-            col("measured_phase_deg"),
-            col("model_db"),
-            col("model_phase_deg"),
-        );
-        for i in 0..f.len() {
+        for i in 0..ax.freq_hz.len() {
+            let (md, kd) = (n(ax.measured_db[i]), n(ax.model_db[i]));
             println!(
                 "{:>10.2} {:>9.4} {:>11.3} {:>12.2} {:>11.3} {:>12.2} {:>+9.3}",
-                f[i],
-                amp[i],
-                md[i],
-                mp[i],
-                kd[i],
-                kp[i],
-                md[i] - kd[i]
+                n(ax.freq_hz[i]),
+                n(ax.amplitude_a[i]),
+                md,
+                n(ax.measured_phase_deg[i]),
+                kd,
+                n(ax.model_phase_deg[i]),
+                md - kd
             );
         }
     }
-    println!("\ntotal {:.1} s", v["wall_s"].as_f64().unwrap_or(f64::NAN));
+    println!("\ntotal {:.1} s", n(r.wall_s));
     Ok(())
 }

@@ -19,6 +19,7 @@ pub mod nonlinear;
 pub mod plant_loop;
 pub mod rigflow;
 pub mod sens;
+pub mod sens_report;
 pub mod series;
 pub mod signal;
 pub mod sim;
