@@ -9,11 +9,9 @@ use amb_launch::{ExitKind, LaunchError};
 pub use amb_launch::setup::resolve;
 pub use amb_launch::{CommonArgs, CtrlArgs, LinkKind, PlantArgs};
 
-pub mod analysis;
 pub mod board_cmd;
 pub mod can;
 pub mod dynamics;
-pub mod rigflow;
 pub mod sensitivity;
 pub mod usage;
 

@@ -48,13 +48,13 @@ impl<T, E: fmt::Display> OrRefused<T> for Result<T, E> {
 }
 
 /// Whether `e` is a refused configuration: a [`ConfigRefused`], an
-/// [`amb_config::ConfigError`] or a [`crate::can::BusOverload`] anywhere in
-/// its chain.
+/// [`amb_config::ConfigError`] or an [`amb_board::bus_load::BusOverload`]
+/// anywhere in its chain.
 pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.is::<ConfigRefused>()
             || c.is::<amb_config::ConfigError>()
-            || c.is::<crate::can::BusOverload>()
+            || c.is::<amb_board::bus_load::BusOverload>()
     })
 }
 

@@ -7,7 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use serde_json::{json, Value};
 
-use amb_hil::analysis::Series;
+use amb_hil::series::{Series, SeriesError};
 use amb_hil::trace::TraceSink;
 use amb_hil::{sim, summary, Mode};
 
@@ -185,13 +185,11 @@ pub fn run(spec: &SimSpec) -> Result<Value> {
         .map_err(|e| LaunchError::io("writing the trace", e))?;
     let axes = series
         .axes(rig.period_s(), from_s, spec.lowpass_hz)
-        .map_err(|e| LaunchError::Refused(e.to_string()))?;
+        .map_err(series_error)?;
     let plots = match &spec.plot {
         Some(dir) => series
             .plot(dir, rig.period_s(), from_s, spec.lowpass_hz, &rig.name)
-            .map_err(|e| {
-                LaunchError::io("writing the plots", std::io::Error::other(e.to_string()))
-            })?,
+            .map_err(series_error)?,
         None => Vec::new(),
     };
     Ok(json!({
@@ -215,4 +213,14 @@ pub fn run(spec: &SimSpec) -> Result<Value> {
         "wall_s": wall,
         "realtime_factor": steps as f64 / rig.exchange_rate_hz / wall,
     }))
+}
+
+/// A refused `--lowpass-hz` is bad input; a plot not written, the machine's.
+fn series_error(e: SeriesError) -> LaunchError {
+    match e {
+        SeriesError::LowpassOutOfRange { .. } => LaunchError::Refused(e.to_string()),
+        SeriesError::Write { what, message } => {
+            LaunchError::io(what, std::io::Error::other(message))
+        }
+    }
 }

@@ -38,7 +38,9 @@
 //! filters, coil currents, time) and moves only the rotor's mechanical
 //! state: the controller's and the electrics' states of the perturbed copy
 //! are the reference's after every renormalisation.
-use amb_control::Controller;
+use std::fmt;
+
+use amb_control::{ControlError, Controller};
 use amb_dynamics::Flow;
 use amb_plant::{FlexPlant, RigParams, SpinProfile};
 use amb_signals::COILS;
@@ -54,6 +56,76 @@ pub const RIG_PARAMS: [&str; 5] = [
     "friction_coefficient",
     "tdb_clearance_m",
 ];
+
+/// Why a rig flow cannot be built or a parameter not set. Every variant is
+/// a bad input (a parameter, the rig or the controller file).
+#[derive(Debug)]
+pub enum RigFlowError {
+    /// The name is not one of [`RIG_PARAMS`].
+    UnknownParam {
+        /// The name given.
+        name: String,
+    },
+    /// `unbalance_kg_m` set on a rig without a finite-element rotor.
+    NoFlexibleRotor,
+    /// `unbalance_kg_m` set on a rig without `[[unbalance]]` entries.
+    NoUnbalance,
+    /// The spin speed is outside 60 ..= 1e6 r/min in magnitude.
+    SpeedOutOfRange {
+        /// The speed given, r/min.
+        speed_rpm: f64,
+    },
+    /// The rig or the controller file does not fit (the plant or the
+    /// controller refused it).
+    Config(amb_config::ConfigError),
+    /// The controller refused its parameters.
+    Controller {
+        /// The controller file's name.
+        origin: String,
+        /// The controller's reason.
+        source: ControlError,
+    },
+    /// No finite-element node at a reported station.
+    NoNode {
+        /// The station (`TDB1`, `TDB2`, `disk`, `mid-span`).
+        what: &'static str,
+        /// Its axial position, m.
+        z_m: f64,
+    },
+}
+
+impl fmt::Display for RigFlowError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RigFlowError::UnknownParam { name } => write!(
+                f,
+                "{name:?} is not a rig parameter (allowed: {})",
+                RIG_PARAMS.join(", ")
+            ),
+            RigFlowError::NoFlexibleRotor => f.write_str("the rig has no finite-element rotor"),
+            RigFlowError::NoUnbalance => f.write_str("the rig has no [[unbalance]] to set"),
+            RigFlowError::SpeedOutOfRange { speed_rpm } => write!(
+                f,
+                "speed_rpm {speed_rpm} is out of range (allowed 60 ..= 1e6 r/min in magnitude)"
+            ),
+            RigFlowError::Config(e) => write!(f, "{e}"),
+            RigFlowError::Controller { origin, source } => write!(f, "{origin}: {source}"),
+            RigFlowError::NoNode { what, z_m } => {
+                write!(f, "no FE node at the {what} (z = {z_m} m)")
+            }
+        }
+    }
+}
+
+impl std::error::Error for RigFlowError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RigFlowError::Config(e) => Some(e),
+            RigFlowError::Controller { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
 
 /// What a rig flow is built from (cheap to clone; [`RigSpec::build`]
 /// assembles and reduces the FE model).
@@ -77,7 +149,7 @@ pub struct RigSpec {
 
 impl RigSpec {
     /// Set a swept parameter (one of [`RIG_PARAMS`]).
-    pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), String> {
+    pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), RigFlowError> {
         let c = &mut self.rig.touchdown.contact;
         match name {
             "speed_rpm" => self.speed_rpm = value,
@@ -89,19 +161,18 @@ impl RigSpec {
                     .rig
                     .flexible
                     .as_mut()
-                    .ok_or("the rig has no finite-element rotor")?;
+                    .ok_or(RigFlowError::NoFlexibleRotor)?;
                 if fx.unbalance.is_empty() {
-                    return Err("the rig has no [[unbalance]] to set".into());
+                    return Err(RigFlowError::NoUnbalance);
                 }
                 for u in &mut fx.unbalance {
                     u.mass_eccentricity_kg_m = value;
                 }
             }
             _ => {
-                return Err(format!(
-                    "{name:?} is not a rig parameter (allowed: {})",
-                    RIG_PARAMS.join(", ")
-                ))
+                return Err(RigFlowError::UnknownParam {
+                    name: name.to_string(),
+                })
             }
         }
         Ok(())
@@ -123,12 +194,10 @@ impl RigSpec {
     }
 
     /// Build the closed loop at rest (rotor centred, controller reset).
-    pub fn build(&self) -> Result<RigFlow, String> {
+    pub fn build(&self) -> Result<RigFlow, RigFlowError> {
         let rpm = self.speed_rpm;
         if !(rpm.is_finite() && rpm.abs() >= 60.0 && rpm.abs() <= 1e6) {
-            return Err(format!(
-                "speed_rpm {rpm} is out of range (allowed 60 ..= 1e6 r/min in magnitude)"
-            ));
+            return Err(RigFlowError::SpeedOutOfRange { speed_rpm: rpm });
         }
         let f_rev = rpm.abs() / 60.0;
         let steps_per_rev = ((self.nominal_rate_hz / f_rev).round() as u64).max(16);
@@ -140,19 +209,22 @@ impl RigSpec {
         };
         rig.exchange_rate_hz = steps_per_rev as f64 * f_rev;
         let plant = FlexPlant::new(&rig)
-            .map_err(|e| amb_config::rig_error(&self.rig_origin, &e).to_string())?;
+            .map_err(|e| RigFlowError::Config(amb_config::rig_error(&self.rig_origin, &e)))?;
         let cp = amb_config::parse_controller(&self.ctrl_text, &self.ctrl_origin, &rig)
-            .map_err(|e| e.to_string())?;
-        let ctrl = Controller::new(&cp).map_err(|e| format!("{}: {e}", self.ctrl_origin))?;
+            .map_err(RigFlowError::Config)?;
+        let ctrl = Controller::new(&cp).map_err(|source| RigFlowError::Controller {
+            origin: self.ctrl_origin.clone(),
+            source,
+        })?;
         let red = plant.reduced();
         let disk_z = rig
             .flexible
             .as_ref()
             .and_then(|f| f.rotor.disks.first().map(|d| d.z_m))
             .unwrap_or(0.5 * (rig.radial_amb[0].z_m + rig.radial_amb[1].z_m));
-        let row = |z: f64, what: &str| {
+        let row = |z: f64, what: &'static str| {
             red.translation_row_at(z)
-                .ok_or_else(|| format!("no FE node at the {what} (z = {z} m)"))
+                .ok_or(RigFlowError::NoNode { what, z_m: z })
         };
         // Nearest node to mid-span when there is no disk.
         let disk_row = row(disk_z, "disk").or_else(|_| {

@@ -1,14 +1,74 @@
 //! What `amb sim` reports about a run's displacements: per sensor axis the
 //! peak-to-peak amplitude (after an optional zero-phase low-pass, as the
 //! seed paper filtered at 5 Hz) and the dominant frequency, from a chosen
-//! time on.
+//! time on; and the PNG figures of the run (time traces and orbits). The
+//! signal processing is [`crate::analysis`].
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
 
-use amb_hil::analysis::{decimate, dominant_hz, lowpass_zero_phase, peak_to_peak};
-use amb_hil::trace::TraceRow;
+use serde::Serialize;
+
 use amb_signals::{AXES, AXIS_NAMES};
-use anyhow::Result;
-use serde_json::{json, Map, Value};
-use std::path::Path;
+
+use crate::analysis::{decimate, dominant_hz, lowpass_zero_phase, peak_to_peak};
+use crate::trace::TraceRow;
+
+/// Why no figures or plots.
+#[derive(Debug)]
+pub enum SeriesError {
+    /// The low-pass cut-off is not below half the exchange rate.
+    LowpassOutOfRange {
+        /// The cut-off asked for, Hz.
+        lowpass_hz: f64,
+        /// Half the exchange rate, Hz.
+        limit_hz: f64,
+    },
+    /// Creating the plot directory or writing a PNG failed.
+    Write {
+        /// `creating DIR` or `writing FILE`.
+        what: String,
+        /// The reason.
+        message: String,
+    },
+}
+
+impl SeriesError {
+    /// Whether the error is a bad input (a refused `--lowpass-hz`) rather
+    /// than a failed write.
+    pub fn is_input_error(&self) -> bool {
+        matches!(self, SeriesError::LowpassOutOfRange { .. })
+    }
+}
+
+impl fmt::Display for SeriesError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SeriesError::LowpassOutOfRange {
+                lowpass_hz,
+                limit_hz,
+            } => write!(
+                f,
+                "--lowpass-hz {lowpass_hz} is out of range (allowed: below half the exchange rate, {limit_hz} Hz)"
+            ),
+            SeriesError::Write { what, message } => write!(f, "{what}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for SeriesError {}
+
+/// The figures of one axis.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct AxisFigures {
+    /// Peak-to-peak displacement, um.
+    pub peak_to_peak_um: f64,
+    /// Dominant frequency (spectrum after decimation to about 1 kHz), Hz;
+    /// `None` for a record too short or flat.
+    pub dominant_hz: Option<f64>,
+    /// Mean displacement, um.
+    pub mean_um: f64,
+}
 
 /// The true displacement at the sensor planes, per tick.
 pub struct Series {
@@ -36,11 +96,19 @@ impl Series {
     }
 
     /// Axis `k`, low-passed if asked, m.
-    pub fn filtered(&self, k: usize, dt_s: f64, lowpass_hz: Option<f64>) -> Result<Vec<f64>> {
+    pub fn filtered(
+        &self,
+        k: usize,
+        dt_s: f64,
+        lowpass_hz: Option<f64>,
+    ) -> Result<Vec<f64>, SeriesError> {
         Ok(match lowpass_hz {
             Some(f) => {
                 if f >= 0.5 / dt_s {
-                    crate::refuse!("--lowpass-hz {f} is out of range (allowed: below half the exchange rate, {} Hz)", 0.5 / dt_s);
+                    return Err(SeriesError::LowpassOutOfRange {
+                        lowpass_hz: f,
+                        limit_hz: 0.5 / dt_s,
+                    });
                 }
                 lowpass_zero_phase(&self.disp_m[k], dt_s, f)
             }
@@ -48,14 +116,19 @@ impl Series {
         })
     }
 
-    /// `{axis: {peak_to_peak_um, dominant_hz, mean_um}}` from `from_s` on.
-    pub fn axes(&self, dt_s: f64, from_s: f64, lowpass_hz: Option<f64>) -> Result<Value> {
+    /// `{axis: figures}` from `from_s` on.
+    pub fn axes(
+        &self,
+        dt_s: f64,
+        from_s: f64,
+        lowpass_hz: Option<f64>,
+    ) -> Result<BTreeMap<String, AxisFigures>, SeriesError> {
         let start = self
             .t_s
             .iter()
             .position(|&t| t >= from_s)
             .unwrap_or(self.t_s.len());
-        let mut m = Map::new();
+        let mut m = BTreeMap::new();
         for (k, name) in AXIS_NAMES.iter().enumerate() {
             let y = self.filtered(k, dt_s, lowpass_hz)?;
             let y = &y[start..];
@@ -72,14 +145,14 @@ impl Series {
             };
             m.insert(
                 name.to_string(),
-                json!({
-                    "peak_to_peak_um": peak_to_peak(y) * 1e6,
-                    "dominant_hz": dom,
-                    "mean_um": mean * 1e6,
-                }),
+                AxisFigures {
+                    peak_to_peak_um: peak_to_peak(y) * 1e6,
+                    dominant_hz: dom,
+                    mean_um: mean * 1e6,
+                },
             );
         }
-        Ok(Value::Object(m))
+        Ok(m)
     }
 
     /// PNG plots into `dir` (created), in the manner of the seed paper's
@@ -94,14 +167,18 @@ impl Series {
         from_s: f64,
         lowpass_hz: Option<f64>,
         title: &str,
-    ) -> Result<Vec<std::path::PathBuf>> {
+    ) -> Result<Vec<PathBuf>, SeriesError> {
         use amb_plot::{write_png, Figure, Line, Panel};
+        let failed = |what: String, e: &dyn fmt::Display| SeriesError::Write {
+            what,
+            message: e.to_string(),
+        };
         std::fs::create_dir_all(dir)
-            .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+            .map_err(|e| failed(format!("creating {}", dir.display()), &e))?;
         let um = |v: &[f64]| v.iter().map(|x| x * 1e6).collect::<Vec<f64>>();
         let filt: Vec<Vec<f64>> = (0..AXES)
             .map(|k| self.filtered(k, dt_s, lowpass_hz))
-            .collect::<Result<_>>()?;
+            .collect::<Result<_, _>>()?;
         let label = match lowpass_hz {
             Some(f) => format!("low-passed {f} Hz"),
             None => "raw".to_string(),
@@ -135,7 +212,7 @@ impl Series {
                 )
             },
         )
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", f.display()))?;
+        .map_err(|e| failed(format!("writing {}", f.display()), &e))?;
         out.push(f);
         let start = self.t_s.iter().position(|&t| t >= from_s).unwrap_or(0);
         for (plane, (kx, ky)) in [(1, (0, 1)), (2, (2, 3))] {
@@ -152,7 +229,7 @@ impl Series {
             ));
             let f = dir.join(format!("orbit_amb{plane}.png"));
             write_png(&f, &Figure::new(format!("{title}: orbit"), vec![p]))
-                .map_err(|e| anyhow::anyhow!("writing {}: {e}", f.display()))?;
+                .map_err(|e| failed(format!("writing {}", f.display()), &e))?;
             out.push(f);
         }
         Ok(out)
