@@ -110,3 +110,9 @@ pub fn guest_can_lockstep(fd: bool, duration_s: &str, extra: &[&str]) -> Option<
     }
     guest_amb(&args)
 }
+
+/// The numbers of the JSON array `v` (panics on anything else).
+pub fn f64s(v: &Value) -> Vec<f64> {
+    let a = v.as_array().unwrap_or_else(|| panic!("not an array: {v}"));
+    a.iter().map(|x| x.as_f64().unwrap()).collect()
+}

@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::process::{Command, Stdio};
 
-use amb_integration_tests::{amb_json, bin_dir, root};
+use amb_integration_tests::{amb_json, bin_dir, f64s, root};
 
 #[test]
 fn amb_modal_reports_the_seed_rigs_mass_length_and_bending_frequencies() {
@@ -17,24 +17,14 @@ fn amb_modal_reports_the_seed_rigs_mass_length_and_bending_frequencies() {
     ]);
     let mass = v["mass_kg"].as_f64().unwrap();
     let len = v["length_m"].as_f64().unwrap();
-    let ff: Vec<f64> = v["free_free_hz"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let ff = f64s(&v["free_free_hz"]);
     assert!((mass - 5.25).abs() <= 0.05, "{v}");
     assert!((len - 0.84).abs() < 1e-9, "{v}");
     assert!((ff[0] / 150.0 - 1.0).abs() <= 0.05, "{v}");
     assert!(ff.windows(2).all(|w| w[0] < w[1]), "lowest first: {ff:?}");
     // Supported on the AMBs' proportional stiffness: two rigid-body modes
     // below the first bending mode, which the support stiffens.
-    let sup: Vec<f64> = v["supported_hz"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let sup = f64s(&v["supported_hz"]);
     assert!(sup[1] < ff[0] && sup[2] > ff[0], "{sup:?} vs {ff:?}");
     // 7 free-free modes up to 2 kHz, a static correction at each AMB and
     // each TDB plane.

@@ -349,31 +349,18 @@ fn stale_iceoryx2_resources_are_cleaned_and_instances_do_not_interfere() {
     // alone.
     let clean = hil("inproc", "lockstep", "0.5", &[]);
     let other = format!("other-{}", std::process::id());
+    fn ipc(instance: &str) -> Vec<&str> {
+        let mut args = vec!["hil", "--link", "iceoryx2", "--duration", "0.5"];
+        args.extend(["--json", "--instance", instance]);
+        args
+    }
     let beside = Command::new(bin.join("amb"))
-        .args([
-            "hil",
-            "--link",
-            "iceoryx2",
-            "--duration",
-            "0.5",
-            "--json",
-            "--instance",
-            &other,
-        ])
+        .args(ipc(&other))
         .current_dir(root())
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    let v = amb_json(&[
-        "hil",
-        "--link",
-        "iceoryx2",
-        "--duration",
-        "0.5",
-        "--json",
-        "--instance",
-        &instance,
-    ]);
+    let v = amb_json(&ipc(&instance));
     let out = beside.wait_with_output().unwrap();
     assert!(out.status.success());
     let w: Value =

@@ -6,7 +6,7 @@
 //! onto the touchdown bearings and a lift-off from rest.
 use std::path::PathBuf;
 
-use amb_integration_tests::{amb_json, root};
+use amb_integration_tests::{amb_json, f64s, root};
 use serde_json::Value;
 
 const RIG: &str = "configs/rigs/seed001.toml";
@@ -18,39 +18,35 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
+/// `amb sweep --system rig` of the seed001 rig and controller over
+/// `speed_rpm` (`[from, to, steps]`), with the analysis settings
+/// `[transient, samples, lyapunov intervals]` and `extra` arguments: its
+/// JSON summary.
+fn rig_sweep(range: [&str; 3], analysis: [&str; 3], extra: &[&str]) -> Value {
+    let ([from, to, steps], [transient, samples, lyapunov]) = (range, analysis);
+    let mut args = vec!["sweep", "--system", "rig", "--rig", RIG, "--ctrl", CTRL];
+    args.extend([
+        "--param",
+        "speed_rpm",
+        "--from",
+        from,
+        "--to",
+        to,
+        "--steps",
+        steps,
+    ]);
+    args.extend(["--transient", transient, "--samples", samples]);
+    args.extend(["--lyapunov-intervals", lyapunov, "--no-progress", "--json"]);
+    args.extend_from_slice(extra);
+    amb_json(&args)
+}
+
 /// One sweep point at `rpm` with the README's analysis settings.
 fn point(rpm: &str) -> (Value, Value) {
     let out = tmp(&format!("point-{rpm}.json"));
     let o = out.to_str().unwrap();
-    let summary = amb_json(&[
-        "sweep",
-        "--system",
-        "rig",
-        "--rig",
-        RIG,
-        "--ctrl",
-        CTRL,
-        "--param",
-        "speed_rpm",
-        "--from",
-        rpm,
-        "--to",
-        rpm,
-        "--steps",
-        "1",
-        "--transient",
-        "500",
-        "--samples",
-        "300",
-        "--lyapunov-intervals",
-        "1000",
-        "--coord",
-        "tdb1_x",
-        "--no-progress",
-        "--out",
-        o,
-        "--json",
-    ]);
+    let extra = ["--coord", "tdb1_x", "--out", o];
+    let summary = rig_sweep([rpm, rpm, "1"], ["500", "300", "1000"], &extra);
     let file: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     (summary, file["points"][0].clone())
 }
@@ -93,12 +89,7 @@ fn quasi_periodic_point_at_7250_rpm() {
         per_interval.abs() <= 0.01,
         "{lambda} ({per_interval} per rev)"
     );
-    let s: Vec<f64> = p["samples"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let s = f64s(&p["samples"]);
     let (lo, hi) = s
         .iter()
         .fold((f64::MAX, f64::MIN), |a, &x| (a.0.min(x), a.1.max(x)));
@@ -117,60 +108,26 @@ fn chaotic_point_at_3000_rpm() {
 
 #[test]
 fn a_rig_sweep_in_four_shards_merges_to_the_whole_runs_bytes() {
-    let common = |out: &PathBuf, shard: Option<&str>| -> Vec<String> {
-        let mut v: Vec<String> = [
-            "sweep",
-            "--system",
-            "rig",
-            "--rig",
-            RIG,
-            "--ctrl",
-            CTRL,
-            "--param",
-            "speed_rpm",
-            "--from",
-            "1500",
-            "--to",
-            "2100",
-            "--steps",
-            "7",
-            "--transient",
-            "40",
-            "--samples",
-            "20",
-            "--lyapunov-intervals",
-            "40",
-            "--no-progress",
-            "--jobs",
-            "2",
-            "--json",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.extend(["--out".to_string(), out.to_str().unwrap().to_string()]);
+    let sweep = |out: &PathBuf, shard: Option<&str>| {
+        let mut extra = vec!["--jobs", "2", "--out", out.to_str().unwrap()];
         if let Some(s) = shard {
-            v.extend(["--shard".to_string(), s.to_string()]);
+            extra.extend(["--shard", s]);
         }
-        v
-    };
-    let run = |args: Vec<String>| {
-        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-        amb_json(&a)
+        rig_sweep(["1500", "2100", "7"], ["40", "20", "40"], &extra)
     };
     let whole = tmp("whole.json");
-    run(common(&whole, None));
+    sweep(&whole, None);
     let mut shards = Vec::new();
     for i in 0..4 {
         let f = tmp(&format!("shard-{i}.json"));
-        run(common(&f, Some(&format!("{i}/4"))));
+        sweep(&f, Some(&format!("{i}/4")));
         shards.push(f);
     }
     let merged = tmp("merged.json");
-    let mut args = vec!["sweep".to_string(), "merge".to_string()];
-    args.extend(shards.iter().rev().map(|p| p.to_str().unwrap().to_string()));
-    args.extend(["--out".to_string(), merged.to_str().unwrap().to_string()]);
-    run(args);
+    let mut args = vec!["sweep", "merge"];
+    args.extend(shards.iter().rev().map(|p| p.to_str().unwrap()));
+    args.extend(["--out", merged.to_str().unwrap()]);
+    amb_json(&args);
     let (a, b) = (
         std::fs::read(&whole).unwrap(),
         std::fs::read(&merged).unwrap(),

@@ -13,9 +13,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use amb_dynamics::sweep::resolve_threads;
-use amb_dynamics::{
-    analyse_point, run_sweep, ClassifyOptions, Lorenz, PointOptions, SweepPoint, SweepSpec,
-};
+use amb_dynamics::{analyse_point, run_sweep, Lorenz, PointOptions, SweepPoint, SweepSpec};
 use criterion::{Criterion, Throughput};
 
 const STEPS: usize = 16;
@@ -35,10 +33,8 @@ fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
     let opts = PointOptions {
         transient_intervals: 100,
         samples: 100,
-        coord: 0,
         lyapunov_intervals: 2000,
-        d0: 1e-8,
-        classify: ClassifyOptions::default(),
+        ..Default::default()
     };
     analyse_point(i, v, &l, &opts)
 }

@@ -13,8 +13,8 @@ mod fuzzkit;
 use std::path::Path;
 
 use amb_dynamics::{
-    analyse_point, run_sweep, ClassifyOptions, Lorenz, PointOptions, Shard, SweepError, SweepFile,
-    SweepPoint, SweepSpec,
+    analyse_point, run_sweep, Lorenz, PointOptions, Shard, SweepError, SweepFile, SweepPoint,
+    SweepSpec,
 };
 use fuzzkit::{fuzz_text, names_origin, Dialect, Seed, Verdict};
 use serde_json::json;
@@ -25,10 +25,8 @@ fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
     let opts = PointOptions {
         transient_intervals: 50,
         samples: 12,
-        coord: 0,
         lyapunov_intervals: 100,
-        d0: 1e-8,
-        classify: ClassifyOptions::default(),
+        ..Default::default()
     };
     analyse_point(i, v, &l, &opts)
 }

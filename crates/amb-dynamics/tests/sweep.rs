@@ -2,8 +2,8 @@
 use std::path::{Path, PathBuf};
 
 use amb_dynamics::{
-    analyse_point, merge, merge_files, run_sweep, ClassifyOptions, Lorenz, MotionKind,
-    PointOptions, Shard, SweepError, SweepFile, SweepPoint, SweepSpec,
+    analyse_point, merge, merge_files, run_sweep, Lorenz, MotionKind, PointOptions, Shard,
+    SweepError, SweepFile, SweepPoint, SweepSpec,
 };
 use serde_json::json;
 
@@ -22,10 +22,8 @@ fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
     let opts = PointOptions {
         transient_intervals: 100,
         samples: 50,
-        coord: 0,
         lyapunov_intervals: 200,
-        d0: 1e-8,
-        classify: ClassifyOptions::default(),
+        ..Default::default()
     };
     analyse_point(i, v, &l, &opts)
 }

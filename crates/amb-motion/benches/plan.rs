@@ -7,27 +7,27 @@ use amb_motion::plan::{admissible, plan_axis, plan_sync, AxisTask, Limits, State
 use std::hint::black_box;
 use std::time::Instant;
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
-    }
+use amb_testkit::XorShift as Rng;
+
+/// Random admissible states.
+trait Random {
+    fn state(&mut self, l: &Limits, target: bool, rest: bool) -> State;
+}
+
+impl Random for Rng {
     fn state(&mut self, l: &Limits, target: bool, rest: bool) -> State {
         loop {
             let s = State {
-                p: 4.0 * self.next() - 2.0,
+                p: 4.0 * self.next_f64() - 2.0,
                 v: if rest {
                     0.0
                 } else {
-                    l.v_max * (2.0 * self.next() - 1.0)
+                    l.v_max * (2.0 * self.next_f64() - 1.0)
                 },
                 a: if rest {
                     0.0
                 } else {
-                    l.a_max * (2.0 * self.next() - 1.0)
+                    l.a_max * (2.0 * self.next_f64() - 1.0)
                 },
             };
             if admissible(s, l, target).is_ok() {

@@ -6,18 +6,16 @@
 
 use amb_motion::plan::{admissible, plan_axis, plan_sync, AxisTask, Limits, Plan1, State};
 
-/// xorshift64*: deterministic test randomness.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
+// Deterministic test randomness.
+use amb_testkit::XorShift as Rng;
+
+/// Random limits and admissible states.
+trait Random {
+    fn limits(&mut self) -> Limits;
+    fn state(&mut self, l: &Limits, target: bool, zero_v: bool, zero_a: bool) -> State;
+}
+
+impl Random for Rng {
     fn limits(&mut self) -> Limits {
         Limits {
             v_max: 10f64.powf(self.range(-1.0, 1.0)),
@@ -138,7 +136,7 @@ fn rest_to_rest_durations_equal_the_closed_form() {
             a: 0.0,
         };
         // distances across all regimes (tiny to long)
-        let d = 10f64.powf(r.range(-4.0, 1.5)) * if r.next() < 0.5 { -1.0 } else { 1.0 };
+        let d = 10f64.powf(r.range(-4.0, 1.5)) * if r.next_f64() < 0.5 { -1.0 } else { 1.0 };
         let s1 = State {
             p: s0.p + d,
             v: 0.0,

@@ -13,3 +13,22 @@ mod closed_loop;
 
 pub use alloc::{assert_counter_counts, count_allocations, CountingAlloc};
 pub use closed_loop::{bias_command, OnePeriodDelay, Tick};
+
+/// xorshift64*: deterministic test randomness (not for anything else).
+#[derive(Clone, Copy, Debug)]
+pub struct XorShift(pub u64);
+
+impl XorShift {
+    /// The next number, uniform in `[0, 1)` (53 bits).
+    pub fn next_f64(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The next number, uniform in `[lo, hi)`.
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next_f64()
+    }
+}
