@@ -44,6 +44,22 @@ fn seed() -> Seed {
     Seed { a, amb, outputs }
 }
 
+/// `reduce` of `a` to the modes up to `max_freq_hz` with static corrections
+/// at `input_nodes`.
+fn reduce_to(
+    a: &Assembled,
+    max_freq_hz: f64,
+    input_nodes: Vec<usize>,
+) -> Result<PlaneModel, amb_rotor::RotorError> {
+    reduce(
+        a,
+        &Reduction {
+            max_freq_hz,
+            input_nodes,
+        },
+    )
+}
+
 fn check_modal(p: &PlaneModel, a: &Assembled) {
     let m = &a.plane_mt + &a.plane_mr;
     let n = p.n();
@@ -71,22 +87,10 @@ fn reduced_receptance_matches_full_and_beats_plain_truncation() {
     let s = seed();
     let f = log_space(1.0, 1000.0, 400);
     let full = receptance_full(&s.a, &s.amb, &s.outputs, &f);
-    let red = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2500.0,
-            input_nodes: s.outputs.clone(),
-        },
-    )
+    let red = reduce_to(&s.a, 2500.0, s.outputs.clone())
     .unwrap();
     check_modal(&red, &s.a);
-    let trunc = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2500.0,
-            input_nodes: vec![],
-        },
-    )
+    let trunc = reduce_to(&s.a, 2500.0, vec![])
     .unwrap();
     let modes = free_free_modes(&s.a);
     let kept = modes.freq_hz.iter().filter(|&&f| f <= 2500.0).count();
@@ -117,33 +121,15 @@ fn reduced_receptance_matches_full_and_beats_plain_truncation() {
 #[test]
 fn duplicate_inputs_are_dropped_not_fatal() {
     let s = seed();
-    let once = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2000.0,
-            input_nodes: s.amb.clone(),
-        },
-    )
+    let once = reduce_to(&s.a, 2000.0, s.amb.clone())
     .unwrap();
-    let twice = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2000.0,
-            input_nodes: vec![s.amb[0], s.amb[1], s.amb[0], s.amb[1]],
-        },
-    )
+    let twice = reduce_to(&s.a, 2000.0, vec![s.amb[0], s.amb[1], s.amb[0], s.amb[1]])
     .unwrap();
     assert_eq!(once.n(), twice.n());
     for (a, b) in once.omega_rad_s.iter().zip(&twice.omega_rad_s) {
         assert!((a - b).abs() <= 1e-9 * b.max(1.0));
     }
-    let e = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2000.0,
-            input_nodes: vec![1000],
-        },
-    )
+    let e = reduce_to(&s.a, 2000.0, vec![1000])
     .unwrap_err();
     assert_eq!(e.field, "reduction.input_nodes[0]");
 }
@@ -154,13 +140,7 @@ fn duplicate_inputs_are_dropped_not_fatal() {
 #[test]
 fn reduced_loads_reproduce_rigid_body_inertia() {
     let s = seed();
-    let p = reduce(
-        &s.a,
-        &Reduction {
-            max_freq_hz: 2500.0,
-            input_nodes: s.amb.clone(),
-        },
-    )
+    let p = reduce_to(&s.a, 2500.0, s.amb.clone())
     .unwrap();
     // The rigid modes are in the basis, so sum over modes of (Phi^T M e)^2 =
     // e^T M e exactly.
@@ -204,13 +184,7 @@ fn contact_at_the_tdbs_needs_their_static_correction() {
     let f = log_space(1.0, 1000.0, 300);
     let full = receptance_full(&s.a, &tdb, &tdb, &f);
     let err = |inputs: Vec<usize>| {
-        let red = reduce(
-            &s.a,
-            &Reduction {
-                max_freq_hz: 2000.0,
-                input_nodes: inputs,
-            },
-        )
+        let red = reduce_to(&s.a, 2000.0, inputs)
         .unwrap();
         worst(&receptance(&red, &tdb, &tdb, &f), &full, &f).0
     };

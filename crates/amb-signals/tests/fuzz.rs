@@ -130,55 +130,53 @@ fn tick_with_low(tick: u32, p: &[u8], be: bool) -> u32 {
     (tick & 0xFFFF_0000) | u16_at(p, 2, be) as u32
 }
 
-impl Msg for SensorSample {
-    fn random(rng: &mut Rng, tick: u32) -> Self {
-        let mut adc_counts = [0i16; AXES];
-        for c in adc_counts.iter_mut() {
-            *c = rng.u16() as i16;
+/// `Msg` for a message type with a tick field, `flags` and one array of
+/// 16-bit counts: random counts and flags (in that order), or the FD
+/// payload's counts from byte 4 on and its flags from the high nibble of
+/// byte 1.
+macro_rules! impl_msg {
+    ($ty:ident { $tick:ident, $counts:ident: [$el:ty; $n:expr] }, $on_wire:expr) => {
+        impl Msg for $ty {
+            fn random(rng: &mut Rng, tick: u32) -> Self {
+                let mut $counts = [0; $n];
+                for c in $counts.iter_mut() {
+                    *c = rng.u16() as $el;
+                }
+                $ty {
+                    $tick: tick,
+                    flags: rng.u16() & $on_wire,
+                    $counts,
+                }
+            }
+            fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self {
+                let mut $counts = [0; $n];
+                for (i, c) in $counts.iter_mut().enumerate() {
+                    *c = u16_at(p, 4 + 2 * i, be) as $el;
+                }
+                $ty {
+                    $tick: tick_with_low(tick, p, be),
+                    flags: (p[1] >> 4) as u16 & $on_wire,
+                    $counts,
+                }
+            }
         }
-        SensorSample {
-            tick,
-            flags: rng.u16() & SAMPLE_FLAGS_ON_WIRE,
-            adc_counts,
-        }
-    }
-    fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self {
-        let mut adc_counts = [0i16; AXES];
-        for (i, c) in adc_counts.iter_mut().enumerate() {
-            *c = u16_at(p, 4 + 2 * i, be) as i16;
-        }
-        SensorSample {
-            tick: tick_with_low(tick, p, be),
-            flags: (p[1] >> 4) as u16 & SAMPLE_FLAGS_ON_WIRE,
-            adc_counts,
-        }
-    }
+    };
 }
 
-impl Msg for CurrentCommand {
-    fn random(rng: &mut Rng, tick: u32) -> Self {
-        let mut coil_counts = [0u16; COILS];
-        for c in coil_counts.iter_mut() {
-            *c = rng.u16();
-        }
-        CurrentCommand {
-            answers_tick: tick,
-            flags: rng.u16() & COMMAND_FLAGS_ON_WIRE,
-            coil_counts,
-        }
-    }
-    fn from_fd_payload(p: &[u8], tick: u32, be: bool) -> Self {
-        let mut coil_counts = [0u16; COILS];
-        for (i, c) in coil_counts.iter_mut().enumerate() {
-            *c = u16_at(p, 4 + 2 * i, be);
-        }
-        CurrentCommand {
-            answers_tick: tick_with_low(tick, p, be),
-            flags: (p[1] >> 4) as u16 & COMMAND_FLAGS_ON_WIRE,
-            coil_counts,
-        }
-    }
-}
+impl_msg!(
+    SensorSample {
+        tick,
+        adc_counts: [i16; AXES]
+    },
+    SAMPLE_FLAGS_ON_WIRE
+);
+impl_msg!(
+    CurrentCommand {
+        answers_tick,
+        coil_counts: [u16; COILS]
+    },
+    COMMAND_FLAGS_ON_WIRE
+);
 
 /// Every kind of layout: both presets, max delta counters above 1,
 /// extended ids (explicit and derived data ids), ids at the top of the
