@@ -9,11 +9,14 @@
 //!
 //! A rig sweep case goes beside `lorenz_point` (same `run_sweep`, a rig
 //! flow in place of `Lorenz`).
+#[path = "../tests/lorenz/mod.rs"]
+mod lorenz;
+
 use std::hint::black_box;
 use std::time::Instant;
 
 use amb_dynamics::sweep::resolve_threads;
-use amb_dynamics::{analyse_point, run_sweep, Lorenz, PointOptions, SweepPoint, SweepSpec};
+use amb_dynamics::{run_sweep, SweepPoint, SweepSpec};
 use criterion::{Criterion, Throughput};
 
 const STEPS: usize = 16;
@@ -28,15 +31,7 @@ fn spec() -> SweepSpec {
 }
 
 fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
-    let mut l = Lorenz::classical();
-    l.set_param("rho", v)?;
-    let opts = PointOptions {
-        transient_intervals: 100,
-        samples: 100,
-        lyapunov_intervals: 2000,
-        ..Default::default()
-    };
-    analyse_point(i, v, &l, &opts)
+    lorenz::point(i, v, [100, 100, 2000])
 }
 
 fn sweep(threads: usize) -> Vec<SweepPoint> {

@@ -10,25 +10,16 @@
 #[path = "../../amb-signals/tests/fuzzkit/mod.rs"]
 mod fuzzkit;
 
+mod lorenz;
+
 use std::path::Path;
 
-use amb_dynamics::{
-    analyse_point, run_sweep, Lorenz, PointOptions, Shard, SweepError, SweepFile, SweepPoint,
-    SweepSpec,
-};
+use amb_dynamics::{run_sweep, Shard, SweepError, SweepFile, SweepPoint, SweepSpec};
 use fuzzkit::{fuzz_text, names_origin, Dialect, Seed, Verdict};
 use serde_json::json;
 
 fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
-    let mut l = Lorenz::classical();
-    l.set_param("rho", v)?;
-    let opts = PointOptions {
-        transient_intervals: 50,
-        samples: 12,
-        lyapunov_intervals: 100,
-        ..Default::default()
-    };
-    analyse_point(i, v, &l, &opts)
+    lorenz::point(i, v, [50, 12, 100])
 }
 
 /// The files of a small sweep: whole, and shard 1/3.

@@ -1,9 +1,10 @@
 //! Sweeps: values, shards, deterministic files, merge and its errors.
+mod lorenz;
+
 use std::path::{Path, PathBuf};
 
 use amb_dynamics::{
-    analyse_point, merge, merge_files, run_sweep, Lorenz, MotionKind, PointOptions, Shard,
-    SweepError, SweepFile, SweepPoint, SweepSpec,
+    merge, merge_files, run_sweep, MotionKind, Shard, SweepError, SweepFile, SweepPoint, SweepSpec,
 };
 use serde_json::json;
 
@@ -17,15 +18,7 @@ fn spec() -> SweepSpec {
 }
 
 fn lorenz_point(i: usize, v: f64) -> Result<SweepPoint, String> {
-    let mut l = Lorenz::classical();
-    l.set_param("rho", v)?;
-    let opts = PointOptions {
-        transient_intervals: 100,
-        samples: 50,
-        lyapunov_intervals: 200,
-        ..Default::default()
-    };
-    analyse_point(i, v, &l, &opts)
+    lorenz::point(i, v, [100, 50, 200])
 }
 
 fn context() -> serde_json::Value {
