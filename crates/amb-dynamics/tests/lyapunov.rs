@@ -91,11 +91,11 @@ fn same_bits_twice() {
     assert_eq!(a, b);
 }
 
-/// A flow that collapses onto a point: the two copies coincide and the
-/// result is an error, not ln(0) = -inf.
+/// A one-dimensional flow whose state becomes `self.1` after every
+/// interval (interval 1).
 #[derive(Clone)]
-struct Collapse(f64);
-impl Flow for Collapse {
+struct Jump(f64, f64);
+impl Flow for Jump {
     fn dim(&self) -> usize {
         1
     }
@@ -103,7 +103,7 @@ impl Flow for Collapse {
         out[0] = self.0;
     }
     fn advance(&mut self) {
-        self.0 = 0.0;
+        self.0 = self.1;
     }
     fn interval(&self) -> f64 {
         1.0
@@ -113,33 +113,19 @@ impl Flow for Collapse {
     }
 }
 
-/// A flow that blows up: NaN after a few intervals.
-#[derive(Clone)]
-struct Blowup(f64);
-impl Flow for Blowup {
-    fn dim(&self) -> usize {
-        1
-    }
-    fn state(&self, out: &mut [f64]) {
-        out[0] = self.0;
-    }
-    fn advance(&mut self) {
-        self.0 = f64::NAN;
-    }
-    fn interval(&self) -> f64 {
-        1.0
-    }
-    fn displace_from(&mut self, r: &Self, d: &[f64]) {
-        self.0 = r.0 + d[0];
-    }
-}
+/// A flow that collapses onto a point: the two copies coincide and the
+/// result is an error, not ln(0) = -inf.
+const COLLAPSE: Jump = Jump(1.0, 0.0);
+
+/// A flow that blows up: NaN after the first interval.
+const BLOWUP: Jump = Jump(1.0, f64::NAN);
 
 #[test]
 fn zero_and_non_finite_separations_are_errors_not_nan() {
-    let e = largest_lyapunov(&Collapse(1.0), opts(0, 10)).unwrap_err();
+    let e = largest_lyapunov(&COLLAPSE, opts(0, 10)).unwrap_err();
     assert_eq!(e, LyapunovError::ZeroSeparation { interval: 0 });
     assert!(e.to_string().contains("raise d0"), "{e}");
-    let e = largest_lyapunov(&Blowup(1.0), opts(0, 10)).unwrap_err();
+    let e = largest_lyapunov(&BLOWUP, opts(0, 10)).unwrap_err();
     assert!(
         matches!(e, LyapunovError::NonFinite { interval: 0, .. }),
         "{e:?}"

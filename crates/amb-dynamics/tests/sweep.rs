@@ -244,42 +244,44 @@ fn shard_parse_and_environment() {
         }
     };
     assert_eq!(Shard::from_env_with(env(&[])).unwrap(), None);
-    assert_eq!(
-        Shard::from_env_with(env(&[
-            ("SLURM_ARRAY_TASK_ID", "5"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
-            ("SLURM_ARRAY_TASK_COUNT", "8")
-        ]))
-        .unwrap(),
-        Some(Shard { index: 4, count: 8 })
-    );
-    assert_eq!(
-        Shard::from_env_with(env(&[
-            ("SLURM_ARRAY_TASK_ID", "3"),
-            ("SLURM_ARRAY_TASK_COUNT", "4")
-        ]))
-        .unwrap(),
-        Some(Shard { index: 3, count: 4 })
-    );
-    assert_eq!(
-        Shard::from_env_with(env(&[
-            ("JOB_COMPLETION_INDEX", "2"),
-            ("AMB_SHARD_COUNT", "6")
-        ]))
-        .unwrap(),
-        Some(Shard { index: 2, count: 6 })
-    );
-    // SLURM wins over Kubernetes variables.
-    assert_eq!(
-        Shard::from_env_with(env(&[
-            ("SLURM_ARRAY_TASK_ID", "0"),
-            ("SLURM_ARRAY_TASK_COUNT", "2"),
-            ("JOB_COMPLETION_INDEX", "1"),
-            ("AMB_SHARD_COUNT", "2")
-        ]))
-        .unwrap(),
-        Some(Shard { index: 0, count: 2 })
-    );
+    for (vars, index, count) in [
+        (
+            &[
+                ("SLURM_ARRAY_TASK_ID", "5"),
+                ("SLURM_ARRAY_TASK_MIN", "1"),
+                ("SLURM_ARRAY_TASK_COUNT", "8"),
+            ][..],
+            4,
+            8,
+        ),
+        (
+            &[
+                ("SLURM_ARRAY_TASK_ID", "3"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ][..],
+            3,
+            4,
+        ),
+        (
+            &[("JOB_COMPLETION_INDEX", "2"), ("AMB_SHARD_COUNT", "6")][..],
+            2,
+            6,
+        ),
+        // SLURM wins over Kubernetes variables.
+        (
+            &[
+                ("SLURM_ARRAY_TASK_ID", "0"),
+                ("SLURM_ARRAY_TASK_COUNT", "2"),
+                ("JOB_COMPLETION_INDEX", "1"),
+                ("AMB_SHARD_COUNT", "2"),
+            ][..],
+            0,
+            2,
+        ),
+    ] {
+        let got = Shard::from_env_with(env(vars)).unwrap();
+        assert_eq!(got, Some(Shard { index, count }), "{vars:?}");
+    }
     for (vars, needle) in [
         (
             &[("JOB_COMPLETION_INDEX", "2")][..],

@@ -66,28 +66,22 @@ fn main() {
     let rest: Vec<(State, State)> = (0..n)
         .map(|_| (r.state(&lim, false, true), r.state(&lim, true, true)))
         .collect();
-    let six: Vec<Vec<AxisTask>> = (0..256)
-        .map(|_| {
-            (0..6)
-                .map(|_| AxisTask {
-                    start: r.state(&lim, false, true),
-                    target: r.state(&lim, true, true),
-                    limits: lim,
-                })
-                .collect()
-        })
-        .collect();
-    let six_moving: Vec<Vec<AxisTask>> = (0..256)
-        .map(|_| {
-            (0..6)
-                .map(|_| AxisTask {
-                    start: r.state(&lim, false, false),
-                    target: r.state(&lim, true, false),
-                    limits: lim,
-                })
-                .collect()
-        })
-        .collect();
+    // 256 six-axis tasks, from rest to rest (`rest`) or moving.
+    let mut sync_tasks = |rest: bool| -> Vec<Vec<AxisTask>> {
+        (0..256)
+            .map(|_| {
+                (0..6)
+                    .map(|_| AxisTask {
+                        start: r.state(&lim, false, rest),
+                        target: r.state(&lim, true, rest),
+                        limits: lim,
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let six = sync_tasks(true);
+    let six_moving = sync_tasks(false);
 
     let base = median_ns(
         |i| {

@@ -87,11 +87,9 @@ fn reduced_receptance_matches_full_and_beats_plain_truncation() {
     let s = seed();
     let f = log_space(1.0, 1000.0, 400);
     let full = receptance_full(&s.a, &s.amb, &s.outputs, &f);
-    let red = reduce_to(&s.a, 2500.0, s.outputs.clone())
-    .unwrap();
+    let red = reduce_to(&s.a, 2500.0, s.outputs.clone()).unwrap();
     check_modal(&red, &s.a);
-    let trunc = reduce_to(&s.a, 2500.0, vec![])
-    .unwrap();
+    let trunc = reduce_to(&s.a, 2500.0, vec![]).unwrap();
     let modes = free_free_modes(&s.a);
     let kept = modes.freq_hz.iter().filter(|&&f| f <= 2500.0).count();
     assert_eq!(trunc.n(), kept);
@@ -121,16 +119,13 @@ fn reduced_receptance_matches_full_and_beats_plain_truncation() {
 #[test]
 fn duplicate_inputs_are_dropped_not_fatal() {
     let s = seed();
-    let once = reduce_to(&s.a, 2000.0, s.amb.clone())
-    .unwrap();
-    let twice = reduce_to(&s.a, 2000.0, vec![s.amb[0], s.amb[1], s.amb[0], s.amb[1]])
-    .unwrap();
+    let once = reduce_to(&s.a, 2000.0, s.amb.clone()).unwrap();
+    let twice = reduce_to(&s.a, 2000.0, vec![s.amb[0], s.amb[1], s.amb[0], s.amb[1]]).unwrap();
     assert_eq!(once.n(), twice.n());
     for (a, b) in once.omega_rad_s.iter().zip(&twice.omega_rad_s) {
         assert!((a - b).abs() <= 1e-9 * b.max(1.0));
     }
-    let e = reduce_to(&s.a, 2000.0, vec![1000])
-    .unwrap_err();
+    let e = reduce_to(&s.a, 2000.0, vec![1000]).unwrap_err();
     assert_eq!(e.field, "reduction.input_nodes[0]");
 }
 
@@ -140,8 +135,7 @@ fn duplicate_inputs_are_dropped_not_fatal() {
 #[test]
 fn reduced_loads_reproduce_rigid_body_inertia() {
     let s = seed();
-    let p = reduce_to(&s.a, 2500.0, s.amb.clone())
-    .unwrap();
+    let p = reduce_to(&s.a, 2500.0, s.amb.clone()).unwrap();
     // The rigid modes are in the basis, so sum over modes of (Phi^T M e)^2 =
     // e^T M e exactly.
     let mt: f64 = p.load_translation.iter().map(|x| x * x).sum();
@@ -184,8 +178,7 @@ fn contact_at_the_tdbs_needs_their_static_correction() {
     let f = log_space(1.0, 1000.0, 300);
     let full = receptance_full(&s.a, &tdb, &tdb, &f);
     let err = |inputs: Vec<usize>| {
-        let red = reduce_to(&s.a, 2000.0, inputs)
-        .unwrap();
+        let red = reduce_to(&s.a, 2000.0, inputs).unwrap();
         worst(&receptance(&red, &tdb, &tdb, &f), &full, &f).0
     };
     let amb_only = err(s.amb.clone());
