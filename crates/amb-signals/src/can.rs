@@ -1620,101 +1620,89 @@ mod tests {
         assert_eq!(CanLayout::FD.validate(), Ok(()));
         assert_eq!(CanLayout::default(), CanLayout::CLASSIC);
         assert_eq!(CanLayout::preset(true), CanLayout::FD);
+        type Check = fn(&LayoutError) -> bool;
+        let overlap: Check = |e| matches!(e, LayoutError::IdsOverlap { .. });
+        let range: Check = |e| matches!(e, LayoutError::IdOutOfRange { .. });
+        let clash_0x100: Check = |e| *e == LayoutError::DataIdClash { data_id: 0x100 };
+        let (c, f) = (CanLayout::CLASSIC, CanLayout::FD);
+        let cmd = |base: CanLayout, id: CanId| CanLayout {
+            command_base_id: id,
+            ..base
+        };
+        let explicit = |sensor_base, command_base| DataIds::Explicit {
+            sensor_base,
+            command_base,
+        };
+        let std_id = CanId::Standard;
+        let ext_id = CanId::Extended;
+        // Each layout and what `validate` must say: `None` Ok, `Some` this
+        // error.
+        let cases: [(CanLayout, Option<Check>); 15] = [
+            (cmd(c, std_id(0x101)), Some(overlap)),
+            (cmd(c, std_id(0x0FF)), Some(overlap)),
+            // Touching, not overlapping, is fine (each direction's status
+            // frame follows its message frames); an FD layout needs two ids
+            // each.
+            (cmd(c, std_id(0x103)), None),
+            (cmd(c, std_id(0x102)), Some(overlap)),
+            (cmd(f, std_id(0x112)), None),
+            (cmd(c, std_id(0x7FC)), Some(range)),
+            (cmd(c, std_id(0x7FB)), None),
+            (
+                CanLayout {
+                    sensor_base_id: std_id(0x800),
+                    ..f
+                },
+                Some(range),
+            ),
+            // Same number, different kinds: the ids do not overlap, but the
+            // derived data ids clash; explicit data ids resolve it.
+            (cmd(c, ext_id(0x100)), Some(clash_0x100)),
+            (
+                CanLayout {
+                    data_ids: explicit(0x100, 0x200),
+                    ..cmd(c, ext_id(0x100))
+                },
+                None,
+            ),
+            (cmd(c, ext_id(0x1_0100)), Some(clash_0x100)),
+            (
+                CanLayout {
+                    data_ids: explicit(5, 6),
+                    ..c
+                },
+                Some(|e| *e == LayoutError::DataIdClash { data_id: 6 }),
+            ),
+            (
+                CanLayout {
+                    data_ids: explicit(0, 0xFFFE),
+                    ..c
+                },
+                Some(|e| matches!(e, LayoutError::DataIdOutOfRange { .. })),
+            ),
+            (
+                CanLayout {
+                    max_delta_counter: 0,
+                    ..c
+                },
+                Some(|e| *e == LayoutError::MaxDeltaCounter(0)),
+            ),
+            (
+                CanLayout {
+                    max_delta_counter: 15,
+                    ..c
+                },
+                Some(|e| *e == LayoutError::MaxDeltaCounter(15)),
+            ),
+        ];
+        for (i, (l, check)) in cases.iter().enumerate() {
+            match (l.validate(), check) {
+                (Ok(()), None) => {}
+                (Err(e), Some(expected)) => assert!(expected(&e), "case {i}: {e}"),
+                (r, _) => panic!("case {i}: {r:?}"),
+            }
+        }
         let bad = |l: CanLayout| l.validate().unwrap_err();
-        let e = bad(CanLayout {
-            command_base_id: CanId::Standard(0x101),
-            ..CanLayout::CLASSIC
-        });
-        assert!(matches!(e, LayoutError::IdsOverlap { .. }), "{e}");
-        let e = bad(CanLayout {
-            command_base_id: CanId::Standard(0x0FF),
-            ..CanLayout::CLASSIC
-        });
-        assert!(matches!(e, LayoutError::IdsOverlap { .. }), "{e}");
-        // Touching, not overlapping, is fine (each direction's status
-        // frame follows its message frames); an FD layout needs two ids
-        // each.
-        let ok = CanLayout {
-            command_base_id: CanId::Standard(0x103),
-            ..CanLayout::CLASSIC
-        };
-        assert_eq!(ok.validate(), Ok(()));
-        let e = bad(CanLayout {
-            command_base_id: CanId::Standard(0x102),
-            ..CanLayout::CLASSIC
-        });
-        assert!(matches!(e, LayoutError::IdsOverlap { .. }), "{e}");
-        let ok = CanLayout {
-            command_base_id: CanId::Standard(0x112),
-            ..CanLayout::FD
-        };
-        assert_eq!(ok.validate(), Ok(()));
-        let e = bad(CanLayout {
-            command_base_id: CanId::Standard(0x7FC),
-            ..CanLayout::CLASSIC
-        });
-        assert!(matches!(e, LayoutError::IdOutOfRange { .. }), "{e}");
-        let ok = CanLayout {
-            command_base_id: CanId::Standard(0x7FB),
-            ..CanLayout::CLASSIC
-        };
-        assert_eq!(ok.validate(), Ok(()));
-        let e = bad(CanLayout {
-            sensor_base_id: CanId::Standard(0x800),
-            ..CanLayout::FD
-        });
-        assert!(matches!(e, LayoutError::IdOutOfRange { .. }), "{e}");
-        // Same number, different kinds: the ids do not overlap, but the
-        // derived data ids clash; explicit data ids resolve it.
-        let e = bad(CanLayout {
-            command_base_id: CanId::Extended(0x100),
-            ..CanLayout::CLASSIC
-        });
-        assert_eq!(e, LayoutError::DataIdClash { data_id: 0x100 });
-        let ok = CanLayout {
-            command_base_id: CanId::Extended(0x100),
-            data_ids: DataIds::Explicit {
-                sensor_base: 0x100,
-                command_base: 0x200,
-            },
-            ..CanLayout::CLASSIC
-        };
-        assert_eq!(ok.validate(), Ok(()));
-        let e = bad(CanLayout {
-            command_base_id: CanId::Extended(0x1_0100),
-            ..CanLayout::CLASSIC
-        });
-        assert_eq!(e, LayoutError::DataIdClash { data_id: 0x100 });
-        let e = bad(CanLayout {
-            data_ids: DataIds::Explicit {
-                sensor_base: 5,
-                command_base: 6,
-            },
-            ..CanLayout::CLASSIC
-        });
-        assert_eq!(e, LayoutError::DataIdClash { data_id: 6 });
-        let e = bad(CanLayout {
-            data_ids: DataIds::Explicit {
-                sensor_base: 0,
-                command_base: 0xFFFE,
-            },
-            ..CanLayout::CLASSIC
-        });
-        assert!(matches!(e, LayoutError::DataIdOutOfRange { .. }), "{e}");
-        assert_eq!(
-            bad(CanLayout {
-                max_delta_counter: 0,
-                ..CanLayout::CLASSIC
-            }),
-            LayoutError::MaxDeltaCounter(0)
-        );
-        assert_eq!(
-            bad(CanLayout {
-                max_delta_counter: 15,
-                ..CanLayout::CLASSIC
-            }),
-            LayoutError::MaxDeltaCounter(15)
-        );
         assert!(Encoder::<SensorSample>::new(&CanLayout {
             max_delta_counter: 0,
             ..CanLayout::FD

@@ -50,59 +50,58 @@ pub const SAMPLE_FRAME_LEN: usize = 16 + 12;
 /// Frame length of a command, bytes.
 pub const COMMAND_FRAME_LEN: usize = 26 + 12;
 
-impl ShmMessage for SensorSample {
-    const BODY_LEN: usize = 16;
-    const DIRECTION_ID: u16 = 0x5353;
-    type Frame = [u8; SAMPLE_FRAME_LEN];
-    fn zero_frame() -> Self::Frame {
-        [0; SAMPLE_FRAME_LEN]
-    }
-    fn write_body(&self, out: &mut [u8]) {
-        out[0..4].copy_from_slice(&self.tick.to_le_bytes());
-        out[4..6].copy_from_slice(&self.flags.to_le_bytes());
-        for (k, c) in self.adc_counts.iter().enumerate() {
-            out[6 + 2 * k..8 + 2 * k].copy_from_slice(&c.to_le_bytes());
+/// `ShmMessage` for a message type with a tick field, `flags` and one
+/// array of 16-bit counts: body = tick (4 bytes), flags (2), counts (2
+/// each), little-endian.
+macro_rules! impl_shm_message {
+    ($ty:ident { $tick:ident, $counts:ident: [$el:ident; $n:expr] }, $body_len:expr, $direction:expr, $frame_len:expr) => {
+        impl ShmMessage for $ty {
+            const BODY_LEN: usize = $body_len;
+            const DIRECTION_ID: u16 = $direction;
+            type Frame = [u8; $frame_len];
+            fn zero_frame() -> Self::Frame {
+                [0; $frame_len]
+            }
+            fn write_body(&self, out: &mut [u8]) {
+                out[0..4].copy_from_slice(&self.$tick.to_le_bytes());
+                out[4..6].copy_from_slice(&self.flags.to_le_bytes());
+                for (k, c) in self.$counts.iter().enumerate() {
+                    out[6 + 2 * k..8 + 2 * k].copy_from_slice(&c.to_le_bytes());
+                }
+            }
+            fn read_body(b: &[u8]) -> Self {
+                let mut $counts = [0; $n];
+                for (k, c) in $counts.iter_mut().enumerate() {
+                    *c = $el::from_le_bytes([b[6 + 2 * k], b[7 + 2 * k]]);
+                }
+                $ty {
+                    $tick: u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                    flags: u16::from_le_bytes([b[4], b[5]]),
+                    $counts,
+                }
+            }
         }
-    }
-    fn read_body(b: &[u8]) -> Self {
-        let mut adc_counts = [0i16; AXES];
-        for (k, c) in adc_counts.iter_mut().enumerate() {
-            *c = i16::from_le_bytes([b[6 + 2 * k], b[7 + 2 * k]]);
-        }
-        SensorSample {
-            tick: u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-            flags: u16::from_le_bytes([b[4], b[5]]),
-            adc_counts,
-        }
-    }
+    };
 }
 
-impl ShmMessage for CurrentCommand {
-    const BODY_LEN: usize = 26;
-    const DIRECTION_ID: u16 = 0x4343;
-    type Frame = [u8; COMMAND_FRAME_LEN];
-    fn zero_frame() -> Self::Frame {
-        [0; COMMAND_FRAME_LEN]
-    }
-    fn write_body(&self, out: &mut [u8]) {
-        out[0..4].copy_from_slice(&self.answers_tick.to_le_bytes());
-        out[4..6].copy_from_slice(&self.flags.to_le_bytes());
-        for (k, c) in self.coil_counts.iter().enumerate() {
-            out[6 + 2 * k..8 + 2 * k].copy_from_slice(&c.to_le_bytes());
-        }
-    }
-    fn read_body(b: &[u8]) -> Self {
-        let mut coil_counts = [0u16; COILS];
-        for (k, c) in coil_counts.iter_mut().enumerate() {
-            *c = u16::from_le_bytes([b[6 + 2 * k], b[7 + 2 * k]]);
-        }
-        CurrentCommand {
-            answers_tick: u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-            flags: u16::from_le_bytes([b[4], b[5]]),
-            coil_counts,
-        }
-    }
-}
+impl_shm_message!(
+    SensorSample {
+        tick,
+        adc_counts: [i16; AXES]
+    },
+    16,
+    0x5353,
+    SAMPLE_FRAME_LEN
+);
+impl_shm_message!(
+    CurrentCommand {
+        answers_tick,
+        coil_counts: [u16; COILS]
+    },
+    26,
+    0x4343,
+    COMMAND_FRAME_LEN
+);
 
 /// CRC-32 (IEEE 802.3): reflected polynomial 0xEDB88320, init and final
 /// xor 0xFFFFFFFF; `crc32(b"123456789") = 0xCBF43926`.
