@@ -120,24 +120,22 @@ pub trait Wire: ShmMessage + Debug + 'static {
     /// The payload's bytes.
     fn bytes(p: &Self::Payload) -> &[u8];
 }
-impl Wire for SensorSample {
-    type Payload = IoxSample;
-    fn wrap(frame: Self::Frame) -> IoxSample {
-        IoxSample(frame)
-    }
-    fn bytes(p: &IoxSample) -> &[u8] {
-        &p.0
-    }
+/// `Wire` for a message whose payload type wraps its frame.
+macro_rules! impl_wire {
+    ($msg:ty, $payload:ident) => {
+        impl Wire for $msg {
+            type Payload = $payload;
+            fn wrap(frame: Self::Frame) -> $payload {
+                $payload(frame)
+            }
+            fn bytes(p: &$payload) -> &[u8] {
+                &p.0
+            }
+        }
+    };
 }
-impl Wire for CurrentCommand {
-    type Payload = IoxCommand;
-    fn wrap(frame: Self::Frame) -> IoxCommand {
-        IoxCommand(frame)
-    }
-    fn bytes(p: &IoxCommand) -> &[u8] {
-        &p.0
-    }
-}
+impl_wire!(SensorSample, IoxSample);
+impl_wire!(CurrentCommand, IoxCommand);
 
 /// A session number that differs between two starts of a sender: process
 /// id and clock mixed.
