@@ -46,6 +46,23 @@ impl Random for Rng {
     }
 }
 
+/// `n` random cases from `seed`: limits, an admissible start and an
+/// admissible target, `(v = 0, a = 0)` for case `i` as `zero(i)` says.
+fn random_cases(
+    seed: u64,
+    n: usize,
+    zero: impl Fn(usize) -> (bool, bool),
+) -> impl Iterator<Item = (usize, Limits, State, State)> {
+    let mut r = Rng(seed);
+    (0..n).map(move |i| {
+        let l = r.limits();
+        let (zv, za) = zero(i);
+        let s0 = r.state(&l, false, zv, za);
+        let s1 = r.state(&l, true, zv, za);
+        (i, l, s0, s1)
+    })
+}
+
 /// Closed-form minimum time of a rest-to-rest double-S move (Biagiotti &
 /// Melchiorri, Trajectory Planning for Automatic Machines, sec. 3.4),
 /// written independently of the planner.
@@ -155,12 +172,8 @@ fn rest_to_rest_durations_equal_the_closed_form() {
 
 #[test]
 fn arbitrary_states_stay_within_limits_and_end_on_target() {
-    let mut r = Rng(0xdead_beef_cafe_f00d);
-    for i in 0..20000 {
-        let l = r.limits();
-        let (zv, za) = (i % 4 == 1, i % 4 == 2);
-        let s0 = r.state(&l, false, zv, za);
-        let s1 = r.state(&l, true, zv, za);
+    let zero = |i| (i % 4 == 1, i % 4 == 2);
+    for (i, l, s0, s1) in random_cases(0xdead_beef_cafe_f00d, 20000, zero) {
         let p = plan_axis(s0, s1, &l).unwrap_or_else(|e| panic!("case {i}: {e}"));
         check_plan(&p, s1, &l, &format!("case {i} {s0:?} -> {s1:?} {l:?}"));
     }
@@ -171,11 +184,7 @@ fn arbitrary_states_stay_within_limits_and_end_on_target() {
 /// arc (|a| = a_max, or a = 0 at |v| = v_max); at most 7 segments.
 #[test]
 fn optimal_profiles_have_the_bang_bang_structure() {
-    let mut r = Rng(42);
-    for i in 0..10000 {
-        let l = r.limits();
-        let s0 = r.state(&l, false, false, false);
-        let s1 = r.state(&l, true, false, false);
+    for (i, l, s0, s1) in random_cases(42, 10000, |_| (false, false)) {
         let p = plan_axis(s0, s1, &l).unwrap();
         assert!(
             p.segments().len() <= 7,
@@ -489,11 +498,7 @@ fn plan_command_reads_and_writes_the_documented_json() {
 /// though the planner reaches them through different profile families.
 #[test]
 fn minimum_time_is_invariant_under_time_reversal_and_mirroring() {
-    let mut r = Rng(99);
-    for i in 0..10000 {
-        let l = r.limits();
-        let s0 = r.state(&l, false, false, false);
-        let s1 = r.state(&l, true, false, false);
+    for (i, l, s0, s1) in random_cases(99, 10000, |_| (false, false)) {
         let t = plan_axis(s0, s1, &l).unwrap().duration_s();
         let rev = |s: State| State {
             p: s.p,
