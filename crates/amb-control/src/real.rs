@@ -54,12 +54,13 @@ pub trait Real:
     fn min(self, other: Self) -> Self;
 }
 
-/// `Real` for `f32` and `f64`: the `libm` functions of that width, the
-/// standard `is_finite`/`is_nan`/`max`/`min` (`f64::max`/`min` as before
-/// this trait existed: a bit-identical f64 path), `as` for the
-/// conversions (exact for `f64`, to nearest for `f32`).
+/// `Real` for `f32` and `f64`: the `libm` functions of that width
+/// (`libm`), the standard `is_finite`/`is_nan` (`test`) and `max`/`min`
+/// (`binary`; `f64::max`/`min` as before this trait existed: a
+/// bit-identical f64 path), `as` into the type (exact for `f64`, to
+/// nearest for `f32`) and `f64::from` out of it (exact).
 macro_rules! impl_real {
-    ($t:ident, $abs:ident, $sqrt:ident, $tan:ident, $round:ident) => {
+    ($t:ident, libm: [$($m:ident => $f:ident),*], test: [$($p:ident),*], binary: [$($b:ident),*]) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -69,45 +70,25 @@ macro_rules! impl_real {
                 x as $t
             }
             #[inline]
-            #[allow(clippy::unnecessary_cast)]
             fn to_f64(self) -> f64 {
-                self as f64
+                f64::from(self)
             }
-            #[inline]
-            fn abs(self) -> Self {
-                libm::$abs(self)
-            }
-            #[inline]
-            fn sqrt(self) -> Self {
-                libm::$sqrt(self)
-            }
-            #[inline]
-            fn tan(self) -> Self {
-                libm::$tan(self)
-            }
-            #[inline]
-            fn round(self) -> Self {
-                libm::$round(self)
-            }
-            #[inline]
-            fn is_finite(self) -> bool {
-                $t::is_finite(self)
-            }
-            #[inline]
-            fn is_nan(self) -> bool {
-                $t::is_nan(self)
-            }
-            #[inline]
-            fn max(self, other: Self) -> Self {
-                $t::max(self, other)
-            }
-            #[inline]
-            fn min(self, other: Self) -> Self {
-                $t::min(self, other)
-            }
+            $(#[inline] fn $m(self) -> Self { libm::$f(self) })*
+            $(#[inline] fn $p(self) -> bool { $t::$p(self) })*
+            $(#[inline] fn $b(self, other: Self) -> Self { $t::$b(self, other) })*
         }
     };
 }
 
-impl_real!(f64, fabs, sqrt, tan, round);
-impl_real!(f32, fabsf, sqrtf, tanf, roundf);
+impl_real!(
+    f64,
+    libm: [abs => fabs, sqrt => sqrt, tan => tan, round => round],
+    test: [is_finite, is_nan],
+    binary: [max, min]
+);
+impl_real!(
+    f32,
+    libm: [abs => fabsf, sqrt => sqrtf, tan => tanf, round => roundf],
+    test: [is_finite, is_nan],
+    binary: [max, min]
+);
