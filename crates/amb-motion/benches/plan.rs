@@ -7,27 +7,27 @@ use amb_motion::plan::{admissible, plan_axis, plan_sync, AxisTask, Limits, State
 use std::hint::black_box;
 use std::time::Instant;
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
-    }
+use amb_testkit::XorShift as Rng;
+
+/// Random admissible states.
+trait Random {
+    fn state(&mut self, l: &Limits, target: bool, rest: bool) -> State;
+}
+
+impl Random for Rng {
     fn state(&mut self, l: &Limits, target: bool, rest: bool) -> State {
         loop {
             let s = State {
-                p: 4.0 * self.next() - 2.0,
+                p: 4.0 * self.next_f64() - 2.0,
                 v: if rest {
                     0.0
                 } else {
-                    l.v_max * (2.0 * self.next() - 1.0)
+                    l.v_max * (2.0 * self.next_f64() - 1.0)
                 },
                 a: if rest {
                     0.0
                 } else {
-                    l.a_max * (2.0 * self.next() - 1.0)
+                    l.a_max * (2.0 * self.next_f64() - 1.0)
                 },
             };
             if admissible(s, l, target).is_ok() {
@@ -66,28 +66,22 @@ fn main() {
     let rest: Vec<(State, State)> = (0..n)
         .map(|_| (r.state(&lim, false, true), r.state(&lim, true, true)))
         .collect();
-    let six: Vec<Vec<AxisTask>> = (0..256)
-        .map(|_| {
-            (0..6)
-                .map(|_| AxisTask {
-                    start: r.state(&lim, false, true),
-                    target: r.state(&lim, true, true),
-                    limits: lim,
-                })
-                .collect()
-        })
-        .collect();
-    let six_moving: Vec<Vec<AxisTask>> = (0..256)
-        .map(|_| {
-            (0..6)
-                .map(|_| AxisTask {
-                    start: r.state(&lim, false, false),
-                    target: r.state(&lim, true, false),
-                    limits: lim,
-                })
-                .collect()
-        })
-        .collect();
+    // 256 six-axis tasks, from rest to rest (`rest`) or moving.
+    let mut sync_tasks = |rest: bool| -> Vec<Vec<AxisTask>> {
+        (0..256)
+            .map(|_| {
+                (0..6)
+                    .map(|_| AxisTask {
+                        start: r.state(&lim, false, rest),
+                        target: r.state(&lim, true, rest),
+                        limits: lim,
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let six = sync_tasks(true);
+    let six_moving = sync_tasks(false);
 
     let base = median_ns(
         |i| {
