@@ -2,9 +2,12 @@
 //! beside each profile (`configs/boards/<name>.dbc`) must describe exactly
 //! what the codec puts on the wire for that profile.
 use amb_config::board::Profile;
-use amb_signals::can::{encode_status, CanId, Encoder, MessageKind, Status, WireFrame};
+use amb_signals::can::{
+    encode_status, CanId, CanLayout, Encoder, MessageKind, Status, WireFrame,
+    COMMAND_FLAGS_ON_WIRE, SAMPLE_FLAGS_ON_WIRE,
+};
 use amb_signals::e2e::E2eTx;
-use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample, AXIS_NAMES};
+use amb_signals::{command_flags, sample_flags, CurrentCommand, Scaling, SensorSample, AXIS_NAMES};
 
 /// A DBC that does not describe what the codec sends for a profile (or
 /// that cannot be read). Its `Display` names the message and signal.
@@ -24,7 +27,39 @@ impl std::error::Error for DbcMismatch {}
 /// byte order, signedness, factors and units, and the values of every
 /// signal in encoded frames.
 pub fn check_dbc(p: &Profile, dbc: &str) -> Result<(), DbcMismatch> {
-    check(p, dbc).map_err(DbcMismatch)
+    let e = Expect {
+        layouts: &[p.layout],
+        scaling: p.scaling,
+        board_node: "AMB_BOARD",
+        status: true,
+    };
+    check(&e, dbc).map_err(DbcMismatch)
+}
+
+/// Checks the codec's own DBC (`configs/can/amb.dbc`: the sample and
+/// command frames of both presets, [`CanLayout::CLASSIC`] and
+/// [`CanLayout::FD`], sent by `AMB_PLANT` and `AMB_CTRL`, no status frames)
+/// at `scaling`, as [`check_dbc`] checks a profile's.
+pub fn check_codec_dbc(scaling: Scaling, dbc: &str) -> Result<(), DbcMismatch> {
+    let e = Expect {
+        layouts: &[CanLayout::CLASSIC, CanLayout::FD],
+        scaling,
+        board_node: "AMB_PLANT",
+        status: false,
+    };
+    check(&e, dbc).map_err(DbcMismatch)
+}
+
+/// What a DBC must describe.
+struct Expect<'a> {
+    /// The frames of these layouts.
+    layouts: &'a [CanLayout],
+    /// Factors of the sensor (m) and coil current (A) signals.
+    scaling: Scaling,
+    /// The node on the sensor side (sender of the sample frames).
+    board_node: &'a str,
+    /// With the board status and controller heartbeat frames.
+    status: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -233,22 +268,25 @@ fn expected(
 /// lengths, senders, frame format, E2E data ids), every bit covered once,
 /// byte order, signedness, factors and units, and the values of every
 /// signal in encoded frames.
-fn check(p: &Profile, dbc: &str) -> Result<(), String> {
+fn check(e: &Expect, dbc: &str) -> Result<(), String> {
     let (msgs, attrs) = parse_dbc(dbc)?;
-    let l = &p.layout;
     let attr = |name: &str, id: CanId| {
         attrs
             .iter()
             .find(|(a, i, _)| a == name && *i == id.raw())
             .map(|(_, _, v)| v.clone())
     };
-    // (kind, slot, status frame?)
+    // (layout, kind, slot, status frame?)
     let mut want = Vec::new();
-    for kind in [MessageKind::Sensor, MessageKind::Command] {
-        for k in 0..l.frames(kind) {
-            want.push((kind, k, false));
+    for l in e.layouts {
+        for kind in [MessageKind::Sensor, MessageKind::Command] {
+            for k in 0..l.frames(kind) {
+                want.push((l, kind, k, false));
+            }
+            if e.status {
+                want.push((l, kind, l.frames(kind), true));
+            }
         }
-        want.push((kind, l.frames(kind), true));
     }
     ensure(msgs.len() == want.len(), || {
         format!(
@@ -257,7 +295,7 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
             want.len()
         )
     })?;
-    for (kind, slot, status) in want {
+    for (l, kind, slot, status) in want {
         let id = if status {
             l.status_id(kind)
         } else {
@@ -276,8 +314,8 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
             format!("{}: length {} (codec {len})", m.name, m.len)
         })?;
         let (tx, rx) = match kind {
-            MessageKind::Sensor => ("AMB_BOARD", "AMB_CTRL"),
-            MessageKind::Command => ("AMB_CTRL", "AMB_BOARD"),
+            MessageKind::Sensor => (e.board_node, "AMB_CTRL"),
+            MessageKind::Command => ("AMB_CTRL", e.board_node),
         };
         ensure(m.sender == tx, || {
             format!("{}: sender {}", m.name, m.sender)
@@ -322,7 +360,8 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
         for (b, n) in cover.iter().enumerate() {
             ensure(*n == 1, || format!("{}: bit {b} covered {n} times", m.name))?;
         }
-        for round in 0..4u32 {
+        // Each flag alone, then all flags the wire carries.
+        for round in 0..5u32 {
             let s = SensorSample {
                 tick: 0x0003_8421 + round,
                 flags: [
@@ -330,6 +369,7 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
                     sample_flags::END,
                     sample_flags::FAULT,
                     sample_flags::AMP_OFF,
+                    SAMPLE_FLAGS_ON_WIRE,
                 ][round as usize],
                 adc_counts: [-12_345, 23_456, -1, 32_767, -32_768],
             };
@@ -340,14 +380,15 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
                     command_flags::READY,
                     command_flags::ENABLE,
                     command_flags::FAULT,
+                    COMMAND_FLAGS_ON_WIRE,
                 ][round as usize],
                 coil_counts: [
                     1, 258, 515, 772, 1029, 40_000, 50_001, 60_002, 65_535, 12_345,
                 ],
             };
             let st = Status {
-                state: 1 + round as u8,
-                flags: [0, 1, 2, 4][round as usize],
+                state: 1 + (round % 4) as u8,
+                flags: [0, 1, 2, 4, 0][round as usize],
                 rejected: 0x1234 + round as u16,
                 tick16: 0xBEE0 + round as u16,
             };
@@ -373,10 +414,13 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
                 format!("{}: codec id {}", m.name, frame.id)
             })?;
             for sg in &m.signals {
-                let (_, field) = sg
+                let (prefix, field) = sg
                     .name
                     .split_once('_')
                     .ok_or(format!("signal name {}", sg.name))?;
+                ensure(m.name.ends_with(prefix), || {
+                    format!("signal {} in {}", sg.name, m.name)
+                })?;
                 let (w, signed) = expected(field, kind, status, &frame, counter, &s, &c, &st)?;
                 ensure(sg.signed == signed, || format!("{}: signedness", sg.name))?;
                 let got = extract(frame.payload(), sg);
@@ -389,9 +433,9 @@ fn check(p: &Profile, dbc: &str) -> Result<(), String> {
                 let (f, u) = if status {
                     (1.0, "")
                 } else if AXIS_NAMES.contains(&field) {
-                    (p.scaling.sensor_m_per_count, "m")
+                    (e.scaling.sensor_m_per_count, "m")
                 } else if field.starts_with("I_") {
-                    (p.scaling.current_a_per_count, "A")
+                    (e.scaling.current_a_per_count, "A")
                 } else {
                     (1.0, "")
                 };
@@ -437,6 +481,22 @@ mod tests {
         v.sort();
         assert!(v.len() >= 2, "at least two board profiles");
         v
+    }
+
+    #[test]
+    fn the_codec_dbc_matches_the_codec() {
+        let dbc = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/can/amb.dbc"),
+        )
+        .unwrap();
+        let scaling = Scaling {
+            sensor_m_per_count: 1e-7,
+            current_a_per_count: 1e-3,
+        };
+        check_codec_dbc(scaling, &dbc).unwrap_or_else(|e| panic!("configs/can/amb.dbc: {e}"));
+        // A board's DBC is not the codec's.
+        let (_, _, board_dbc) = shipped().into_iter().next().unwrap();
+        assert!(check_codec_dbc(scaling, &board_dbc).is_err());
     }
 
     #[test]
