@@ -243,7 +243,7 @@ pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plan
     let origin = resolve(&args.rig).display().to_string();
     let mut plant = amb_plant::Plant::new(rig).map_err(|e| amb_config::rig_error(&origin, &e))?;
     if let Some(m) = &args.motion {
-        let motion = amb_motion::Motion::load(&resolve(m)).or_refused()?;
+        let motion = amb_config::load_motion(&resolve(m)).or_refused()?;
         motion
             .check_sampling(rig.exchange_rate_hz)
             .map_err(|e| usage::refused(format!("{}: {e}", resolve(m).display())))?;

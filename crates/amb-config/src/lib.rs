@@ -1,9 +1,10 @@
-//! TOML configuration: rig and controller files (and, through
-//! [`parse_toml`], the CAN link file), validated at load with one error
-//! type naming file, key, value and allowed range. One module per file kind
-//! ([`rig`], [`controller`]); [`error`] holds [`ConfigError`] and the
-//! mapping of TOML errors; [`resolve`] finds a file named on the command
-//! line.
+//! Every file the project reads: rig, controller, motion and platform
+//! files (and, through [`parse_toml`], the CAN link file), validated at
+//! load with one error type naming file, key, value and allowed range. One
+//! module per file kind ([`rig`], [`controller`], [`motion`], [`platform`]);
+//! [`error`] holds [`ConfigError`] and the mapping of TOML errors;
+//! [`resolve`] finds a file named on the command line. This is the only
+//! crate that depends on `toml`.
 //!
 //! # Conventions
 //!
@@ -123,15 +124,35 @@
 //! y1/y2 setpoints, at both TDB planes; z within the axial clearance); the
 //! landing targets within the clearances; coil current limits at most the
 //! amplifier's.
+//!
+//! # Motion file (`configs/motion/*.toml`)
+//!
+//! Read key by key into an [`amb_motion::Motion`] ([`load_motion`]): one
+//! of `[zhang2023]` (the seed's cases), `[[component]]` (harmonic, half-sine
+//! and trapezoid profiles), `[move]` (jerk-limited moves through
+//! `[[move.pose]]`) or `[replay]` (a pose CSV, read too); the format is in
+//! amb-motion's README. Errors as above (`component[0].period_s: value -10
+//! is outside the allowed range (0, 1000000] s`); an error in a replay's
+//! CSV names the CSV as its file.
+//!
+//! # Platform file (`configs/platform/*.toml`)
+//!
+//! One flat table, [`amb_motion::platform::PlatformConfig`]'s fields, into
+//! a checked [`amb_motion::platform::Platform`] ([`load_platform`]);
+//! `amb motion check` loads both files ([`platform::check_files`]).
 #![forbid(unsafe_code)]
 
 pub mod controller;
 pub mod error;
+pub mod motion;
+pub mod platform;
 pub mod rig;
 
 mod resolve;
 
 pub use controller::{load_controller, parse_controller};
 pub use error::{format_number, key_span, parse_toml, read, ConfigError, ConfigErrorKind};
+pub use motion::{load_motion, parse_motion};
+pub use platform::{load_platform, parse_platform};
 pub use resolve::resolve;
 pub use rig::{check_rig, load_rig, parse_rig, rig_error};

@@ -139,7 +139,8 @@ fn p2p(v: &[[f64; AXES]], k: usize, from: usize) -> f64 {
 
 #[test]
 fn two_sub_steps_agree_with_twenty_in_the_seed_case_2_closed_loop() {
-    let m = Motion::load(&configs().join("motion/zhang2023-case2-15deg-5s.toml")).unwrap();
+    let m =
+        amb_config::load_motion(&configs().join("motion/zhang2023-case2-15deg-5s.toml")).unwrap();
     let coarse = rig();
     assert_eq!(
         coarse.substeps, 2,
@@ -189,7 +190,9 @@ fn two_sub_steps_agree_with_twenty_in_the_seed_case_2_closed_loop() {
 #[test]
 fn closed_loop_under_base_motion_is_bit_for_bit_repeatable() {
     let r = rig();
-    let m = Motion::load(&configs().join("motion/zhang2023-case3-10deg-5s-50mm-1hz.toml")).unwrap();
+    let m =
+        amb_config::load_motion(&configs().join("motion/zhang2023-case3-10deg-5s-50mm-1hz.toml"))
+            .unwrap();
     let a = closed_loop(&r, &m, 1.0);
     let b = closed_loop(&r, &m, 1.0);
     assert!(a

@@ -230,7 +230,7 @@ fn main() {
     let fctrl_p =
         amb_config::load_controller(&cfg.join("controllers/zhang2023.toml"), &frig).unwrap();
     let motion =
-        amb_motion::Motion::load(&cfg.join("motion/zhang2023-case2-15deg-5s.toml")).unwrap();
+        amb_config::load_motion(&cfg.join("motion/zhang2023-case2-15deg-5s.toml")).unwrap();
     let mut fe = amb_plant::FlexPlant::new(&frig).unwrap();
     let mut fctrl = Controller::new(&fctrl_p).unwrap();
     let mut fcmd = CurrentCommand::default();

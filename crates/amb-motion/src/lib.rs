@@ -10,21 +10,21 @@
 //! A motion is a composition of rigid [`Component`]s (rotations about a
 //! fixed centre, translations), each driven by a scalar [`Profile`]
 //! (harmonic, shock pulse, jerk-limited plan, replayed spline), applied to
-//! the rest pose of B. See the crate README for the motion file format,
-//! [`plan`] for the jerk-limited planner and [`platform`] for the 6-UPS
-//! robot.
+//! the rest pose of B. See the crate README for the motion file format
+//! (read by `amb_config::motion`, as the platform file by
+//! `amb_config::platform`: this crate parses no files), [`plan`] for the
+//! jerk-limited planner and [`platform`] for the 6-UPS robot.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-mod file;
 pub mod math;
 pub mod plan;
 pub mod platform;
 pub mod profile;
 pub mod replay;
 
-pub use plan::plan_command;
-pub use platform::check_command;
+pub use plan::{plan_command, PlanCommandError, PlanCommandErrorKind};
+pub use platform::{check_report, CheckReport};
 pub use profile::Profile;
 
 use math::{add, cross, mul_m, mul_tv, mul_v, rot, scale, sub, IDENTITY, M3, V3};
@@ -201,7 +201,7 @@ impl Motion {
     /// periods, every half-sine pulse half as many. The error names the
     /// component (`component[i]`, in the order of the file), its value and
     /// the allowed range.
-    pub fn check_sampling(&self, exchange_rate_hz: f64) -> Result<(), String> {
+    pub fn check_sampling(&self, exchange_rate_hz: f64) -> Result<(), SamplingError> {
         let t = 1.0 / exchange_rate_hz;
         let n = MIN_EXCHANGE_PERIODS_PER_MOTION_PERIOD;
         for (i, c) in self.components.iter().enumerate() {
@@ -219,10 +219,13 @@ impl Motion {
                 _ => continue,
             };
             if value < need * t * (1.0 - 1e-12) {
-                return Err(format!(
-                    "component[{i}] {what} = {value} s must be at least {} s, {need} exchange periods at {exchange_rate_hz} Hz (the rig's interface.exchange_rate_hz or --rate): the plant takes the base state once per period and interpolates it linearly",
-                    need * t
-                ));
+                return Err(SamplingError {
+                    component: i,
+                    what,
+                    value_s: value,
+                    periods: need,
+                    exchange_rate_hz,
+                });
             }
         }
         Ok(())
@@ -237,24 +240,6 @@ impl Motion {
             components: Vec::new(),
             duration_hint_s: 0.0,
         }
-    }
-
-    /// Parse a motion file's text; `origin` (the file name) is used in
-    /// errors, and as the directory against which a replay's CSV path is
-    /// resolved.
-    pub fn parse(text: &str, origin: &str) -> Result<Self, MotionError> {
-        file::parse(text, origin)
-    }
-
-    /// Read and parse a motion file.
-    pub fn load(path: &std::path::Path) -> Result<Self, MotionError> {
-        let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MotionError {
-            file: origin.clone(),
-            key: String::new(),
-            message: format!("cannot read the file: {e}"),
-        })?;
-        Self::parse(&text, &origin)
     }
 
     /// The base state at time `t_s` (s, >= 0). No allocation.
@@ -293,26 +278,43 @@ impl Motion {
     }
 }
 
-/// A motion file that could not be used: names the file, the key, the
-/// value and what is allowed.
+/// A motion too fast for an exchange rate ([`Motion::check_sampling`]):
+/// `component[i] period = 0.0005 s must be at least 0.001 s, 10 exchange
+/// periods at 10000 Hz (...)`.
 #[derive(Clone, Debug, PartialEq)]
-pub struct MotionError {
-    /// File (or other origin) of the text.
-    pub file: String,
-    /// Dotted key, e.g. `rotation[0].amplitude_deg`.
-    pub key: String,
-    /// What is wrong, with the value and the allowed range.
-    pub message: String,
+pub struct SamplingError {
+    /// The component, in the order of the motion file.
+    pub component: usize,
+    /// `"period"` (harmonic) or `"pulse duration"` (half-sine).
+    pub what: &'static str,
+    /// Its period or pulse duration, s.
+    pub value_s: f64,
+    /// Exchange periods it must span at least.
+    pub periods: f64,
+    /// The exchange rate, Hz.
+    pub exchange_rate_hz: f64,
 }
 
-impl std::fmt::Display for MotionError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.key.is_empty() {
-            write!(f, "{}: {}", self.file, self.message)
-        } else {
-            write!(f, "{}: {}: {}", self.file, self.key, self.message)
-        }
+impl SamplingError {
+    /// The shortest period or pulse duration allowed, s.
+    pub fn min_s(&self) -> f64 {
+        self.periods * (1.0 / self.exchange_rate_hz)
     }
 }
 
-impl std::error::Error for MotionError {}
+impl std::fmt::Display for SamplingError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "component[{}] {} = {} s must be at least {} s, {} exchange periods at {} Hz (the rig's interface.exchange_rate_hz or --rate): the plant takes the base state once per period and interpolates it linearly",
+            self.component,
+            self.what,
+            self.value_s,
+            self.min_s(),
+            self.periods,
+            self.exchange_rate_hz
+        )
+    }
+}
+
+impl std::error::Error for SamplingError {}

@@ -172,16 +172,22 @@ impl Plan1 {
 const REL_TOL: f64 = 1e-9;
 
 /// Is a state admissible for these limits (see the module doc)?
-pub fn admissible(s: State, lim: &Limits, as_target: bool) -> Result<(), String> {
+pub fn admissible(s: State, lim: &Limits, as_target: bool) -> Result<(), PlanError> {
     let tol = 1.0 + REL_TOL;
     if !(s.p.is_finite() && s.v.is_finite() && s.a.is_finite()) {
-        return Err("state is not finite".into());
+        return Err(PlanError("state is not finite".into()));
     }
     if s.v.abs() > lim.v_max * tol {
-        return Err(format!("velocity {} exceeds v_max {}", s.v, lim.v_max));
+        return Err(PlanError(format!(
+            "velocity {} exceeds v_max {}",
+            s.v, lim.v_max
+        )));
     }
     if s.a.abs() > lim.a_max * tol {
-        return Err(format!("acceleration {} exceeds a_max {}", s.a, lim.a_max));
+        return Err(PlanError(format!(
+            "acceleration {} exceeds a_max {}",
+            s.a, lim.a_max
+        )));
     }
     let vb = if as_target {
         s.v - s.a * s.a.abs() / (2.0 * lim.j_max)
@@ -189,7 +195,7 @@ pub fn admissible(s: State, lim: &Limits, as_target: bool) -> Result<(), String>
         s.v + s.a * s.a.abs() / (2.0 * lim.j_max)
     };
     if vb.abs() > lim.v_max * tol {
-        return Err(format!(
+        return Err(PlanError(format!(
             "velocity {} with acceleration {} {} |v| <= v_max {} at jerk limit {} (velocity {} where a = 0)",
             s.v,
             s.a,
@@ -197,7 +203,7 @@ pub fn admissible(s: State, lim: &Limits, as_target: bool) -> Result<(), String>
             lim.v_max,
             lim.j_max,
             vb
-        ));
+        )));
     }
     Ok(())
 }
@@ -1034,47 +1040,52 @@ impl AxisTrajectory {
 /// `amb motion plan`: read the JSON problem, return the JSON answer (see
 /// the crate README). `sample_dt_s` (s, > 0) adds the sampled trajectory:
 /// `"t_s": [...]` and per dof `"p"`, `"v"`, `"a"`, `"j"` arrays.
-pub fn plan_command(stdin_json: &str, sample_dt_s: Option<f64>) -> Result<String, String> {
+pub fn plan_command(
+    stdin_json: &str,
+    sample_dt_s: Option<f64>,
+) -> Result<String, PlanCommandError> {
     use serde_json::{json, Value};
-    let v: Value =
-        serde_json::from_str(stdin_json).map_err(|e| format!("input is not JSON: {e}"))?;
+    use PlanCommandErrorKind::{BadProblem, BadSample, NoPlan, NotJson};
+    let bad = |m: &str| PlanCommandError::new(BadProblem, m);
+    let v: Value = serde_json::from_str(stdin_json)
+        .map_err(|e| PlanCommandError::new(NotJson, format!("input is not JSON: {e}")))?;
     let obj = v
         .as_object()
-        .ok_or("input must be an object {\"dofs\": [...]}")?;
+        .ok_or_else(|| bad("input must be an object {\"dofs\": [...]}"))?;
     for k in obj.keys() {
         if k != "dofs" {
-            return Err(format!("unknown key `{k}` (expected only `dofs`)"));
+            return Err(bad(&format!("unknown key `{k}` (expected only `dofs`)")));
         }
     }
     let dofs = obj
         .get("dofs")
         .and_then(|d| d.as_array())
-        .ok_or("`dofs` must be an array of objects")?;
+        .ok_or_else(|| bad("`dofs` must be an array of objects"))?;
     if dofs.is_empty() {
-        return Err("`dofs` is empty".into());
+        return Err(bad("`dofs` is empty"));
     }
     const KEYS: [&str; 9] = ["p0", "v0", "a0", "p1", "v1", "a1", "vmax", "amax", "jmax"];
     let mut tasks = Vec::new();
     for (i, d) in dofs.iter().enumerate() {
         let o = d
             .as_object()
-            .ok_or(format!("dofs[{i}] must be an object"))?;
+            .ok_or_else(|| bad(&format!("dofs[{i}] must be an object")))?;
         for k in o.keys() {
             if !KEYS.contains(&k.as_str()) {
-                return Err(format!(
+                return Err(bad(&format!(
                     "dofs[{i}].{k}: unknown key (allowed: {})",
                     KEYS.join(", ")
-                ));
+                )));
             }
         }
         let mut x = [0.0; 9];
         for (n, k) in KEYS.iter().enumerate() {
             x[n] = o
                 .get(*k)
-                .ok_or(format!("dofs[{i}].{k}: missing"))?
+                .ok_or_else(|| bad(&format!("dofs[{i}].{k}: missing")))?
                 .as_f64()
                 .filter(|x| x.is_finite())
-                .ok_or(format!("dofs[{i}].{k}: must be a finite number"))?;
+                .ok_or_else(|| bad(&format!("dofs[{i}].{k}: must be a finite number")))?;
         }
         tasks.push(AxisTask {
             start: State {
@@ -1094,7 +1105,7 @@ pub fn plan_command(stdin_json: &str, sample_dt_s: Option<f64>) -> Result<String
             },
         });
     }
-    let sp = plan_sync(&tasks).map_err(|e| e.to_string())?;
+    let sp = plan_sync(&tasks).map_err(|e| PlanCommandError::new(NoPlan, e.0))?;
     let mut out_dofs: Vec<Value> = sp
         .axis_min_s
         .iter()
@@ -1103,11 +1114,17 @@ pub fn plan_command(stdin_json: &str, sample_dt_s: Option<f64>) -> Result<String
     let mut out = json!({ "duration_s": sp.duration_s });
     if let Some(dt) = sample_dt_s {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(format!("--sample {dt}: must be > 0 s"));
+            return Err(PlanCommandError::new(
+                BadSample,
+                format!("--sample {dt}: must be > 0 s"),
+            ));
         }
         let n = (sp.duration_s / dt).floor() as usize;
         if n > 10_000_000 {
-            return Err(format!("--sample {dt}: {n} samples is too many"));
+            return Err(PlanCommandError::new(
+                BadSample,
+                format!("--sample {dt}: {n} samples is too many"),
+            ));
         }
         let mut ts: Vec<f64> = (0..=n).map(|k| k as f64 * dt).collect();
         if ts.last().is_none_or(|&l| l < sp.duration_s) {
@@ -1125,3 +1142,48 @@ pub fn plan_command(stdin_json: &str, sample_dt_s: Option<f64>) -> Result<String
     out["dofs"] = Value::Array(out_dofs);
     Ok(out.to_string())
 }
+
+/// What kind of refusal a [`PlanCommandError`] is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum PlanCommandErrorKind {
+    /// The input is not JSON.
+    NotJson,
+    /// JSON, but not the documented problem (a key missing or unknown, a
+    /// value not a finite number).
+    BadProblem,
+    /// A well-formed problem the planner cannot solve (limits not
+    /// positive, a target it cannot reach).
+    NoPlan,
+    /// The `--sample` step is not positive or gives too many samples.
+    BadSample,
+}
+
+/// Why [`plan_command`] gave no answer; the message names the input key.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlanCommandError {
+    kind: PlanCommandErrorKind,
+    message: String,
+}
+
+impl PlanCommandError {
+    fn new(kind: PlanCommandErrorKind, message: impl Into<String>) -> Self {
+        Self {
+            kind,
+            message: message.into(),
+        }
+    }
+
+    /// What kind of refusal this is.
+    pub fn kind(&self) -> PlanCommandErrorKind {
+        self.kind
+    }
+}
+
+impl std::fmt::Display for PlanCommandError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for PlanCommandError {}

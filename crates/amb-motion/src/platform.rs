@@ -22,7 +22,8 @@ use crate::math::{add, cross, dot, mul_v, norm, rot, scale, sub, M3, V3};
 use crate::{Component, Motion, Profile};
 use serde::Deserialize;
 
-/// Platform description (`configs/platform/*.toml`). Lengths m, angles deg.
+/// Platform description (`configs/platform/*.toml`, read by
+/// `amb_config::platform`). Lengths m, angles deg.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlatformConfig {
@@ -54,6 +55,61 @@ pub struct PlatformConfig {
     pub check_step_s: f64,
 }
 
+/// A platform description [`Platform::new`] refuses.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlatformError {
+    /// A value outside its range (both ends excluded):
+    /// `{key}: value {value} is outside the allowed range ({min}, {max})`.
+    OutOfRange {
+        /// The [`PlatformConfig`] field (the file's key).
+        key: &'static str,
+        /// The refused value.
+        value: f64,
+        /// Lower bound, excluded.
+        min: f64,
+        /// Upper bound, excluded.
+        max: f64,
+    },
+    /// The home pose needs legs outside `leg_min_m ..= leg_max_m`.
+    HomeOutsideStroke {
+        /// The six leg lengths at home, m.
+        legs_m: [f64; 6],
+    },
+}
+
+impl PlatformError {
+    /// The [`PlatformConfig`] field the error is about (`leg_min_m` for
+    /// the home pose: the stroke does not reach it).
+    pub fn key(&self) -> &'static str {
+        match self {
+            PlatformError::OutOfRange { key, .. } => key,
+            PlatformError::HomeOutsideStroke { .. } => "leg_min_m",
+        }
+    }
+}
+
+impl std::fmt::Display for PlatformError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlatformError::OutOfRange {
+                key,
+                value,
+                min,
+                max,
+            } => write!(
+                f,
+                "{key}: value {value} is outside the allowed range ({min}, {max})"
+            ),
+            PlatformError::HomeOutsideStroke { legs_m } => write!(
+                f,
+                "the home pose violates the leg stroke: legs {legs_m:?} m"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for PlatformError {}
+
 /// The platform, ready for kinematics.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Platform {
@@ -80,40 +136,21 @@ fn circle(r: f64, deg: f64) -> V3 {
 }
 
 impl Platform {
-    /// Parse a platform file's text (`origin` names it in errors).
-    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        if let Err(e) = text.parse::<toml::Table>() {
-            return Err(format!(
-                "{origin}: {}",
-                crate::file::toml_syntax_message(text, &e)
-            ));
-        }
-        let cfg: PlatformConfig = toml::from_str(text).map_err(|e| {
-            let msg = e.message().trim().replace('\n', "; ");
-            let Some(span) = e.span() else {
-                return format!("{origin}: {msg}");
-            };
-            let (line, _) = crate::file::line_col(text, span.start);
-            // The file is flat: the key is the one on the error's line.
-            let row = text.lines().nth(line - 1).unwrap_or("");
-            let key = row.split_once('=').map_or("", |(k, _)| k.trim());
-            if let Some(field) = msg.strip_prefix("missing field ") {
-                format!("{origin}: missing key {}", field.trim())
-            } else if msg.starts_with("unknown field") {
-                format!("{origin}: line {line}: unknown key `{key}` ({msg})")
-            } else if key.is_empty() {
-                format!("{origin}: line {line}: {msg}")
-            } else {
-                format!("{origin}: line {line}: {key}: {msg}")
-            }
-        })?;
-        let chk = |k: &str, v: f64, lo: f64, hi: f64| -> Result<(), String> {
-            if v.is_finite() && v > lo && v < hi {
+    /// The platform a description gives, its values checked: each within
+    /// its range (documented on [`PlatformConfig`]'s fields), the home pose
+    /// within the leg stroke. (Platform files are read by amb-config:
+    /// `amb_config::platform::load_platform`.)
+    pub fn new(cfg: PlatformConfig) -> Result<Self, PlatformError> {
+        let chk = |key: &'static str, value: f64, min: f64, max: f64| {
+            if value.is_finite() && value > min && value < max {
                 Ok(())
             } else {
-                Err(format!(
-                    "{origin}: {k}: value {v} is outside the allowed range ({lo}, {hi})"
-                ))
+                Err(PlatformError::OutOfRange {
+                    key,
+                    value,
+                    min,
+                    max,
+                })
             }
         };
         chk("base_radius_m", cfg.base_radius_m, 0.0, 100.0)?;
@@ -173,18 +210,9 @@ impl Platform {
         if l.iter()
             .any(|&x| x < home.cfg.leg_min_m || x > home.cfg.leg_max_m)
         {
-            return Err(format!(
-                "{origin}: the home pose violates the leg stroke: legs {l:?} m"
-            ));
+            return Err(PlatformError::HomeOutsideStroke { legs_m: l });
         }
         Ok(home)
-    }
-
-    /// Read and parse a platform file.
-    pub fn load(path: &std::path::Path) -> Result<Self, String> {
-        let t = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read the file: {e}", path.display()))?;
-        Self::parse(&t, &path.display().to_string())
     }
 
     /// Home pose: level, O0 at `home_height_m` above the base centre.
@@ -386,35 +414,57 @@ pub fn check(motion: &Motion, plat: &Platform, duration_s: f64) -> Result<Extrem
     Ok(ex)
 }
 
-/// `amb motion check MOTION --platform P`: JSON report and whether the
-/// motion is feasible. The motion is checked over its duration hint (at
-/// least 1 s; two periods for harmonic motions).
-pub fn check_command(
-    motion_path: &std::path::Path,
-    platform_path: &std::path::Path,
-) -> Result<(String, bool), String> {
-    use serde_json::json;
-    let m = Motion::load(motion_path).map_err(|e| e.to_string())?;
-    let p = Platform::load(platform_path)?;
-    let dur = check_duration(&m);
-    let out = match check(&m, &p, dur) {
-        Ok(ex) => (
-            json!({
-                "motion": m.name, "platform": p.cfg.name, "checked_s": dur, "feasible": true,
+/// What `amb motion check` reports: the motion checked on the platform
+/// over [`check_duration`], feasible (the extremes reached) or not (the
+/// first violation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckReport {
+    /// The motion's name.
+    pub motion: String,
+    /// The platform's name.
+    pub platform: String,
+    /// The span checked, s.
+    pub checked_s: f64,
+    /// The extremes of a feasible motion, or the first violation.
+    pub outcome: Result<Extremes, Violation>,
+}
+
+impl CheckReport {
+    /// Whether the motion stays within the platform's limits.
+    pub fn feasible(&self) -> bool {
+        self.outcome.is_ok()
+    }
+
+    /// The report as one line of JSON (`amb motion check`'s output).
+    pub fn to_json(&self) -> String {
+        use serde_json::json;
+        let (m, p, dur) = (&self.motion, &self.platform, self.checked_s);
+        match &self.outcome {
+            Ok(ex) => json!({
+                "motion": m, "platform": p, "checked_s": dur, "feasible": true,
                 "leg_min_m": ex.leg_m.0, "leg_max_m": ex.leg_m.1, "leg_speed_max_m_s": ex.leg_speed_m_s,
                 "base_joint_max_deg": ex.joint_deg.0, "platform_joint_max_deg": ex.joint_deg.1,
             }),
-            true,
-        ),
-        Err(v) => (
-            json!({
-                "motion": m.name, "platform": p.cfg.name, "checked_s": dur, "feasible": false,
+            Err(v) => json!({
+                "motion": m, "platform": p, "checked_s": dur, "feasible": false,
                 "violation": {"t_s": v.t_s, "leg": v.leg, "quantity": v.quantity, "value": v.value, "limit": v.limit},
             }),
-            false,
-        ),
-    };
-    Ok((out.0.to_string(), out.1))
+        }
+        .to_string()
+    }
+}
+
+/// `amb motion check MOTION --platform P`: the motion checked on the
+/// platform over its duration hint (at least 1 s; two periods for
+/// harmonic motions).
+pub fn check_report(motion: &Motion, plat: &Platform) -> CheckReport {
+    let dur = check_duration(motion);
+    CheckReport {
+        motion: motion.name.clone(),
+        platform: plat.cfg.name.clone(),
+        checked_s: dur,
+        outcome: check(motion, plat, dur),
+    }
 }
 
 /// The span a check covers, s: the duration hint (two periods for

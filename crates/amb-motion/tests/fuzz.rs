@@ -1,7 +1,7 @@
 //! Fuzz tests of the motion decoders, mutation-based from the shipped
-//! files: motion files (`Motion::parse`, `configs/motion/*.toml`), the
+//! files: motion files (`amb_config::parse_motion`, `configs/motion/*.toml`), the
 //! replay CSV a motion file names (`configs/motion/replay-example.csv`),
-//! platform files (`Platform::parse`, `configs/platform/*.toml`) and the
+//! platform files (`amb_config::parse_platform`, `configs/platform/*.toml`) and the
 //! JSON problem of `amb motion plan` (`plan_command`).
 //!
 //! Inputs per target: `AMB_FUZZ_CASES` (see
@@ -16,8 +16,8 @@ mod fuzzkit;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use amb_motion::platform::Platform;
-use amb_motion::{BaseState, Motion, MotionError};
+use amb_config::ConfigError;
+use amb_motion::{BaseState, Motion};
 use fuzzkit::{fuzz_text, names_origin, seeds_in, Dialect, Seed, Verdict};
 
 fn configs() -> PathBuf {
@@ -56,7 +56,7 @@ fn csv_key(k: &str) -> bool {
 
 /// An error must name the motion file or (for an error in a replay's CSV)
 /// the CSV it read, and say something.
-fn judge_motion_error(e: &MotionError, origin: &str) -> Verdict {
+fn judge_motion_error(e: &ConfigError, origin: &str) -> Verdict {
     let about_csv = csv_key(&e.key) && !e.file.is_empty();
     if e.file != origin && !about_csv {
         return Err(format!(
@@ -85,7 +85,7 @@ fn motion_files() {
         "motion_files",
         &seeds,
         Dialect::Toml,
-        &|b, origin| match Motion::parse(&String::from_utf8_lossy(b), origin) {
+        &|b, origin| match amb_config::parse_motion(&String::from_utf8_lossy(b), origin) {
             Ok(m) => judge_motion(&m),
             Err(e) => judge_motion_error(&e, origin),
         },
@@ -118,7 +118,7 @@ fn replay_csv() {
         let csv = dir.join(&name).display().to_string();
         std::fs::write(&csv, b).unwrap();
         let motion = format!("[replay]\ncsv = \"{name}\"\ncentre_i_m = [-0.25, 0.0, 0.0]\n");
-        let r = Motion::parse(&motion, &motion_origin);
+        let r = amb_config::parse_motion(&motion, &motion_origin);
         let _ = std::fs::remove_file(&csv);
         match r {
             Ok(m) => judge_motion(&m),
@@ -140,7 +140,7 @@ fn platform_files() {
         "platform_files",
         &seeds,
         Dialect::Toml,
-        &|b, origin| match Platform::parse(&String::from_utf8_lossy(b), origin) {
+        &|b, origin| match amb_config::parse_platform(&String::from_utf8_lossy(b), origin) {
             Ok(p) => {
                 let legs = p.leg_lengths(&p.home());
                 if legs.iter().all(|l| l.is_finite()) {
@@ -150,6 +150,7 @@ fn platform_files() {
                 }
             }
             Err(e) => {
+                let e = e.to_string();
                 if !e.starts_with(origin) {
                     return Err(format!("error does not start with the file: {e:?}"));
                 }
@@ -189,7 +190,7 @@ fn plan_json() {
                     _ => Ok("ok_nonfinite_duration"),
                 }
             }
-            Err(e) if e.trim().is_empty() => Err("empty error message".into()),
+            Err(e) if e.to_string().trim().is_empty() => Err("empty error message".into()),
             Err(_) => Ok("err"),
         }
     });
@@ -201,10 +202,12 @@ fn plan_json() {
 /// give the position.
 #[test]
 fn toml_error_without_a_message_still_says_where() {
-    let e = Platform::parse("#\u{11}", "p.toml").unwrap_err();
+    let e = amb_config::parse_platform("#\u{11}", "p.toml")
+        .unwrap_err()
+        .to_string();
     names_origin(&e, "p.toml").unwrap();
     assert!(e.contains("line 1, column 2"), "{e}");
-    let e = Motion::parse("name = \"x\"\n#\u{7f}", "m.toml").unwrap_err();
+    let e = amb_config::parse_motion("name = \"x\"\n#\u{7f}", "m.toml").unwrap_err();
     names_origin(&e.to_string(), "m.toml").unwrap();
     assert!(e.message.contains("line 2, column 2"), "{e}");
 }

@@ -13,7 +13,7 @@ fn cfg(name: &str) -> PathBuf {
 }
 
 fn load(name: &str) -> Motion {
-    Motion::load(&cfg(name)).unwrap_or_else(|e| panic!("{e}"))
+    amb_config::load_motion(&cfg(name)).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn times(n: usize, t_end: f64) -> impl Iterator<Item = f64> {
@@ -217,7 +217,7 @@ fn analytic_derivatives_match_finite_differences_for_every_file() {
         if p.extension().is_none_or(|e| e != "toml") {
             continue;
         }
-        let m = Motion::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        let m = amb_config::load_motion(&p).unwrap_or_else(|e| panic!("{e}"));
         let name = p.file_name().unwrap().to_string_lossy().to_string();
         let smooth = m.components.iter().all(|c| {
             matches!(
@@ -270,7 +270,7 @@ fn general_rotation_about_a_tilted_axis_and_composition() {
         period_s = 1.3
         phase_deg = -45
     "#;
-    let m = Motion::parse(text, "composed.toml").unwrap();
+    let m = amb_config::parse_motion(text, "composed.toml").unwrap();
     check_fd("composed", &m, 5.0, 1e-4, 1e-6);
 }
 
@@ -295,8 +295,8 @@ fn state_is_deterministic_bits() {
     }
 }
 
-fn parse_err(text: &str) -> amb_motion::MotionError {
-    Motion::parse(text, "configs/motion/bad.toml").expect_err("should fail")
+fn parse_err(text: &str) -> amb_config::ConfigError {
+    amb_config::parse_motion(text, "configs/motion/bad.toml").expect_err("should fail")
 }
 
 #[test]
@@ -347,7 +347,7 @@ fn config_errors_name_file_key_value_and_range() {
     assert_eq!(e.key, "move.j_max_deg_s3");
     assert!(e.message.contains("(0, "), "{e}");
 
-    let e = Motion::load(std::path::Path::new("/nonexistent/m.toml")).unwrap_err();
+    let e = amb_config::load_motion(std::path::Path::new("/nonexistent/m.toml")).unwrap_err();
     assert_eq!(e.file, "/nonexistent/m.toml");
     assert!(format!("{e}").contains("cannot read"));
 }

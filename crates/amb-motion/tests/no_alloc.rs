@@ -35,7 +35,7 @@ fn state_does_not_allocate_for_any_motion_file() {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            motions.push(amb_motion::Motion::load(&p).unwrap());
+            motions.push(amb_config::load_motion(&p).unwrap());
         }
     }
     let mut sink = 0.0;

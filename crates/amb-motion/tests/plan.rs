@@ -481,7 +481,7 @@ fn plan_command_reads_and_writes_the_documented_json() {
         ("not json", "JSON"),
     ] {
         let e = amb_motion::plan_command(bad, None).unwrap_err();
-        assert!(e.contains(needle), "{bad}: {e}");
+        assert!(e.to_string().contains(needle), "{bad}: {e}");
     }
 }
 

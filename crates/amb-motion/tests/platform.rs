@@ -1,9 +1,10 @@
 //! 6-UPS platform: IK against a hand computation, IK -> FK round trip,
 //! the seed robot's limits (20 deg per axis, period >= 1 s), and
-//! `check_command` on the seed's motion files.
+//! `amb motion check` (`amb_config::platform::check_files`) on the seed's motion files.
 
+use amb_config::platform::check_files;
 use amb_motion::math::{mul_m, rot};
-use amb_motion::platform::{check, check_command, Platform, PlatformPose};
+use amb_motion::platform::{check, Platform, PlatformPose};
 use amb_motion::Motion;
 use std::path::PathBuf;
 
@@ -11,7 +12,7 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 fn plat() -> Platform {
-    Platform::load(&root().join("configs/platform/zhang2023-6ups.toml")).unwrap()
+    amb_config::load_platform(&root().join("configs/platform/zhang2023-6ups.toml")).unwrap()
 }
 
 #[test]
@@ -68,7 +69,7 @@ fn inverse_then_forward_kinematics_round_trip_within_1e_9_m() {
 }
 
 fn rotation(axis: &str, deg: f64, period_s: f64) -> Motion {
-    Motion::parse(
+    amb_config::parse_motion(
         &format!("[[component]]\nkind = \"rotation\"\naxis = \"{axis}\"\nprofile = \"harmonic\"\namplitude_deg = {deg}\nperiod_s = {period_s}\n"),
         "test.toml",
     )
@@ -94,7 +95,7 @@ fn seed_robot_does_20_deg_about_each_axis_with_the_centre_still_and_no_more() {
 }
 
 #[test]
-fn check_command_accepts_the_seed_experiments_and_refuses_the_45_deg_roll() {
+fn check_files_accepts_the_seed_experiments_and_refuses_the_45_deg_roll() {
     let pf = root().join("configs/platform/zhang2023-6ups.toml");
     for f in [
         "zhang2023-case1-5deg-3s",
@@ -109,12 +110,13 @@ fn check_command_accepts_the_seed_experiments_and_refuses_the_45_deg_roll() {
         "zhang2023-case3-5deg-3s-30mm-1hz",
         "ship-yaw-4deg-20s",
     ] {
-        let (j, ok) = check_command(&root().join(format!("configs/motion/{f}.toml")), &pf).unwrap();
-        assert!(ok, "{f}: {j}");
+        let r = check_files(&root().join(format!("configs/motion/{f}.toml")), &pf).unwrap();
+        assert!(r.feasible(), "{f}: {}", r.to_json());
     }
     for f in ["zhang2023-case2-45deg-5s", "ship-roll-45deg-5s"] {
-        let (j, ok) = check_command(&root().join(format!("configs/motion/{f}.toml")), &pf).unwrap();
-        assert!(!ok, "{f}: {j}");
+        let r = check_files(&root().join(format!("configs/motion/{f}.toml")), &pf).unwrap();
+        let j = r.to_json();
+        assert!(!r.feasible(), "{f}: {j}");
         let v: serde_json::Value = serde_json::from_str(&j).unwrap();
         let viol = &v["violation"];
         assert_eq!(viol["quantity"], "leg_length_max", "{j}");
@@ -127,5 +129,5 @@ fn check_command_accepts_the_seed_experiments_and_refuses_the_45_deg_roll() {
         let roll = 45.0 * (2.0 * std::f64::consts::PI * t / 5.0).sin();
         assert!(roll > 19.0 && roll < 22.0, "first violation at {roll} deg");
     }
-    assert!(check_command(&root().join("configs/motion/nope.toml"), &pf).is_err());
+    assert!(check_files(&root().join("configs/motion/nope.toml"), &pf).is_err());
 }

@@ -58,7 +58,7 @@ fn fe_plant_steps_do_not_allocate_spinning_on_a_moving_base() {
         ramp_s: 1.0,
     };
     let mut plant = Plant::new(&rig).unwrap();
-    let motion = amb_motion::Motion::load(
+    let motion = amb_config::load_motion(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../configs/motion/zhang2023-case3-10deg-5s-50mm-1hz.toml"),
     )

@@ -264,13 +264,13 @@ fn main() -> std::process::ExitCode {
             r.map(|j| println!("{j}"))
         }
         Cmd::Motion(MotionCmd::Check { motion, platform }) => {
-            match amb_motion::check_command(
+            match amb_config::platform::check_files(
                 &amb_cli::resolve(&motion),
                 &amb_cli::resolve(&platform),
             ) {
-                Ok((j, feasible)) => {
-                    println!("{j}");
-                    if !feasible {
+                Ok(report) => {
+                    println!("{}", report.to_json());
+                    if !report.feasible() {
                         return std::process::ExitCode::from(3);
                     }
                     Ok(())

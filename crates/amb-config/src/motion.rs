@@ -1,13 +1,16 @@
-//! Motion files (TOML): parsing with errors that name the file, the dotted
-//! key, the value and the allowed range. Unknown keys are errors. The format
-//! is described in the crate README.
+//! Motion files (`configs/motion/*.toml`, TOML) into [`amb_motion::Motion`]:
+//! errors name the file, the dotted key, the value and the allowed range.
+//! Unknown keys are errors. The format is described in amb-motion's
+//! README. A replay's CSV (`[replay] csv`) is read here too.
 
-use crate::math::{norm, scale, V3};
-use crate::plan::{plan_sync, AxisTask, AxisTrajectory, Limits, Segment, State};
-use crate::profile::Profile;
-use crate::replay::CubicSpline;
-use crate::{Component, Motion, MotionError};
+use crate::error::{parse_table, read, ConfigError, ConfigErrorKind};
+use amb_motion::math::{norm, scale, V3};
+use amb_motion::plan::{plan_sync, AxisTask, AxisTrajectory, Limits, Segment, State};
+use amb_motion::profile::Profile;
+use amb_motion::replay::CubicSpline;
+use amb_motion::{Component, Motion};
 use std::f64::consts::PI;
+use std::path::Path;
 use toml::Value;
 
 /// A table being read: remembers the keys used so unknown ones are errors.
@@ -18,14 +21,11 @@ struct Tab<'a> {
     used: Vec<&'a str>,
 }
 
-type R<T> = Result<T, MotionError>;
+type R<T> = Result<T, ConfigError>;
 
-fn err(file: &str, key: &str, message: String) -> MotionError {
-    MotionError {
-        file: file.to_string(),
-        key: key.to_string(),
-        message,
-    }
+/// An error about `key` of `file`: `{key}: {message}`.
+fn err(file: &str, key: &str, message: String) -> ConfigError {
+    ConfigError::at_key(file, key, message)
 }
 
 impl<'a> Tab<'a> {
@@ -44,8 +44,14 @@ impl<'a> Tab<'a> {
             format!("{}.{k}", self.path)
         }
     }
-    fn err(&self, k: &str, m: String) -> MotionError {
+    fn err(&self, k: &str, m: String) -> ConfigError {
         err(self.file, &self.key(k), m)
+    }
+    /// A wrong type: `value {v} is not {what}`.
+    fn not_a(&self, k: &str, v: &Value, what: &str) -> ConfigError {
+        self.err(k, format!("value {v} is not {what}"))
+            .with_kind(ConfigErrorKind::WrongType)
+            .with_value(v.to_string())
     }
     fn has(&self, k: &str) -> bool {
         self.t.contains_key(k)
@@ -61,7 +67,7 @@ impl<'a> Tab<'a> {
         match v {
             Value::Float(x) => Ok(*x),
             Value::Integer(i) => Ok(*i as f64),
-            other => Err(self.err(k, format!("value {other} is not a number"))),
+            other => Err(self.not_a(k, other, "a number")),
         }
     }
     /// Optional number in `[lo, hi]` (`lo_open`: `lo` itself excluded).
@@ -79,13 +85,15 @@ impl<'a> Tab<'a> {
         let x = self.num(k, v)?;
         let ok = x.is_finite() && (if lo_open { x > lo } else { x >= lo }) && x <= hi;
         if !ok {
-            return Err(self.err(
-                k,
-                format!(
-                    "value {x} is outside the allowed range {}{lo}, {hi}] {unit}",
-                    if lo_open { "(" } else { "[" }
-                ),
-            ));
+            let allowed = format!("{}{lo}, {hi}] {unit}", if lo_open { "(" } else { "[" });
+            return Err(self
+                .err(
+                    k,
+                    format!("value {x} is outside the allowed range {allowed}"),
+                )
+                .with_kind(ConfigErrorKind::OutOfRange)
+                .with_value(x.to_string())
+                .with_allowed(allowed));
         }
         Ok(Some(x))
     }
@@ -98,13 +106,14 @@ impl<'a> Tab<'a> {
                     if lo_open { "(" } else { "[" }
                 ),
             )
+            .with_kind(ConfigErrorKind::MissingKey)
         })
     }
     fn str_opt(&mut self, k: &'a str) -> R<Option<&'a str>> {
         match self.get(k) {
             None => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.as_str())),
-            Some(o) => Err(self.err(k, format!("value {o} is not a string"))),
+            Some(o) => Err(self.not_a(k, o, "a string")),
         }
     }
     fn vec3_opt(&mut self, k: &'a str, bound: f64, unit: &str) -> R<Option<V3>> {
@@ -113,23 +122,21 @@ impl<'a> Tab<'a> {
         };
         let a = match v {
             Value::Array(a) if a.len() == 3 => a,
-            o => {
-                return Err(self.err(
-                    k,
-                    format!("value {o} is not an array of 3 numbers ({unit})"),
-                ))
-            }
+            o => return Err(self.not_a(k, o, &format!("an array of 3 numbers ({unit})"))),
         };
         let mut out = [0.0; 3];
         for (i, x) in a.iter().enumerate() {
             let x = self.num(k, x)?;
             if !(x.is_finite() && x.abs() <= bound) {
-                return Err(self.err(
-                    k,
-                    format!(
-                        "element {i} = {x} is outside the allowed range [-{bound}, {bound}] {unit}"
-                    ),
-                ));
+                let allowed = format!("[-{bound}, {bound}] {unit}");
+                return Err(self
+                    .err(
+                        k,
+                        format!("element {i} = {x} is outside the allowed range {allowed}"),
+                    )
+                    .with_kind(ConfigErrorKind::OutOfRange)
+                    .with_value(x.to_string())
+                    .with_allowed(allowed));
             }
             out[i] = x;
         }
@@ -139,7 +146,7 @@ impl<'a> Tab<'a> {
         match self.get(k) {
             None => Ok(None),
             Some(Value::Table(t)) => Ok(Some(Tab::new(self.file, self.key(k), t))),
-            Some(o) => Err(self.err(k, format!("value {o} is not a table"))),
+            Some(o) => Err(self.not_a(k, o, "a table")),
         }
     }
     fn tables(&mut self, k: &'a str) -> R<Vec<Tab<'a>>> {
@@ -150,57 +157,51 @@ impl<'a> Tab<'a> {
                 .enumerate()
                 .map(|(i, v)| match v {
                     Value::Table(t) => Ok(Tab::new(self.file, format!("{}[{i}]", self.key(k)), t)),
-                    o => Err(self.err(k, format!("element {i} = {o} is not a table"))),
+                    o => Err(self
+                        .err(k, format!("element {i} = {o} is not a table"))
+                        .with_kind(ConfigErrorKind::WrongType)),
                 })
                 .collect(),
-            Some(o) => Err(self.err(k, format!("value {o} is not an array of tables ([[{k}]])"))),
+            Some(o) => Err(self.not_a(k, o, &format!("an array of tables ([[{k}]])"))),
         }
     }
     /// Every key must have been read.
     fn finish(self, allowed_hint: &str) -> R<()> {
         for k in self.t.keys() {
             if !self.used.contains(&k.as_str()) {
-                return Err(self.err(k, format!("unknown key (allowed here: {allowed_hint})")));
+                return Err(self
+                    .err(k, format!("unknown key (allowed here: {allowed_hint})"))
+                    .with_kind(ConfigErrorKind::UnknownKey));
             }
         }
         Ok(())
     }
 }
 
-/// 1-based line and column of a byte offset of `text`.
-pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, col)
-}
-
-/// A TOML syntax error on one line: `TOML syntax error at line L, column
-/// C: what`.
-pub(crate) fn toml_syntax_message(text: &str, e: &toml::de::Error) -> String {
-    let mut msg = e.message().trim().replace('\n', "; ");
-    if msg.is_empty() {
-        // The toml crate says nothing for some lexer errors, e.g. a
-        // control character in a comment.
-        msg = "unexpected character".into();
-    }
-    match e.span() {
-        Some(span) => {
-            let (line, col) = line_col(text, span.start);
-            format!("TOML syntax error at line {line}, column {col}: {msg}")
-        }
-        None => format!("TOML syntax error: {msg}"),
-    }
-}
-
 const TOP_KEYS: &str = "name, description, rest_origin_i_m, platform_centre_i_m, duration_s, and one of [zhang2023], [[component]], [move], [replay]";
 
-pub(crate) fn parse(text: &str, origin: &str) -> R<Motion> {
-    let root: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| err(origin, "", toml_syntax_message(text, &e)))?;
-    let mut top = Tab::new(origin, String::new(), &root);
+/// Parse a motion file's text; `origin` (the file name) is used in
+/// errors, and as the directory against which a replay's CSV path is
+/// resolved.
+pub fn parse_motion(text: &str, origin: &str) -> Result<Motion, ConfigError> {
+    let root = parse_table(text, origin)?;
+    motion_of(&root, origin).map_err(|e| {
+        if e.file == origin {
+            e.located_in(text)
+        } else {
+            e
+        }
+    })
+}
+
+/// Read and parse a motion file.
+pub fn load_motion(path: &Path) -> Result<Motion, ConfigError> {
+    let text = read(path)?;
+    parse_motion(&text, &path.display().to_string())
+}
+
+fn motion_of(root: &toml::Table, origin: &str) -> R<Motion> {
+    let mut top = Tab::new(origin, String::new(), root);
     let stem = std::path::Path::new(origin)
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -335,19 +336,22 @@ fn omega(t: &mut Tab<'_>) -> R<(f64, f64)> {
             "frequency_hz",
             "give period_s or frequency_hz, not both".into(),
         )),
-        (None, None) => Err(t.err(
-            "period_s",
-            "missing (period_s in (0, 1e6] s, or frequency_hz)".into(),
-        )),
+        (None, None) => Err(t
+            .err(
+                "period_s",
+                "missing (period_s in (0, 1e6] s, or frequency_hz)".into(),
+            )
+            .with_kind(ConfigErrorKind::MissingKey)),
     }
 }
 
 const COMPONENT_KEYS: &str = "kind, axis, centre_i_m (rotation), profile, and the profile's keys: harmonic: amplitude_deg|amplitude_m, period_s|frequency_hz, phase_deg, offset_deg|offset_m; half_sine: start_s, duration_s, peak_deg_s2|peak_m_s2; trapezoid: start_s, rise_s, hold_s, fall_s, peak_deg_s2|peak_m_s2";
 
 fn component(mut t: Tab<'_>) -> R<(Component, f64)> {
-    let kind = t
-        .str_opt("kind")?
-        .ok_or_else(|| t.err("kind", "missing (\"rotation\" or \"translation\")".into()))?;
+    let kind = t.str_opt("kind")?.ok_or_else(|| {
+        t.err("kind", "missing (\"rotation\" or \"translation\")".into())
+            .with_kind(ConfigErrorKind::MissingKey)
+    })?;
     let rotation = match kind {
         "rotation" => true,
         "translation" => false,
@@ -391,6 +395,7 @@ fn profile(t: &mut Tab<'_>, rotation: bool) -> R<(Profile, f64)> {
             "profile",
             "missing (\"harmonic\", \"half_sine\" or \"trapezoid\")".into(),
         )
+        .with_kind(ConfigErrorKind::MissingKey)
     })?;
     // unit conversion: degrees for rotations, metres for translations
     let (k, amp_key, off_key, peak_key, amp_hi, peak_hi, unit) = if rotation {
@@ -503,7 +508,11 @@ fn zhang(mut t: Tab<'_>) -> R<Motion> {
     let case = match t.get("case") {
         Some(Value::Integer(c)) if (1..=3).contains(c) => *c,
         Some(o) => return Err(t.err("case", format!("value {o} is not 1, 2 or 3"))),
-        None => return Err(t.err("case", "missing (1, 2 or 3)".into())),
+        None => {
+            return Err(t
+                .err("case", "missing (1, 2 or 3)".into())
+                .with_kind(ConfigErrorKind::MissingKey))
+        }
     };
     let m = if case == 1 {
         let a = t.f64_req("alpha_b_deg", 0.0, false, 90.0, "deg")?;
@@ -702,6 +711,7 @@ fn replay(mut t: Tab<'_>, rest: V3, origin: &str) -> R<Motion> {
             "csv",
             "missing (path of the CSV, relative to the motion file)".into(),
         )
+        .with_kind(ConfigErrorKind::MissingKey)
     })?;
     let key = t.key("csv");
     t.finish("csv, centre_i_m")?;
@@ -715,6 +725,7 @@ fn replay(mut t: Tab<'_>, rest: V3, origin: &str) -> R<Motion> {
             &key,
             format!("value \"{csv}\": cannot read {}: {e}", path.display()),
         )
+        .with_kind(ConfigErrorKind::Unreadable)
     })?;
     let cf = path.display().to_string();
     let mut lines = text
