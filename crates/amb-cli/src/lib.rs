@@ -26,10 +26,8 @@ pub const EXIT_BLOW_UP: u8 = ExitKind::BlowUp as u8;
 /// ([`usage::is_refusal`]) or a bad `--fault` 2; anything else 6 (a
 /// failure outside the run's own meaning: I/O, an internal error).
 pub fn exit_code_of(e: &anyhow::Error) -> u8 {
-    for c in e.chain() {
-        if let Some(l) = c.downcast_ref::<LaunchError>() {
-            return l.kind().code();
-        }
+    if let Some(l) = e.chain().find_map(|c| c.downcast_ref::<LaunchError>()) {
+        return l.kind().code();
     }
     if usage::is_refusal(e) || e.chain().any(|c| c.is::<amb_hil::faults::FaultSpecError>()) {
         EXIT_CONFIG_REFUSED
@@ -69,4 +67,32 @@ pub fn print_json(v: &Value, pretty: bool) {
     } else {
         println!("{v}");
     }
+}
+
+/// The command line of a process binary (`amb-plant`, `amb-ctrl`): its
+/// run arguments and `--pretty`.
+#[derive(clap::Parser, Debug)]
+#[command(version, after_help = amb_launch::exit_code_table())]
+struct ProcessCli<A: clap::Args> {
+    #[command(flatten)]
+    args: A,
+    /// Pretty-print the JSON summary.
+    #[arg(long)]
+    pretty: bool,
+}
+
+/// The whole `main` of a process binary named `who`: parses its arguments,
+/// runs `body`, prints the summary, returns the exit code.
+pub fn process_main<A: clap::Args>(
+    who: &'static str,
+    about: &'static str,
+    body: impl FnOnce(&A) -> Result<Value, LaunchError>,
+) -> std::process::ExitCode {
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = ProcessCli::<A>::command()
+        .name(who)
+        .about(about)
+        .get_matches();
+    let cli = ProcessCli::<A>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    exit_with(who, body(&cli.args), cli.pretty)
 }

@@ -16,15 +16,9 @@ use crate::{print_json, refuse, resolve, usage};
 /// Arguments of `amb sensitivity`.
 #[derive(clap::Args, Debug)]
 pub struct SensitivityArgs {
-    /// Rig file (TOML).
-    #[arg(long, default_value = "configs/rigs/zhang2023-rigid.toml")]
-    pub rig: PathBuf,
-    /// Controller file (TOML).
-    #[arg(
-        long = "ctrl",
-        default_value = "configs/controllers/zhang2023-rigid.toml"
-    )]
-    pub ctrl: PathBuf,
+    /// The rig and controller files.
+    #[command(flatten)]
+    pub files: amb_launch::RigFiles,
     /// Board profile (`configs/boards/NAME.toml`, or a path): measure at
     /// the board's loop rate and scaling, as the emulated board runs (the
     /// link stays in-process). `--f-max-hz` must then be within 0.45 times
@@ -74,12 +68,12 @@ fn parse_axes(s: &str) -> Result<Vec<usize>> {
 
 /// Runs `amb sensitivity`; the report.
 pub fn run(a: &SensitivityArgs) -> Result<SensReport> {
-    let rig_file = resolve(&a.rig);
+    let rig_file = resolve(&a.files.rig);
     let mut rig = amb_config::load_rig(&rig_file)?;
     if let Some(b) = &a.board {
         amb_config::board::load(b)?.apply_to_rig(&mut rig, &rig_file.display().to_string())?;
     }
-    let cp = amb_config::load_controller(&resolve(&a.ctrl), &rig)?;
+    let cp = amb_config::load_controller(&resolve(&a.files.ctrl), &rig)?;
     let req = SensRequest {
         axes: parse_axes(&a.axes)?,
         f_min_hz: a.f_min_hz,
@@ -88,7 +82,10 @@ pub fn run(a: &SensitivityArgs) -> Result<SensReport> {
         amplitude_a: a.amplitude_a,
         settle_s: a.settle_s,
     };
-    let (rig_name, ctrl_name) = (a.rig.display().to_string(), a.ctrl.display().to_string());
+    let (rig_name, ctrl_name) = (
+        a.files.rig.display().to_string(),
+        a.files.ctrl.display().to_string(),
+    );
     sens_report::run(&rig, &cp, &req, &rig_name, &ctrl_name).map_err(|e| match e.kind() {
         SensReportErrorKind::Input => usage::refused(e),
         SensReportErrorKind::Failed => anyhow::Error::msg(e.to_string()),

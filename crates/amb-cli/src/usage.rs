@@ -1,33 +1,19 @@
-//! Configuration and usage errors: the typed marker behind exit code 2.
-//!
-//! Anything refused before a run starts because of what the operator gave
-//! (a rig, controller, motion, platform or CAN link file that does not
-//! load or does not fit the others, an out-of-range command-line value) is
-//! a [`ConfigRefused`] in the `anyhow` chain (or an
-//! [`amb_config::ConfigError`], or a [`crate::can::BusOverload`]);
-//! [`crate::exit_code_of`] maps it to [`crate::EXIT_CONFIG_REFUSED`] (2).
-//! Failures of a run (the link, the loop, writing results) stay exit code 1.
+//! Refusals in the binaries' `anyhow` chains: anything refused before a
+//! run starts because of what the operator gave is an
+//! [`amb_launch::LaunchError::Refused`] (or an [`amb_config::ConfigError`],
+//! or an [`amb_board::bus_load::BusOverload`]) in the chain;
+//! [`crate::exit_code_of`] maps it to exit code 2.
 use std::fmt;
 
-/// A configuration or command-line value refused before anything ran. Its
-/// `Display` is the whole message: file, key, value and what is allowed.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigRefused(pub String);
+use amb_launch::{ExitKind, LaunchError};
 
-impl fmt::Display for ConfigRefused {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for ConfigRefused {}
-
-/// A [`ConfigRefused`] as an `anyhow::Error` (for `return Err(...)`).
+/// A refusal as an `anyhow::Error` (for `return Err(...)`): the message
+/// names the file or flag, the value and what is allowed.
 pub fn refused(message: impl fmt::Display) -> anyhow::Error {
-    ConfigRefused(message.to_string()).into()
+    LaunchError::Refused(message.to_string()).into()
 }
 
-/// Returns early with a [`ConfigRefused`] built like `format!`.
+/// Returns early with a refusal built like `format!`.
 #[macro_export]
 macro_rules! refuse {
     ($($arg:tt)*) => {
@@ -35,24 +21,13 @@ macro_rules! refuse {
     };
 }
 
-/// Marks an error as a refused configuration.
-pub trait OrRefused<T> {
-    /// The error as a [`ConfigRefused`] with the same message.
-    fn or_refused(self) -> anyhow::Result<T>;
-}
-
-impl<T, E: fmt::Display> OrRefused<T> for Result<T, E> {
-    fn or_refused(self) -> anyhow::Result<T> {
-        self.map_err(refused)
-    }
-}
-
-/// Whether `e` is a refused configuration: a [`ConfigRefused`], an
+/// Whether `e` is a refused configuration: a bad-input [`LaunchError`], an
 /// [`amb_config::ConfigError`] or an [`amb_board::bus_load::BusOverload`]
 /// anywhere in its chain.
 pub fn is_refusal(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
-        c.is::<ConfigRefused>()
+        c.downcast_ref::<LaunchError>()
+            .is_some_and(|l| l.kind() == ExitKind::BadInput)
             || c.is::<amb_config::ConfigError>()
             || c.is::<amb_board::bus_load::BusOverload>()
     })
@@ -73,7 +48,7 @@ mod tests {
         let r: Result<(), anyhow::Error> = Err(anyhow::anyhow!("link down"));
         let r = r.context("running");
         assert!(!is_refusal(&r.unwrap_err()));
-        let e = Err::<(), _>("bad").or_refused().unwrap_err();
+        let e = refused("bad");
         assert_eq!(e.to_string(), "bad");
         assert!(is_refusal(&e));
     }

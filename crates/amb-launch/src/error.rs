@@ -165,40 +165,25 @@ impl std::error::Error for LaunchError {
     }
 }
 
-impl From<ConfigError> for LaunchError {
-    fn from(e: ConfigError) -> Self {
-        LaunchError::Config(e)
-    }
+/// `From` for each wrapped error: `?` lifts it into its variant.
+macro_rules! wrap {
+    ($($ty:ty => $variant:ident),* $(,)?) => {
+        $(impl From<$ty> for LaunchError {
+            fn from(e: $ty) -> Self {
+                LaunchError::$variant(e)
+            }
+        })*
+    };
 }
-impl From<FaultSpecError> for LaunchError {
-    fn from(e: FaultSpecError) -> Self {
-        LaunchError::Fault(e)
-    }
-}
-impl From<LinkError> for LaunchError {
-    fn from(e: LinkError) -> Self {
-        LaunchError::Link(e)
-    }
-}
-impl From<PlantLoopError> for LaunchError {
-    fn from(e: PlantLoopError) -> Self {
-        LaunchError::Loop(e)
-    }
-}
-impl From<CtrlLoopError> for LaunchError {
-    fn from(e: CtrlLoopError) -> Self {
-        LaunchError::CtrlLoop(e)
-    }
-}
-impl From<amb_board::bus_load::BusOverload> for LaunchError {
-    fn from(e: amb_board::bus_load::BusOverload) -> Self {
-        LaunchError::BusOverload(e)
-    }
-}
-impl From<amb_board::BoardError> for LaunchError {
-    fn from(e: amb_board::BoardError) -> Self {
-        LaunchError::Board(e)
-    }
+
+wrap! {
+    ConfigError => Config,
+    FaultSpecError => Fault,
+    LinkError => Link,
+    PlantLoopError => Loop,
+    CtrlLoopError => CtrlLoop,
+    amb_board::bus_load::BusOverload => BusOverload,
+    amb_board::BoardError => Board,
 }
 
 /// The launcher's result.

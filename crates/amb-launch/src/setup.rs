@@ -10,6 +10,7 @@ use amb_hil::{ctrl_loop, Mode};
 use amb_link::faults::{Delayed, TxFaults};
 use amb_link::Endpoint;
 use amb_plant::RigParams;
+use amb_signals::can::CanLayout;
 use amb_signals::{CurrentCommand, SensorSample};
 
 use crate::args::{CommonArgs, LinkKind};
@@ -84,10 +85,12 @@ pub fn levitation_check(rig: &RigParams) -> LevitationCheck {
     }
 }
 
+/// One end of the chosen link: sends `T`, receives `R`.
+pub type Link<T, R> = Box<dyn Endpoint<Tx = T, Rx = R>>;
 /// The plant end of the chosen link.
-pub type PlantLink = Box<dyn Endpoint<Tx = SensorSample, Rx = CurrentCommand>>;
+pub type PlantLink = Link<SensorSample, CurrentCommand>;
 /// The controller end of the chosen link.
-pub type CtrlLink = Box<dyn Endpoint<Tx = CurrentCommand, Rx = SensorSample>>;
+pub type CtrlLink = Link<CurrentCommand, SensorSample>;
 
 fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
     amb_link::iox::IoxSettings {
@@ -99,28 +102,36 @@ fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
 const INPROC_IS_ONE_PROCESS: &str =
     "the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`";
 
-/// Opens the plant end.
-pub fn open_plant_link(args: &CommonArgs) -> Result<PlantLink> {
+/// Opens one end of the run's link: `iox` and `can` open that end of each
+/// transport.
+fn open_link<T: Copy + 'static, R: Copy + 'static>(
+    args: &CommonArgs,
+    iox: impl FnOnce(&amb_link::iox::IoxSettings) -> Result<Link<T, R>, amb_link::LinkError>,
+    can: impl FnOnce(&str, &CanLayout) -> Result<Link<T, R>, amb_link::LinkError>,
+) -> Result<Link<T, R>> {
     Ok(match args.link {
         LinkKind::Inproc => refuse!("{INPROC_IS_ONE_PROCESS}"),
-        LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxPlantEnd::plant(&iox_settings(args))?),
-        LinkKind::Can => Box::new(amb_link::can::open_plant(
-            &args.iface,
-            &crate::can::layout(args)?,
-        )?),
+        LinkKind::Iceoryx2 => iox(&iox_settings(args))?,
+        LinkKind::Can => can(&args.iface, &crate::can::layout(args)?)?,
     })
+}
+
+/// Opens the plant end.
+pub fn open_plant_link(args: &CommonArgs) -> Result<PlantLink> {
+    open_link(
+        args,
+        |s| Ok(Box::new(amb_link::iox::IoxPlantEnd::plant(s)?)),
+        |i, l| Ok(Box::new(amb_link::can::open_plant(i, l)?)),
+    )
 }
 
 /// Opens the controller end.
 pub fn open_ctrl_link(args: &CommonArgs) -> Result<CtrlLink> {
-    Ok(match args.link {
-        LinkKind::Inproc => refuse!("{INPROC_IS_ONE_PROCESS}"),
-        LinkKind::Iceoryx2 => Box::new(amb_link::iox::IoxCtrlEnd::ctrl(&iox_settings(args))?),
-        LinkKind::Can => Box::new(amb_link::can::open_ctrl(
-            &args.iface,
-            &crate::can::layout(args)?,
-        )?),
-    })
+    open_link(
+        args,
+        |s| Ok(Box::new(amb_link::iox::IoxCtrlEnd::ctrl(s)?)),
+        |i, l| Ok(Box::new(amb_link::can::open_ctrl(i, l)?)),
+    )
 }
 
 /// The real-time setup a loop thread asks for in `mode` (`None` in

@@ -215,16 +215,14 @@ fn can_load(a: CanLoadArgs) -> ExitCode {
             return ExitCode::from(amb_cli::board_cmd::exit_code(e.kind()));
         }
     };
-    if a.json {
-        print_json(&v, false);
-    } else {
+    report(&v, a.json, |v| {
         println!(
             "load {:.1} % (fits: {}), max rate {:.0} Hz",
             v["load_percent"].as_f64().unwrap_or(f64::NAN),
             v["fits"],
             v["max_rate_hz"].as_f64().unwrap_or(f64::NAN)
-        );
-    }
+        )
+    });
     ExitCode::SUCCESS
 }
 
@@ -258,11 +256,7 @@ fn hil(a: HilArgs) -> ExitCode {
         Ok(v) => v,
         Err(e) => return fail(&e),
     };
-    if a.json {
-        print_json(&v, false);
-    } else {
-        human(&v);
-    }
+    report(&v, a.json, human);
     if let Some(b) = amb_launch::pair::blow_up(&v) {
         eprintln!(
             "amb: error: the run stopped on a numerical blow-up at t = {} s (tick {}); the state before and at it is in the summary's plant.blow_up",
@@ -273,6 +267,16 @@ fn hil(a: HilArgs) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// Prints a summary: one JSON line with `--json`, else the readable lines
+/// of `human`.
+fn report(v: &Value, json: bool, human: impl FnOnce(&Value)) {
+    if json {
+        print_json(v, false);
+    } else {
+        human(v);
+    }
+}
+
 /// Prints a launcher error and returns its exit code.
 fn fail(e: &LaunchError) -> ExitCode {
     eprintln!("amb: error: {e}");
@@ -281,9 +285,7 @@ fn fail(e: &LaunchError) -> ExitCode {
 
 fn sim_cmd(a: SimArgs) -> Result<()> {
     let v = amb_launch::sim::run(&a.spec)?;
-    if a.json {
-        print_json(&v, false);
-    } else {
+    report(&v, a.json, |v| {
         println!(
             "{} steps in {:.3} s ({:.1}x real time), levitated {}, digest {}, trace {}",
             v["steps"],
@@ -295,8 +297,8 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
                 .out
                 .as_ref()
                 .map_or("none".into(), |p| p.display().to_string())
-        );
-    }
+        )
+    });
     Ok(())
 }
 
@@ -304,17 +306,15 @@ fn jitter_cmd(a: JitterArgs) -> Result<()> {
     let amb =
         std::env::current_exe().map_err(|e| LaunchError::io("locating the amb executable", e))?;
     let v = amb_launch::jitter::run(&a.spec, &amb)?;
-    if a.json {
-        print_json(&v, false);
-    } else {
+    report(&v, a.json, |v| {
         println!(
             "wake-up latency us {}; loop latency us {}; baseline {}; ratio of p99s {}",
             v["wakeup_latency_us"],
             v["loop_latency_us"],
             v["baseline"]["wakeup_latency_us"],
             v["wakeup_p99_ratio"]
-        );
-    }
+        )
+    });
     Ok(())
 }
 
@@ -340,9 +340,7 @@ fn modal_cmd(a: ModalArgs) -> Result<()> {
             .map_err(refuse_input)?;
     }
     let v = serde_json::to_value(&r)?;
-    if a.json {
-        print_json(&v, false);
-    } else {
+    report(&v, a.json, |v| {
         println!(
             "{}: {:.3} kg, {:.3} m, {} nodes; free-free bending Hz: {}",
             r.rig, r.mass_kg, r.length_m, r.nodes, v["free_free_hz"]
@@ -354,6 +352,6 @@ fn modal_cmd(a: ModalArgs) -> Result<()> {
             "reduced model: {} modes per plane",
             r.reduced.modes_per_plane
         );
-    }
+    });
     Ok(())
 }
