@@ -7,6 +7,8 @@
 //! flag or file and the value); 1 the computation or writing failed.
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+use amb_launch::ExitKind;
 use std::time::Instant;
 
 use clap::{Args, Subcommand, ValueEnum};
@@ -123,16 +125,17 @@ impl SystemArgs {
     }
 }
 
-/// Prints the error as `amb <who>: error: ...` and gives its exit code (2
-/// for bad input, 1 for a failure).
+/// Prints the error as `amb <who>: error: ...` and gives its exit code
+/// ([`amb_launch::ExitKind`]): 2 for bad input, 6 for a computation or
+/// a file that failed.
 pub fn finish(who: &str, r: Result<(), NonlinearError>) -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("amb {who}: error: {e}");
             match e.kind() {
-                nonlinear::ErrorKind::Input => ExitCode::from(2),
-                nonlinear::ErrorKind::Failed => ExitCode::from(1),
+                nonlinear::ErrorKind::Input => ExitCode::from(ExitKind::BadInput.code()),
+                nonlinear::ErrorKind::Failed => ExitCode::from(ExitKind::System.code()),
             }
         }
     }
