@@ -219,40 +219,37 @@ pub fn load_report(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use amb_config::can_link::{parse_layout, parse_timing};
+    use std::path::PathBuf;
 
-    fn shipped() -> String {
-        std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/links/can.toml"),
-        )
-        .unwrap()
+    fn link_file() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/links/can.toml")
+    }
+
+    /// The shipped link file's layout (`fd`: CAN FD) and timing.
+    fn shipped(fd: bool) -> (CanLayout, CanTiming) {
+        let (layout, timing, _) = can_link::load(&link_file(), fd).unwrap();
+        (layout, timing)
     }
 
     #[test]
     fn classic_at_10_khz_is_refused_with_its_load() {
-        let t = parse_timing(&shipped(), "can.toml").unwrap();
-        let layout = parse_layout(&shipped(), "can.toml", false).unwrap();
+        let (layout, t) = shipped(false);
         let e = check_load(&layout, &t, 10_000.0, "can.toml: max_bus_load_percent").unwrap_err();
-        let m = e.to_string();
-        for part in [
-            "CAN bus load 810.0 %",
-            "limit of 80.0 %",
-            "classic CAN at 1 Mbit/s",
-            "6 frames per period",
-            "135 bits per frame worst case (111 without stuffing)",
-            "810.0 us on the wire per period",
-            "period of 100.0 us at 10000 Hz",
-            "at most 987 Hz",
-            "up to 6305 Hz",
-        ] {
-            assert!(m.contains(part), "{part:?} missing in {m}");
-        }
+        assert_eq!(
+            e.to_string(),
+            "CAN bus load 810.0 % is over the limit of 80.0 % (can.toml: max_bus_load_percent): \
+             classic CAN at 1 Mbit/s, 6 frames per period (sample 2 frame(s) of 8 B, 135 bits per \
+             frame worst case (111 without stuffing); command 4 frame(s) of 8 B, 135 bits per frame \
+             worst case (111 without stuffing)), 810.0 us on the wire per period worst case (666.0 \
+             us without stuffing) against a period of 100.0 us at 10000 Hz; at most 987 Hz keeps \
+             this bus within 80 %; CAN FD (--can-fd) at 1 Mbit/s / 8 Mbit/s would fit up to 6305 \
+             Hz (126.9 % at 10000 Hz)"
+        );
     }
 
     #[test]
     fn can_fd_within_the_budget_is_accepted() {
-        let t = parse_timing(&shipped(), "can.toml").unwrap();
-        let fd = parse_layout(&shipped(), "can.toml", true).unwrap();
+        let (fd, t) = shipped(true);
         // 1 / 8 Mbit/s: 58.125 + 68.75 us per period worst case.
         let l = check_load(&fd, &t, 5_000.0, "limit").unwrap();
         assert!((l.load() - 0.634375).abs() < 1e-9);
@@ -270,7 +267,7 @@ mod tests {
             "{m}"
         );
         // The JSON report says the same.
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/links/can.toml");
+        let path = link_file();
         let r = load_report(&path, true, 5_000.0, &TimingOverrides::default()).unwrap();
         assert_eq!(r["fits"], true);
         assert_eq!(r["frames_per_period"], 2);
