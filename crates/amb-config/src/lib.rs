@@ -141,6 +141,10 @@
 //! a checked [`amb_motion::platform::Platform`] ([`load_platform`]);
 //! `amb motion check` loads both files ([`platform::check_files`]).
 #![forbid(unsafe_code)]
+// `ConfigError` is larger than clippy's default for an error (its
+// fields are public by design: file, key, message, value, allowed range,
+// span); it is returned once per refused file, never on a hot path.
+#![allow(clippy::result_large_err)]
 
 pub mod controller;
 pub mod error;

@@ -47,6 +47,14 @@ impl<'a> Tab<'a> {
     fn err(&self, k: &str, m: String) -> ConfigError {
         err(self.file, &self.key(k), m)
     }
+    /// A number out of range: `{what} is outside the allowed range
+    /// {allowed}`.
+    fn outside(&self, k: &str, what: String, x: f64, allowed: String) -> ConfigError {
+        self.err(k, format!("{what} is outside the allowed range {allowed}"))
+            .with_kind(ConfigErrorKind::OutOfRange)
+            .with_value(x.to_string())
+            .with_allowed(allowed)
+    }
     /// A wrong type: `value {v} is not {what}`.
     fn not_a(&self, k: &str, v: &Value, what: &str) -> ConfigError {
         self.err(k, format!("value {v} is not {what}"))
@@ -86,14 +94,7 @@ impl<'a> Tab<'a> {
         let ok = x.is_finite() && (if lo_open { x > lo } else { x >= lo }) && x <= hi;
         if !ok {
             let allowed = format!("{}{lo}, {hi}] {unit}", if lo_open { "(" } else { "[" });
-            return Err(self
-                .err(
-                    k,
-                    format!("value {x} is outside the allowed range {allowed}"),
-                )
-                .with_kind(ConfigErrorKind::OutOfRange)
-                .with_value(x.to_string())
-                .with_allowed(allowed));
+            return Err(self.outside(k, format!("value {x}"), x, allowed));
         }
         Ok(Some(x))
     }
@@ -129,14 +130,7 @@ impl<'a> Tab<'a> {
             let x = self.num(k, x)?;
             if !(x.is_finite() && x.abs() <= bound) {
                 let allowed = format!("[-{bound}, {bound}] {unit}");
-                return Err(self
-                    .err(
-                        k,
-                        format!("element {i} = {x} is outside the allowed range {allowed}"),
-                    )
-                    .with_kind(ConfigErrorKind::OutOfRange)
-                    .with_value(x.to_string())
-                    .with_allowed(allowed));
+                return Err(self.outside(k, format!("element {i} = {x}"), x, allowed));
             }
             out[i] = x;
         }
