@@ -662,3 +662,51 @@ pub fn plot_bifurcation(dir: &Path, f: &SweepFile) -> Result<PathBuf, NonlinearE
         .map_err(|e| NonlinearError::Failed(format!("--plot {}: {e}", path.display())))?;
     Ok(path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn oscillator() -> SystemSpec {
+        SystemSpec {
+            kind: SystemKind::Oscillator,
+            ..SystemSpec::default()
+        }
+    }
+
+    #[test]
+    fn a_parameter_of_another_system_is_an_input_error_naming_its_flag() {
+        let spec = SystemSpec {
+            rho: Some(3.0),
+            ..oscillator()
+        };
+        let e = System::build(&spec, Path::to_path_buf).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Input);
+        assert_eq!(e.to_string(), "--rho does not apply to --system oscillator");
+    }
+
+    #[test]
+    fn a_sweep_checks_both_ends_before_running() {
+        let base = System::build(&oscillator(), Path::to_path_buf).unwrap();
+        let r = SweepRequest {
+            param: "omega".into(),
+            from: 0.0,
+            to: 2.0,
+            steps: 2,
+            coord: None,
+            transient_intervals: 1,
+            samples: 1,
+            lyapunov_intervals: 0,
+            max_period: 1,
+            shard: Some("0/1".into()),
+            jobs: 1,
+            progress: false,
+        };
+        let e = sweep(&base, &r).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Input);
+        assert_eq!(
+            e.to_string(),
+            "--from 0: omega 0 is out of range (allowed > 0 rad/s)"
+        );
+    }
+}

@@ -357,3 +357,22 @@ impl Flow for RigFlow {
         self.mech = d;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_read_as_before_the_move() {
+        let e = RigFlowError::UnknownParam { name: "foo".into() };
+        assert_eq!(
+            e.to_string(),
+            "\"foo\" is not a rig parameter (allowed: speed_rpm, tdb_stiffness_n_per_m, unbalance_kg_m, friction_coefficient, tdb_clearance_m)"
+        );
+        let e = RigFlowError::SpeedOutOfRange { speed_rpm: 0.0 };
+        assert_eq!(
+            e.to_string(),
+            "speed_rpm 0 is out of range (allowed 60 ..= 1e6 r/min in magnitude)"
+        );
+    }
+}
