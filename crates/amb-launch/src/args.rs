@@ -71,7 +71,7 @@ pub struct CommonArgs {
     /// `--can-fd` and `--rate`.
     #[arg(long, value_name = "PROFILE")]
     pub board: Option<PathBuf>,
-    /// iceoryx2 instance: services live under amb/<instance>/.
+    /// iceoryx2 instance: services live under `amb/<instance>/`.
     #[arg(long, default_value = "default")]
     pub instance: String,
     /// Exchange rate in Hz; overrides the rig file's `exchange_rate_hz`.

@@ -54,7 +54,7 @@ pub struct SimSpec {
     /// sits).
     #[arg(long = "liftoff-at")]
     pub liftoff_at_s: Option<f64>,
-    /// Constant spin speed, r/min; overrides the rig file's [spin].
+    /// Constant spin speed, r/min; overrides the rig file's `[spin]`.
     #[arg(long = "speed-rpm")]
     pub speed_rpm: Option<f64>,
 }

@@ -1194,7 +1194,7 @@ impl FlexPlant {
     /// one period with these coil current references, A (order of
     /// `CurrentCommand::coil_counts`; clamped to `0 ..= max_current_a`).
     /// For offline analyses of the continuous loop
-    /// ([`amb_control::Controller::step_m`]); read the sensors with
+    /// (`amb_control::Controller::step_m`); read the sensors with
     /// [`FlexPlant::sensor_filtered_m`].
     pub fn step_currents(&mut self, refs_a: &[f64; COILS]) {
         for (r, &a) in self.refs_a.iter_mut().zip(refs_a) {
