@@ -19,16 +19,9 @@ use crate::{refuse, BoardError};
 
 /// A real-time configuration whose bus load is over the limit. Its
 /// `Display` gives the numbers (the front end maps it to its exit code).
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
 pub struct BusOverload(pub String);
-
-impl std::fmt::Display for BusOverload {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for BusOverload {}
 
 fn kbit(bps: u32) -> String {
     if bps.is_multiple_of(1_000_000) {

@@ -11,16 +11,9 @@ use amb_signals::{command_flags, sample_flags, CurrentCommand, Scaling, SensorSa
 
 /// A DBC that does not describe what the codec sends for a profile (or
 /// that cannot be read). Its `Display` names the message and signal.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
 pub struct DbcMismatch(pub String);
-
-impl std::fmt::Display for DbcMismatch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for DbcMismatch {}
 
 /// Checks a DBC against a profile and the codec: the frames (ids, kind,
 /// lengths, senders, frame format, E2E data ids), every bit covered once,

@@ -17,8 +17,6 @@
 //! input was bad, a check failed or the link failed.
 #![forbid(unsafe_code)]
 
-use std::fmt;
-
 use serde_json::{json, Value};
 
 use amb_config::board::Profile;
@@ -47,7 +45,8 @@ pub enum ErrorKind {
 /// An error of this crate: its kind and the whole message (file, key,
 /// value and allowed range for bad input; the interface and what to check
 /// for a link failure), on one line.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{message}")]
 pub struct BoardError {
     kind: ErrorKind,
     message: String,
@@ -101,14 +100,6 @@ fn chain(e: &dyn std::error::Error) -> String {
     }
     s
 }
-
-impl fmt::Display for BoardError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl std::error::Error for BoardError {}
 
 impl From<amb_config::ConfigError> for BoardError {
     fn from(e: amb_config::ConfigError) -> Self {

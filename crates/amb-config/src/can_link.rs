@@ -81,21 +81,14 @@ pub struct TimingOverrides {
 /// An override out of range. Its `Display` is the whole message, naming
 /// the command-line flag (`--can-bitrate`, `--can-data-bitrate`,
 /// `--max-bus-load-percent`), the value and the allowed range.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{message}")]
 pub struct BadOverride {
     /// The flag (or, for a value not overridden, the link-file key).
     pub flag: String,
     /// The whole message.
     pub message: String,
 }
-
-impl std::fmt::Display for BadOverride {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl std::error::Error for BadOverride {}
 
 /// Checks bit rates and limit; `name(key)` names where a value came from.
 /// An error is `(key, message)`, the message starting with `name(key)`.

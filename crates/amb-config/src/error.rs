@@ -2,7 +2,6 @@
 //! mapping of the toml crate's errors onto it (line, dotted key, span), and
 //! the reading of a file.
 
-use std::fmt;
 use std::ops::Range;
 use std::path::Path;
 
@@ -46,7 +45,8 @@ pub enum ConfigErrorKind {
 /// Shown as `{file}: {message}`; the message is a complete sentence that
 /// names the key, the value and the allowed range where there is one. The
 /// other fields give the same facts apart for programs.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, thiserror::Error)]
+#[error("{file}: {message}")]
 pub struct ConfigError {
     /// The file (as given, or the `origin` passed to the parse functions).
     pub file: String,
@@ -165,14 +165,6 @@ impl ConfigError {
         self.kind
     }
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.file, self.message)
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// Read a configuration file; the error names it.
 pub fn read(path: &Path) -> Result<String, ConfigError> {

@@ -1,5 +1,4 @@
 //! Largest Lyapunov exponent by the two-trajectory (Benettin) method.
-use std::fmt;
 
 use crate::flow::{advance_n, state_vec, Flow};
 
@@ -75,19 +74,28 @@ impl LyapunovResult {
 }
 
 /// Why [`largest_lyapunov`] gave no exponent.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LyapunovError {
     /// An option is out of range: which, and the allowed range.
+    #[error("Lyapunov options: {0}")]
     BadOptions(String),
     /// The two trajectories coincided after an interval (separation 0): the
     /// perturbation was lost to rounding or the flow collapsed to a point
     /// in finite time. Use a larger `d0` or a shorter interval.
+    #[error(
+        "the perturbed trajectory coincided with the reference after interval {interval} \
+         (separation 0): raise d0 or shorten the interval"
+    )]
     ZeroSeparation {
         /// Interval (0-based, after the transient) at which it happened.
         interval: usize,
     },
     /// The separation, or a state, was not finite after an interval: the
     /// integration diverged. Use a smaller step or check the parameters.
+    #[error(
+        "the separation became {separation} after interval {interval}: the integration \
+         diverged (smaller step, or check the parameters)"
+    )]
     NonFinite {
         /// Interval (0-based, after the transient) at which it happened.
         interval: usize,
@@ -95,29 +103,6 @@ pub enum LyapunovError {
         separation: f64,
     },
 }
-
-impl fmt::Display for LyapunovError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            LyapunovError::BadOptions(s) => write!(f, "Lyapunov options: {s}"),
-            LyapunovError::ZeroSeparation { interval } => write!(
-                f,
-                "the perturbed trajectory coincided with the reference after interval {interval} \
-                 (separation 0): raise d0 or shorten the interval"
-            ),
-            LyapunovError::NonFinite {
-                interval,
-                separation,
-            } => write!(
-                f,
-                "the separation became {separation} after interval {interval}: the integration \
-                 diverged (smaller step, or check the parameters)"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for LyapunovError {}
 
 /// The largest Lyapunov exponent of `flow` (Benettin's two-trajectory
 /// method).

@@ -1,6 +1,5 @@
 //! Hann-windowed, amplitude-corrected one-sided spectra and their peaks.
 use std::f64::consts::PI;
-use std::fmt;
 
 use crate::fft::{fft, Complex};
 
@@ -31,27 +30,18 @@ pub struct Peak {
 }
 
 /// Why no spectrum.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SpectrumError {
     /// Fewer than 4 samples.
+    #[error("spectrum of {0} samples: need at least 4")]
     TooShort(usize),
     /// `dt` not finite or not > 0.
+    #[error("spectrum sample step {0} is not > 0")]
     BadStep(f64),
     /// A sample is not finite (its index).
+    #[error("spectrum: sample {0} is not finite")]
     NonFinite(usize),
 }
-
-impl fmt::Display for SpectrumError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SpectrumError::TooShort(n) => write!(f, "spectrum of {n} samples: need at least 4"),
-            SpectrumError::BadStep(dt) => write!(f, "spectrum sample step {dt} is not > 0"),
-            SpectrumError::NonFinite(i) => write!(f, "spectrum: sample {i} is not finite"),
-        }
-    }
-}
-
-impl std::error::Error for SpectrumError {}
 
 /// The Hann window's (periodic, `0.5 - 0.5 cos(2 pi n / N)`) amplitude
 /// response at `delta` bins from a sine, relative to on-bin:

@@ -253,13 +253,16 @@ pub struct SweepFile {
 }
 
 /// What went wrong in a sweep, a shard, a file or a merge.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SweepError {
     /// The sweep spec is out of range.
+    #[error("sweep: {0}")]
     Spec(String),
     /// A shard (text or environment) is invalid.
+    #[error("{0}")]
     Shard(String),
     /// The point function failed at this point.
+    #[error("sweep point {index} (value {value}): {message}")]
     Point {
         /// Point index.
         index: usize,
@@ -269,8 +272,10 @@ pub enum SweepError {
         message: String,
     },
     /// A point result cannot be written (not finite, wrong index or value).
+    #[error("sweep result: {0}")]
     Invalid(String),
     /// Reading an input file failed.
+    #[error("{path}: cannot read: {message}")]
     Read {
         /// The file.
         path: PathBuf,
@@ -278,6 +283,7 @@ pub enum SweepError {
         message: String,
     },
     /// Writing a file failed.
+    #[error("{path}: cannot write: {message}")]
     Write {
         /// The file.
         path: PathBuf,
@@ -285,6 +291,7 @@ pub enum SweepError {
         message: String,
     },
     /// A file is not a valid sweep file.
+    #[error("{path}: not a valid sweep file: {message}")]
     Format {
         /// The file.
         path: PathBuf,
@@ -292,35 +299,9 @@ pub enum SweepError {
         message: String,
     },
     /// Shard files do not make one whole sweep.
+    #[error("merge: {0}")]
     Merge(String),
 }
-
-impl fmt::Display for SweepError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SweepError::Spec(s) => write!(f, "sweep: {s}"),
-            SweepError::Shard(s) => write!(f, "{s}"),
-            SweepError::Point {
-                index,
-                value,
-                message,
-            } => write!(f, "sweep point {index} (value {value}): {message}"),
-            SweepError::Invalid(s) => write!(f, "sweep result: {s}"),
-            SweepError::Read { path, message } => {
-                write!(f, "{}: cannot read: {message}", path.display())
-            }
-            SweepError::Write { path, message } => {
-                write!(f, "{}: cannot write: {message}", path.display())
-            }
-            SweepError::Format { path, message } => {
-                write!(f, "{}: not a valid sweep file: {message}", path.display())
-            }
-            SweepError::Merge(s) => write!(f, "merge: {s}"),
-        }
-    }
-}
-
-impl std::error::Error for SweepError {}
 
 impl SweepError {
     /// True for errors in what the user gave (spec, shard, unreadable or

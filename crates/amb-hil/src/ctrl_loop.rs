@@ -132,37 +132,28 @@ pub struct PlantSilentReport {
 }
 
 /// The controller loop failed.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum CtrlLoopError {
     /// The link failed.
-    Link(LinkError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
     /// No sample within the timeout.
+    #[error("{}", no_sample_message(*.after_samples, *.waited))]
     NoSample {
         after_samples: u64,
         waited: Duration,
     },
 }
-impl std::fmt::Display for CtrlLoopError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Link(e) => write!(f, "{e}"),
-            Self::NoSample { after_samples: 0, waited } => write!(
-                f,
-                "no sample from the plant within {:.1} s: start amb-plant on the same link and instance",
-                waited.as_secs_f64()
-            ),
-            Self::NoSample { after_samples, waited } => write!(
-                f,
-                "the plant went silent after {after_samples} samples (nothing for {:.1} s)",
-                waited.as_secs_f64()
-            ),
-        }
-    }
-}
-impl std::error::Error for CtrlLoopError {}
-impl From<LinkError> for CtrlLoopError {
-    fn from(e: LinkError) -> Self {
-        Self::Link(e)
+
+/// [`CtrlLoopError::NoSample`]'s message: none at all, or silent after some.
+fn no_sample_message(after_samples: u64, waited: Duration) -> String {
+    let waited = waited.as_secs_f64();
+    if after_samples == 0 {
+        format!(
+            "no sample from the plant within {waited:.1} s: start amb-plant on the same link and instance"
+        )
+    } else {
+        format!("the plant went silent after {after_samples} samples (nothing for {waited:.1} s)")
     }
 }
 

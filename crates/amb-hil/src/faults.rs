@@ -132,15 +132,9 @@ pub struct FaultSpec {
 }
 
 /// A `--fault` argument that could not be read.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
 pub struct FaultSpecError(pub String);
-
-impl fmt::Display for FaultSpecError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for FaultSpecError {}
 
 fn allowed() -> String {
     FaultKind::ALL

@@ -8,7 +8,6 @@
 //! `serde_json::to_value` it is the JSON `amb modal --json` prints.
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
-use std::fmt;
 
 use serde::Serialize;
 
@@ -26,16 +25,21 @@ pub enum ModalErrorKind {
 }
 
 /// Why no modal report.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ModalError {
     /// The rig has a rigid rotor (`[rotor]`), not a finite-element one.
+    #[error(
+        "{rig}: this rig has a rigid rotor ([rotor]); modal analysis needs a finite-element rotor ([shaft])"
+    )]
     RigidRotor {
         /// The rig file's name, as given.
         rig: String,
     },
     /// The plant refused the rig.
-    Config(amb_config::ConfigError),
+    #[error("{0}")]
+    Config(#[source] amb_config::ConfigError),
     /// Assembly, eigenvalues or Campbell data failed.
+    #[error("{rig}: {source}")]
     Rotor {
         /// The rig file's name, as given.
         rig: String,
@@ -50,29 +54,6 @@ impl ModalError {
         match self {
             ModalError::RigidRotor { .. } | ModalError::Config(_) => ModalErrorKind::Input,
             ModalError::Rotor { .. } => ModalErrorKind::Failed,
-        }
-    }
-}
-
-impl fmt::Display for ModalError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ModalError::RigidRotor { rig } => write!(
-                f,
-                "{rig}: this rig has a rigid rotor ([rotor]); modal analysis needs a finite-element rotor ([shaft])"
-            ),
-            ModalError::Config(e) => write!(f, "{e}"),
-            ModalError::Rotor { rig, source } => write!(f, "{rig}: {source}"),
-        }
-    }
-}
-
-impl std::error::Error for ModalError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            ModalError::RigidRotor { .. } => None,
-            ModalError::Config(e) => Some(e),
-            ModalError::Rotor { source, .. } => Some(source),
         }
     }
 }

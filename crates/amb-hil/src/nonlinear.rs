@@ -15,7 +15,6 @@
 //! of `System` (`build`, `validate`, `set_param`, `coords`, `params`,
 //! `with_flow!`). Nothing else changes: sweeps, shards, merge and plots work
 //! on any `Flow`.
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -39,12 +38,14 @@ pub enum ErrorKind {
 }
 
 /// A failure of the nonlinear analysis; its `Display` is the whole message.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum NonlinearError {
     /// Bad parameters or inputs: the message names the flag or file and the
     /// value.
+    #[error("{0}")]
     Input(String),
     /// The computation or writing failed.
+    #[error("{0}")]
     Failed(String),
 }
 
@@ -57,16 +58,6 @@ impl NonlinearError {
         }
     }
 }
-
-impl fmt::Display for NonlinearError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            NonlinearError::Input(m) | NonlinearError::Failed(m) => f.write_str(m),
-        }
-    }
-}
-
-impl std::error::Error for NonlinearError {}
 
 impl From<SweepError> for NonlinearError {
     fn from(e: SweepError) -> Self {

@@ -197,38 +197,23 @@ pub struct PlantLoopReport {
 }
 
 /// The plant loop failed.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum PlantLoopError {
     /// The link failed.
-    Link(LinkError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
     /// No READY from the controller within the handshake timeout.
+    #[error(
+        "no controller answered within {:.1} s: start amb-ctrl on the same link and instance",
+        .0.as_secs_f64()
+    )]
     NoController(Duration),
     /// Lockstep: the command answering `tick` did not arrive in time.
+    #[error(
+        "lockstep fault: no command answering sample {tick} within {:.3} s (controller stalled or died)",
+        .waited.as_secs_f64()
+    )]
     CommandTimeout { tick: u64, waited: Duration },
-}
-
-impl std::fmt::Display for PlantLoopError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Link(e) => write!(f, "{e}"),
-            Self::NoController(d) => write!(
-                f,
-                "no controller answered within {:.1} s: start amb-ctrl on the same link and instance",
-                d.as_secs_f64()
-            ),
-            Self::CommandTimeout { tick, waited } => write!(
-                f,
-                "lockstep fault: no command answering sample {tick} within {:.3} s (controller stalled or died)",
-                waited.as_secs_f64()
-            ),
-        }
-    }
-}
-impl std::error::Error for PlantLoopError {}
-impl From<LinkError> for PlantLoopError {
-    fn from(e: LinkError) -> Self {
-        Self::Link(e)
-    }
 }
 
 /// Waits for the controller's READY handshake.

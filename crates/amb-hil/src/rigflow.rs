@@ -38,7 +38,6 @@
 //! filters, coil currents, time) and moves only the rotor's mechanical
 //! state: the controller's and the electrics' states of the perturbed copy
 //! are the reference's after every renormalisation.
-use std::fmt;
 
 use amb_control::{ControlError, Controller};
 use amb_dynamics::Flow;
@@ -59,26 +58,32 @@ pub const RIG_PARAMS: [&str; 5] = [
 
 /// Why a rig flow cannot be built or a parameter not set. Every variant is
 /// a bad input (a parameter, the rig or the controller file).
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum RigFlowError {
     /// The name is not one of [`RIG_PARAMS`].
+    #[error("{name:?} is not a rig parameter (allowed: {})", RIG_PARAMS.join(", "))]
     UnknownParam {
         /// The name given.
         name: String,
     },
     /// `unbalance_kg_m` set on a rig without a finite-element rotor.
+    #[error("the rig has no finite-element rotor")]
     NoFlexibleRotor,
     /// `unbalance_kg_m` set on a rig without `[[unbalance]]` entries.
+    #[error("the rig has no [[unbalance]] to set")]
     NoUnbalance,
     /// The spin speed is outside 60 ..= 1e6 r/min in magnitude.
+    #[error("speed_rpm {speed_rpm} is out of range (allowed 60 ..= 1e6 r/min in magnitude)")]
     SpeedOutOfRange {
         /// The speed given, r/min.
         speed_rpm: f64,
     },
     /// The rig or the controller file does not fit (the plant or the
     /// controller refused it).
-    Config(amb_config::ConfigError),
+    #[error("{0}")]
+    Config(#[source] amb_config::ConfigError),
     /// The controller refused its parameters.
+    #[error("{origin}: {source}")]
     Controller {
         /// The controller file's name.
         origin: String,
@@ -86,45 +91,13 @@ pub enum RigFlowError {
         source: ControlError,
     },
     /// No finite-element node at a reported station.
+    #[error("no FE node at the {what} (z = {z_m} m)")]
     NoNode {
         /// The station (`TDB1`, `TDB2`, `disk`, `mid-span`).
         what: &'static str,
         /// Its axial position, m.
         z_m: f64,
     },
-}
-
-impl fmt::Display for RigFlowError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            RigFlowError::UnknownParam { name } => write!(
-                f,
-                "{name:?} is not a rig parameter (allowed: {})",
-                RIG_PARAMS.join(", ")
-            ),
-            RigFlowError::NoFlexibleRotor => f.write_str("the rig has no finite-element rotor"),
-            RigFlowError::NoUnbalance => f.write_str("the rig has no [[unbalance]] to set"),
-            RigFlowError::SpeedOutOfRange { speed_rpm } => write!(
-                f,
-                "speed_rpm {speed_rpm} is out of range (allowed 60 ..= 1e6 r/min in magnitude)"
-            ),
-            RigFlowError::Config(e) => write!(f, "{e}"),
-            RigFlowError::Controller { origin, source } => write!(f, "{origin}: {source}"),
-            RigFlowError::NoNode { what, z_m } => {
-                write!(f, "no FE node at the {what} (z = {z_m} m)")
-            }
-        }
-    }
-}
-
-impl std::error::Error for RigFlowError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            RigFlowError::Config(e) => Some(e),
-            RigFlowError::Controller { source, .. } => Some(source),
-            _ => None,
-        }
-    }
 }
 
 /// What a rig flow is built from (cheap to clone; [`RigSpec::build`]

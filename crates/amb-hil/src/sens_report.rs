@@ -5,7 +5,6 @@
 //!
 //! A [`SensReport`] is plain serde data; serialised through
 //! `serde_json::to_value` it is the JSON `amb sensitivity --json` prints.
-use std::fmt;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -27,12 +26,14 @@ pub enum SensReportErrorKind {
 }
 
 /// Why no sensitivity report.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum SensReportError {
     /// A request value is out of range; the message names its flag, the
     /// value and the allowed range.
+    #[error("{0}")]
     OutOfRange(String),
     /// No linearised model of the rig with the controller.
+    #[error("{rig} with {ctrl}: no linearised model: {reason}")]
     NoModel {
         /// The rig file's name.
         rig: String,
@@ -42,6 +43,7 @@ pub enum SensReportError {
         reason: String,
     },
     /// The measurement through the loop failed.
+    #[error("{0}")]
     Measure(String),
 }
 
@@ -56,19 +58,6 @@ impl SensReportError {
         }
     }
 }
-
-impl fmt::Display for SensReportError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SensReportError::OutOfRange(m) | SensReportError::Measure(m) => f.write_str(m),
-            SensReportError::NoModel { rig, ctrl, reason } => {
-                write!(f, "{rig} with {ctrl}: no linearised model: {reason}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for SensReportError {}
 
 /// What to measure. Errors name each field by its `amb sensitivity` flag.
 #[derive(Clone, Debug, PartialEq)]

@@ -15,9 +15,12 @@ use crate::analysis::{decimate, dominant_hz, lowpass_zero_phase, peak_to_peak};
 use crate::trace::TraceRow;
 
 /// Why no figures or plots.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum SeriesError {
     /// The low-pass cut-off is not below half the exchange rate.
+    #[error(
+        "--lowpass-hz {lowpass_hz} is out of range (allowed: below half the exchange rate, {limit_hz} Hz)"
+    )]
     LowpassOutOfRange {
         /// The cut-off asked for, Hz.
         lowpass_hz: f64,
@@ -25,6 +28,7 @@ pub enum SeriesError {
         limit_hz: f64,
     },
     /// Creating the plot directory or writing a PNG failed.
+    #[error("{what}: {message}")]
     Write {
         /// `creating DIR` or `writing FILE`.
         what: String,
@@ -40,23 +44,6 @@ impl SeriesError {
         matches!(self, SeriesError::LowpassOutOfRange { .. })
     }
 }
-
-impl fmt::Display for SeriesError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SeriesError::LowpassOutOfRange {
-                lowpass_hz,
-                limit_hz,
-            } => write!(
-                f,
-                "--lowpass-hz {lowpass_hz} is out of range (allowed: below half the exchange rate, {limit_hz} Hz)"
-            ),
-            SeriesError::Write { what, message } => write!(f, "{what}: {message}"),
-        }
-    }
-}
-
-impl std::error::Error for SeriesError {}
 
 /// The figures of one axis.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]

@@ -1,6 +1,4 @@
 //! The launcher's error and the one exit-code table of every binary.
-use std::fmt;
-
 use amb_config::ConfigError;
 use amb_hil::ctrl_loop::CtrlLoopError;
 use amb_hil::faults::FaultSpecError;
@@ -83,29 +81,40 @@ pub fn board_exit_kind(kind: amb_board::ErrorKind) -> ExitKind {
     }
 }
 
-/// Why a launch failed.
-#[derive(Debug)]
+/// Why a launch failed. `?` lifts each wrapped error into its variant;
+/// a wrapped error shows as itself.
+#[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
     /// A file that does not load or does not fit the others.
-    Config(ConfigError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// A command-line value or combination refused before anything ran;
     /// the whole message names the flag, the value and what is allowed.
+    #[error("{0}")]
     Refused(String),
     /// A `--fault` specification that does not fit the run.
-    Fault(FaultSpecError),
+    #[error(transparent)]
+    Fault(#[from] FaultSpecError),
     /// A board profile's step refused or failed.
-    Board(amb_board::BoardError),
+    #[error(transparent)]
+    Board(#[from] amb_board::BoardError),
     /// A real-time CAN run whose worst-case bus load is over its limit.
-    BusOverload(amb_board::bus_load::BusOverload),
+    #[error(transparent)]
+    BusOverload(#[from] amb_board::bus_load::BusOverload),
     /// A link could not be opened or failed while running.
-    Link(LinkError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
     /// The plant loop stopped: no controller, or a lockstep timeout.
-    Loop(PlantLoopError),
+    #[error(transparent)]
+    Loop(#[from] PlantLoopError),
     /// The controller loop stopped: no sample from the plant.
-    CtrlLoop(CtrlLoopError),
+    #[error(transparent)]
+    CtrlLoop(#[from] CtrlLoopError),
     /// The other process died, printed no summary, or the pair hung.
+    #[error("{0}")]
     Peer(String),
     /// Writing results or starting a process failed.
+    #[error("{what}: {source}")]
     Io {
         /// What was being done ("writing the trace").
         what: String,
@@ -138,52 +147,6 @@ impl LaunchError {
             source,
         }
     }
-}
-
-impl fmt::Display for LaunchError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            LaunchError::Config(e) => write!(f, "{e}"),
-            LaunchError::Refused(m) | LaunchError::Peer(m) => f.write_str(m),
-            LaunchError::Fault(e) => write!(f, "{e}"),
-            LaunchError::Board(e) => write!(f, "{e}"),
-            LaunchError::BusOverload(e) => write!(f, "{e}"),
-            LaunchError::Link(e) => write!(f, "{e}"),
-            LaunchError::Loop(e) => write!(f, "{e}"),
-            LaunchError::CtrlLoop(e) => write!(f, "{e}"),
-            LaunchError::Io { what, source } => write!(f, "{what}: {source}"),
-        }
-    }
-}
-
-impl std::error::Error for LaunchError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            LaunchError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
-
-/// `From` for each wrapped error: `?` lifts it into its variant.
-macro_rules! wrap {
-    ($($ty:ty => $variant:ident),* $(,)?) => {
-        $(impl From<$ty> for LaunchError {
-            fn from(e: $ty) -> Self {
-                LaunchError::$variant(e)
-            }
-        })*
-    };
-}
-
-wrap! {
-    ConfigError => Config,
-    FaultSpecError => Fault,
-    LinkError => Link,
-    PlantLoopError => Loop,
-    CtrlLoopError => CtrlLoop,
-    amb_board::bus_load::BusOverload => BusOverload,
-    amb_board::BoardError => Board,
 }
 
 /// The launcher's result.

@@ -26,25 +26,14 @@ pub enum TxFault {
 }
 
 /// A fault probability outside 0 ..= 1.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("{name} probability {value} is out of range (allowed 0 ..= 1)")]
 pub struct BadProbability {
     /// Which one: `drop` or `corrupt`.
     pub name: &'static str,
     /// The value given.
     pub value: f64,
 }
-
-impl std::fmt::Display for BadProbability {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} probability {} is out of range (allowed 0 ..= 1)",
-            self.name, self.value
-        )
-    }
-}
-
-impl std::error::Error for BadProbability {}
 
 /// Sender-side fault injection: per frame, drop with probability
 /// `drop_p`, else flip one random bit with probability `corrupt_p`.

@@ -81,27 +81,18 @@ impl LinkStats {
 
 /// Transport failure. Integrity failures are not errors (they are counted);
 /// these are failures of the transport itself.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum LinkError {
     /// The transport could not be opened; `what` says which resource and why.
+    #[error("cannot open {what}: {reason}")]
     Open { what: String, reason: String },
     /// Sending failed at the OS / middleware level.
+    #[error("link send failed: {0}")]
     Send(String),
     /// Receiving failed at the OS / middleware level.
+    #[error("link receive failed: {0}")]
     Recv(String),
 }
-
-impl std::fmt::Display for LinkError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            LinkError::Open { what, reason } => write!(f, "cannot open {what}: {reason}"),
-            LinkError::Send(e) => write!(f, "link send failed: {e}"),
-            LinkError::Recv(e) => write!(f, "link receive failed: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for LinkError {}
 
 /// One end of a link: sends `Tx`, receives `Rx`.
 ///

@@ -281,7 +281,11 @@ impl Motion {
 /// A motion too fast for an exchange rate ([`Motion::check_sampling`]):
 /// `component[i] period = 0.0005 s must be at least 0.001 s, 10 exchange
 /// periods at 10000 Hz (...)`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "component[{component}] {what} = {value_s} s must be at least {} s, {periods} exchange periods at {exchange_rate_hz} Hz (the rig's interface.exchange_rate_hz or --rate): the plant takes the base state once per period and interpolates it linearly",
+    self.min_s()
+)]
 pub struct SamplingError {
     /// The component, in the order of the motion file.
     pub component: usize,
@@ -301,20 +305,3 @@ impl SamplingError {
         self.periods * (1.0 / self.exchange_rate_hz)
     }
 }
-
-impl std::fmt::Display for SamplingError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "component[{}] {} = {} s must be at least {} s, {} exchange periods at {} Hz (the rig's interface.exchange_rate_hz or --rate): the plant takes the base state once per period and interpolates it linearly",
-            self.component,
-            self.what,
-            self.value_s,
-            self.min_s(),
-            self.periods,
-            self.exchange_rate_hz
-        )
-    }
-}
-
-impl std::error::Error for SamplingError {}

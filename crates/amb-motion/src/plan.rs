@@ -93,15 +93,9 @@ pub struct Plan1 {
 }
 
 /// Why a plan could not be made.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
 pub struct PlanError(pub String);
-
-impl std::fmt::Display for PlanError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for PlanError {}
 
 #[inline]
 fn step(s: State, d: f64, j: f64) -> State {
@@ -1160,7 +1154,8 @@ pub enum PlanCommandErrorKind {
 }
 
 /// Why [`plan_command`] gave no answer; the message names the input key.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
 pub struct PlanCommandError {
     kind: PlanCommandErrorKind,
     message: String,
@@ -1179,11 +1174,3 @@ impl PlanCommandError {
         self.kind
     }
 }
-
-impl std::fmt::Display for PlanCommandError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl std::error::Error for PlanCommandError {}

@@ -56,10 +56,11 @@ pub struct PlatformConfig {
 }
 
 /// A platform description [`Platform::new`] refuses.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum PlatformError {
     /// A value outside its range (both ends excluded):
     /// `{key}: value {value} is outside the allowed range ({min}, {max})`.
+    #[error("{key}: value {value} is outside the allowed range ({min}, {max})")]
     OutOfRange {
         /// The [`PlatformConfig`] field (the file's key).
         key: &'static str,
@@ -71,6 +72,7 @@ pub enum PlatformError {
         max: f64,
     },
     /// The home pose needs legs outside `leg_min_m ..= leg_max_m`.
+    #[error("the home pose violates the leg stroke: legs {legs_m:?} m")]
     HomeOutsideStroke {
         /// The six leg lengths at home, m.
         legs_m: [f64; 6],
@@ -87,28 +89,6 @@ impl PlatformError {
         }
     }
 }
-
-impl std::fmt::Display for PlatformError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PlatformError::OutOfRange {
-                key,
-                value,
-                min,
-                max,
-            } => write!(
-                f,
-                "{key}: value {value} is outside the allowed range ({min}, {max})"
-            ),
-            PlatformError::HomeOutsideStroke { legs_m } => write!(
-                f,
-                "the home pose violates the leg stroke: legs {legs_m:?} m"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for PlatformError {}
 
 /// The platform, ready for kinematics.
 #[derive(Clone, Debug, PartialEq)]

@@ -14,7 +14,6 @@
 #![forbid(unsafe_code)]
 
 use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
-use std::fmt;
 
 pub mod flex;
 pub mod force;
@@ -384,8 +383,10 @@ pub struct Observation {
     pub tdb_normal_force_n: [f64; 3],
 }
 
-/// Why a plant could not be built.
-#[derive(Debug, Clone, PartialEq)]
+/// Why a plant could not be built. Shown as `rig parameter {message}`, the
+/// range in `{:e}` notation, the rest as in [`PlantError::message_with`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("rig parameter {}", self.message(&str::to_string, &|v| format!("{v:e}")))]
 pub enum PlantError {
     /// A parameter is not finite or outside its allowed range.
     OutOfRange {
@@ -529,13 +530,3 @@ impl PlantError {
         }
     }
 }
-
-impl fmt::Display for PlantError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        // The range in `{:e}` notation; the rest as in `message_with`.
-        let message = self.message(&|k| k.to_string(), &|v| format!("{v:e}"));
-        write!(f, "rig parameter {message}")
-    }
-}
-
-impl std::error::Error for PlantError {}

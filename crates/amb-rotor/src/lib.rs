@@ -26,7 +26,6 @@
 #![warn(missing_docs)]
 
 use nalgebra::{DMatrix, DVector};
-use std::fmt;
 
 mod assemble;
 mod campbell;
@@ -145,21 +144,14 @@ pub struct RotorModel {
 }
 
 /// Why a rotor model could not be built.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("rotor {field}: {message}")]
 pub struct RotorError {
     /// Field path, e.g. `sections[2].outer_diameter_m`.
     pub field: String,
     /// What is wrong and the allowed range.
     pub message: String,
 }
-
-impl fmt::Display for RotorError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "rotor {}: {}", self.field, self.message)
-    }
-}
-
-impl std::error::Error for RotorError {}
 
 /// The assembled full model: global matrices of size `4 N` in the DOF order
 /// of the module docs, plus the single-plane matrices of size `2 N`.
