@@ -227,16 +227,35 @@ impl Profile {
     }
 }
 
+/// `value` of `key`, one of two `names`: false for the first, true for the
+/// second; else `{key} = "{value}" is not {what} (allowed: "a", "b")`.
+fn one_of_two(
+    o: &str,
+    key: &str,
+    value: &str,
+    what: &str,
+    names: [&str; 2],
+) -> Result<bool, ConfigError> {
+    match names.iter().position(|n| *n == value) {
+        Some(i) => Ok(i == 1),
+        None => refuse!(
+            o,
+            key,
+            "{key} = \"{value}\" is not {what} (allowed: \"{}\", \"{}\")",
+            names[0],
+            names[1]
+        ),
+    }
+}
+
 fn periods(ms: f64, rate_hz: f64) -> u64 {
     ((ms * 1e-3 * rate_hz).round() as u64).max(1)
 }
 
+/// A number for a message, unrounded: plain for moderate magnitudes, else
+/// `1e8` style.
 fn num(v: f64) -> String {
-    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e7) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
+    crate::format_number_in(v, 1e-3..1e7)
 }
 
 fn in_range(
@@ -272,15 +291,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile, ConfigError> {
         );
     }
     let b = &raw.bus;
-    let fd = match b.kind.as_str() {
-        "classic" => false,
-        "fd" => true,
-        k => refuse!(
-            o,
-            "bus.kind",
-            "bus.kind = \"{k}\" is not a bus kind (allowed: \"classic\", \"fd\")"
-        ),
-    };
+    let fd = one_of_two(o, "bus.kind", &b.kind, "a bus kind", ["classic", "fd"])?;
     let (lo, hi) = (*NOMINAL_BITRATE_RANGE.start(), *NOMINAL_BITRATE_RANGE.end());
     if !(lo..=hi).contains(&b.nominal_bitrate_bps) {
         refuse!(
@@ -378,15 +389,13 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile, ConfigError> {
         (d, _, _) => refuse!(o, "e2e.data_id", "e2e.data_id = \"{d}\" is not a data-id rule (allowed: \"frame-id\", \"explicit\")"),
     };
     let enc = &raw.encoding;
-    let big_endian = match enc.byte_order.as_str() {
-        "little" => false,
-        "big" => true,
-        x => refuse!(
-            o,
-            "encoding.byte_order",
-            "encoding.byte_order = \"{x}\" is not a byte order (allowed: \"little\", \"big\")"
-        ),
-    };
+    let big_endian = one_of_two(
+        o,
+        "encoding.byte_order",
+        &enc.byte_order,
+        "a byte order",
+        ["little", "big"],
+    )?;
     let layout = CanLayout {
         fd,
         sensor_base_id: id("sensor_base_id", raw.ids.sensor_base_id)?,

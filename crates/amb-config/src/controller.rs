@@ -141,9 +141,7 @@ fn schedule_of(raw: &RawController, origin: &str) -> Result<GainSchedule, Config
     for (i, p) in raw.schedule.iter().enumerate() {
         let key = format!("schedule[{i}].speed_rpm");
         let v = p.speed_rpm;
-        if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
-            return Err(ConfigError::out_of_range(origin, key, v, 0.0, 1e6));
-        }
+        ConfigError::check_range(origin, &key, v, 0.0, 1e6)?;
         if i > 0 && v <= raw.schedule[i - 1].speed_rpm {
             return Err(ConfigError::at_key(
                 origin,
@@ -167,15 +165,8 @@ fn schedule_of(raw: &RawController, origin: &str) -> Result<GainSchedule, Config
                 ("kd_scale", r.kd_scale, 2),
             ] {
                 let x = val.unwrap_or(1.0);
-                if !(x.is_finite() && (0.0..=10.0).contains(&x)) {
-                    return Err(ConfigError::out_of_range(
-                        origin,
-                        format!("schedule[{i}].{group}.{name}"),
-                        x,
-                        0.0,
-                        10.0,
-                    ));
-                }
+                let key = format!("schedule[{i}].{group}.{name}");
+                ConfigError::check_range(origin, key, x, 0.0, 10.0)?;
                 match slot {
                     0 => scales[g].kp = x,
                     1 => scales[g].ki = x,
@@ -532,15 +523,7 @@ fn checked(
         }
     }
     let timeout = raw.plant_timeout_periods.unwrap_or(20);
-    if !(1..=100_000).contains(&timeout) {
-        return Err(ConfigError::out_of_range(
-            origin,
-            "plant_timeout_periods",
-            timeout as f64,
-            1.0,
-            1e5,
-        ));
-    }
+    ConfigError::check_range(origin, "plant_timeout_periods", timeout as f64, 1.0, 1e5)?;
     let coordinates = coordinates_of(&raw, rig, origin)?;
     let schedule = schedule_of(&raw, origin)?;
     let params = ControllerParams {

@@ -7,9 +7,9 @@ use std::path::Path;
 
 /// Numbers in messages: plain decimals in the usual range, exponent
 /// notation for very small or large magnitudes (`0.0003`, `1e-5`, `1e7`).
-/// The one number formatter of the project, re-exported from amb-plant (the
-/// plant's own errors use it).
-pub use amb_plant::format_number;
+/// The one number formatter of the project, amb-rotor's, re-exported from
+/// amb-plant (the rotor's and the plant's own errors use it).
+pub use amb_plant::{format_number, format_number_in};
 
 /// What kind of mistake a [`ConfigError`] reports, for callers that branch
 /// on it (the message says the rest).
@@ -119,6 +119,22 @@ impl ConfigError {
             .with_kind(ConfigErrorKind::OutOfRange)
             .with_value(v)
             .with_allowed(allowed)
+    }
+
+    /// `Ok` when `value` is finite and in `min ..= max`, else
+    /// [`Self::out_of_range`].
+    pub fn check_range(
+        file: &str,
+        key: impl Into<String>,
+        value: f64,
+        min: f64,
+        max: f64,
+    ) -> Result<(), Self> {
+        if value.is_finite() && (min..=max).contains(&value) {
+            Ok(())
+        } else {
+            Err(Self::out_of_range(file, key, value, min, max))
+        }
     }
 
     /// A file that cannot be read: `cannot read the file: {e}`.

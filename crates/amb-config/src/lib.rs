@@ -153,7 +153,9 @@ pub mod rig;
 mod resolve;
 
 pub use controller::{load_controller, parse_controller};
-pub use error::{format_number, key_span, parse_toml, read, ConfigError, ConfigErrorKind};
+pub use error::{
+    format_number, format_number_in, key_span, parse_toml, read, ConfigError, ConfigErrorKind,
+};
 pub use motion::{load_motion, parse_motion};
 pub use platform::{load_platform, parse_platform};
 pub use resolve::resolve;

@@ -86,16 +86,16 @@ impl<'a> Tab<'a> {
         let ok = x.is_finite() && (if lo_open { x > lo } else { x >= lo }) && x <= hi;
         if !ok {
             let allowed = format!("{}{lo}, {hi}] {unit}", if lo_open { "(" } else { "[" });
-            return Err(self
-                .err(
-                    k,
-                    format!("value {x} is outside the allowed range {allowed}"),
-                )
-                .with_kind(ConfigErrorKind::OutOfRange)
-                .with_value(x.to_string())
-                .with_allowed(allowed));
+            return Err(self.outside(k, &format!("value {x}"), x, allowed));
         }
         Ok(Some(x))
+    }
+    /// `{what} is outside the allowed range {allowed}` about `x` of key `k`.
+    fn outside(&self, k: &str, what: &str, x: f64, allowed: String) -> ConfigError {
+        self.err(k, format!("{what} is outside the allowed range {allowed}"))
+            .with_kind(ConfigErrorKind::OutOfRange)
+            .with_value(x.to_string())
+            .with_allowed(allowed)
     }
     fn f64_req(&mut self, k: &'a str, lo: f64, lo_open: bool, hi: f64, unit: &str) -> R<f64> {
         self.f64_opt(k, lo, lo_open, hi, unit)?.ok_or_else(|| {
@@ -129,14 +129,7 @@ impl<'a> Tab<'a> {
             let x = self.num(k, x)?;
             if !(x.is_finite() && x.abs() <= bound) {
                 let allowed = format!("[-{bound}, {bound}] {unit}");
-                return Err(self
-                    .err(
-                        k,
-                        format!("element {i} = {x} is outside the allowed range {allowed}"),
-                    )
-                    .with_kind(ConfigErrorKind::OutOfRange)
-                    .with_value(x.to_string())
-                    .with_allowed(allowed));
+                return Err(self.outside(k, &format!("element {i} = {x}"), x, allowed));
             }
             out[i] = x;
         }

@@ -411,15 +411,8 @@ fn shaft_key(field: &str) -> String {
 impl RawRig {
     fn into_params(self, origin: &str) -> Result<RigParams, ConfigError> {
         if let Some(n) = self.amplifier.command_watchdog_periods {
-            if !(1..=10_000).contains(&n) {
-                return Err(ConfigError::out_of_range(
-                    origin,
-                    "amplifier.command_watchdog_periods",
-                    n as f64,
-                    1.0,
-                    1e4,
-                ));
-            }
+            let key = "amplifier.command_watchdog_periods";
+            ConfigError::check_range(origin, key, n as f64, 1.0, 1e4)?;
         }
         let stem = Path::new(origin)
             .file_stem()

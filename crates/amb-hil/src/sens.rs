@@ -376,17 +376,10 @@ impl ToneFit {
     }
 }
 
-/// What the measurement of one axis found.
-#[derive(Clone, Debug, Default)]
-pub struct AxisMeasurement {
-    /// Axis index, order `x1 y1 x2 y2 z`.
-    pub axis: usize,
-    /// Tone frequencies, Hz.
-    pub freq_hz: Vec<f64>,
-    /// Tone amplitudes, A.
-    pub amplitude_a: Vec<f64>,
-    /// `S_kk = E / D` per tone.
-    pub s: Vec<C64>,
+/// What the loop counted in the measurement of one axis: clamps, limits
+/// and command faults (0 each in a clean measurement).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct AxisCounts {
     /// Commands where `ic` was at its limit or a coil reference with the
     /// disturbance was clamped.
     pub injection_clamped: u64,
@@ -402,6 +395,22 @@ pub struct AxisMeasurement {
     /// sample the plant resent in lockstep are not faults: the trace is
     /// the same).
     pub command_faults: u64,
+}
+
+/// What the measurement of one axis found.
+#[derive(Clone, Debug, Default)]
+pub struct AxisMeasurement {
+    /// Axis index, order `x1 y1 x2 y2 z`.
+    pub axis: usize,
+    /// Tone frequencies, Hz.
+    pub freq_hz: Vec<f64>,
+    /// Tone amplitudes, A.
+    pub amplitude_a: Vec<f64>,
+    /// `S_kk = E / D` per tone.
+    pub s: Vec<C64>,
+    /// What the run counted (the report's JSON has these keys flattened
+    /// into each axis).
+    pub counts: AxisCounts,
     /// Simulated time, s.
     pub simulated_s: f64,
     /// Wall-clock time of the run, s.
@@ -543,11 +552,13 @@ pub fn measure_axis(
         freq_hz: inj.segments.iter().map(|s| s.freq_hz).collect(),
         amplitude_a: inj.segments.iter().map(|s| s.amplitude_a).collect(),
         s: fits.iter().map(ToneFit::ratio).collect(),
-        injection_clamped: hook.clamped,
-        coil_limit_rows: limit_rows,
-        slew_limited_rows: slew_rows,
-        gap_clamped,
-        command_faults: prep.late_commands + prep.rejected_range,
+        counts: AxisCounts {
+            injection_clamped: hook.clamped,
+            coil_limit_rows: limit_rows,
+            slew_limited_rows: slew_rows,
+            gap_clamped,
+            command_faults: prep.late_commands + prep.rejected_range,
+        },
         simulated_s: prep.steps as f64 * period_s,
         wall_s,
     })

@@ -130,16 +130,9 @@ pub struct AxisReport {
     pub zone: &'static str,
     /// ISO 14839-3 zone of the model's fine-grid peak.
     pub zone_model: &'static str,
-    /// See [`sens::AxisMeasurement::injection_clamped`].
-    pub injection_clamped: u64,
-    /// See [`sens::AxisMeasurement::coil_limit_rows`].
-    pub coil_limit_rows: u64,
-    /// See [`sens::AxisMeasurement::slew_limited_rows`].
-    pub slew_limited_rows: u64,
-    /// See [`sens::AxisMeasurement::gap_clamped`].
-    pub gap_clamped: u64,
-    /// See [`sens::AxisMeasurement::command_faults`].
-    pub command_faults: u64,
+    /// The run's counts ([`sens::AxisCounts`]), as keys of the axis.
+    #[serde(flatten)]
+    pub counts: sens::AxisCounts,
     /// Simulated time, s.
     pub simulated_s: f64,
     /// Wall-clock time of the axis, s.
@@ -314,11 +307,7 @@ pub fn run(
             max_abs_diff_db: diff,
             zone: sens::zone(lin(pk_m)),
             zone_model: sens::zone(lin(pk_f)),
-            injection_clamped: m.injection_clamped,
-            coil_limit_rows: m.coil_limit_rows,
-            slew_limited_rows: m.slew_limited_rows,
-            gap_clamped: m.gap_clamped,
-            command_faults: m.command_faults,
+            counts: m.counts,
             simulated_s: m.simulated_s,
             wall_s: m.wall_s,
         });

@@ -55,14 +55,14 @@ fn acceptance(rig: &str, ctrl: &str) {
         let (worst, pm, pk) = compare(&model, &m);
         eprintln!(
             "{} {}: peak measured {pm:.2} dB, model {pk:.2} dB, max |diff| {worst:.3} dB, clamped {}, coil limit rows {}, slew rows {}, gap clamped {}, {:.1} s simulated in {:.2} s",
-            rig.name, name, m.injection_clamped, m.coil_limit_rows, m.slew_limited_rows, m.gap_clamped, m.simulated_s, m.wall_s
+            rig.name, name, m.counts.injection_clamped, m.counts.coil_limit_rows, m.counts.slew_limited_rows, m.counts.gap_clamped, m.simulated_s, m.wall_s
         );
         assert!(worst < 1.0, "axis {}: {worst} dB", name);
-        assert_eq!(m.injection_clamped, 0);
-        assert_eq!(m.coil_limit_rows, 0);
-        assert_eq!(m.slew_limited_rows, 0);
-        assert_eq!(m.gap_clamped, 0);
-        assert_eq!(m.command_faults, 0);
+        assert_eq!(m.counts.injection_clamped, 0);
+        assert_eq!(m.counts.coil_limit_rows, 0);
+        assert_eq!(m.counts.slew_limited_rows, 0);
+        assert_eq!(m.counts.gap_clamped, 0);
+        assert_eq!(m.counts.command_faults, 0);
     }
 }
 
@@ -94,7 +94,7 @@ fn halving_kd_raises_the_measured_peak_as_the_model_predicts() {
     let peak = |cp: &amb_control::ControllerParams| {
         let model = sens::model(&rig, cp).unwrap();
         let m = sens::measure_axis(&rig, cp, 0, &cfg).unwrap();
-        assert_eq!(m.injection_clamped + m.coil_limit_rows, 0);
+        assert_eq!(m.counts.injection_clamped + m.counts.coil_limit_rows, 0);
         let (_, pm, pk) = compare(&model, &m);
         (pm, pk)
     };

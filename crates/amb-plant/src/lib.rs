@@ -426,19 +426,9 @@ pub enum PlantError {
     },
 }
 
-/// Format a number as an operator would write it: plain decimals in the
-/// usual range, exponent notation for very small or large magnitudes, 12
-/// significant digits at most (`0.0003`, `1e-5`, `3.14`, `1e7`).
-pub fn format_number(v: f64) -> String {
-    // 12 significant digits: hides binary noise such as 0.6799999999999999.
-    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
-    let a = v.abs();
-    if v == 0.0 || (1e-4..1e7).contains(&a) || !v.is_finite() {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
-}
+/// The project's number formatter, from amb-rotor (the lowest crate whose
+/// messages print numbers): see [`amb_rotor::format_number`].
+pub use amb_rotor::{format_number, format_number_in};
 
 /// `v` (> 0) rounded to `digits` significant digits, up or down: a limit
 /// derived from other values, shown in a message rounded to the side that

@@ -19,12 +19,7 @@ fn err(field: impl Into<String>, message: impl Into<String>) -> RotorError {
 
 /// A number for a message: plain for moderate magnitudes, else `1e8` style.
 fn num(v: f64) -> String {
-    let a = v.abs();
-    if a != 0.0 && a.is_finite() && !(1e-3..1e5).contains(&a) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
+    crate::format_number_in(v, 1e-3..1e5)
 }
 
 /// `lo <= v <= hi`, finite.

@@ -32,8 +32,10 @@ mod campbell;
 mod element;
 mod fixture;
 mod modal;
+mod number;
 
 pub use fixture::{seed_like_rotor, steel};
+pub use number::{format_number, format_number_in};
 
 /// An isotropic linear-elastic material.
 #[derive(Clone, Debug, PartialEq)]
