@@ -99,15 +99,18 @@ impl<'a> Tab<'a> {
     }
     fn f64_req(&mut self, k: &'a str, lo: f64, lo_open: bool, hi: f64, unit: &str) -> R<f64> {
         self.f64_opt(k, lo, lo_open, hi, unit)?.ok_or_else(|| {
-            self.err(
-                k,
-                format!(
-                    "missing (a number in {}{lo}, {hi}] {unit})",
-                    if lo_open { "(" } else { "[" }
-                ),
-            )
-            .with_kind(ConfigErrorKind::MissingKey)
+            let open = if lo_open { "(" } else { "[" };
+            self.missing(k, &format!("a number in {open}{lo}, {hi}] {unit}"))
         })
+    }
+    /// A required key left out: `missing ({what})`.
+    fn missing(&self, k: &str, what: &str) -> ConfigError {
+        self.err(k, format!("missing ({what})"))
+            .with_kind(ConfigErrorKind::MissingKey)
+    }
+    /// Required string; `what` says what it may be when it is missing.
+    fn str_req(&mut self, k: &'a str, what: &str) -> R<&'a str> {
+        self.str_opt(k)?.ok_or_else(|| self.missing(k, what))
     }
     fn str_opt(&mut self, k: &'a str) -> R<Option<&'a str>> {
         match self.get(k) {
@@ -341,10 +344,7 @@ fn omega(t: &mut Tab<'_>) -> R<(f64, f64)> {
 const COMPONENT_KEYS: &str = "kind, axis, centre_i_m (rotation), profile, and the profile's keys: harmonic: amplitude_deg|amplitude_m, period_s|frequency_hz, phase_deg, offset_deg|offset_m; half_sine: start_s, duration_s, peak_deg_s2|peak_m_s2; trapezoid: start_s, rise_s, hold_s, fall_s, peak_deg_s2|peak_m_s2";
 
 fn component(mut t: Tab<'_>) -> R<(Component, f64)> {
-    let kind = t.str_opt("kind")?.ok_or_else(|| {
-        t.err("kind", "missing (\"rotation\" or \"translation\")".into())
-            .with_kind(ConfigErrorKind::MissingKey)
-    })?;
+    let kind = t.str_req("kind", "\"rotation\" or \"translation\"")?;
     let rotation = match kind {
         "rotation" => true,
         "translation" => false,
@@ -383,13 +383,7 @@ fn component(mut t: Tab<'_>) -> R<(Component, f64)> {
 
 /// A profile from the keys of `t`; returns it and a duration hint, s.
 fn profile(t: &mut Tab<'_>, rotation: bool) -> R<(Profile, f64)> {
-    let kind = t.str_opt("profile")?.ok_or_else(|| {
-        t.err(
-            "profile",
-            "missing (\"harmonic\", \"half_sine\" or \"trapezoid\")".into(),
-        )
-        .with_kind(ConfigErrorKind::MissingKey)
-    })?;
+    let kind = t.str_req("profile", "\"harmonic\", \"half_sine\" or \"trapezoid\"")?;
     // unit conversion: degrees for rotations, metres for translations
     let (k, amp_key, off_key, peak_key, amp_hi, peak_hi, unit) = if rotation {
         (
@@ -699,13 +693,7 @@ const CSV_HEADER: [&str; 7] = ["t_s", "x_m", "y_m", "z_m", "rx_deg", "ry_deg", "
 /// Replay of a recorded pose log.
 fn replay(mut t: Tab<'_>, rest: V3, origin: &str) -> R<Motion> {
     let centre = t.vec3_opt("centre_i_m", 1e3, "m")?.unwrap_or([0.0; 3]);
-    let csv = t.str_opt("csv")?.ok_or_else(|| {
-        t.err(
-            "csv",
-            "missing (path of the CSV, relative to the motion file)".into(),
-        )
-        .with_kind(ConfigErrorKind::MissingKey)
-    })?;
+    let csv = t.str_req("csv", "path of the CSV, relative to the motion file")?;
     let key = t.key("csv");
     t.finish("csv, centre_i_m")?;
     let base = std::path::Path::new(origin)
