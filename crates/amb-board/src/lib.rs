@@ -50,7 +50,8 @@ pub enum ErrorKind {
 pub struct BoardError {
     kind: ErrorKind,
     message: String,
-    config: Option<amb_config::ConfigError>,
+    /// Boxed: a `Result` of this error stays small.
+    config: Option<Box<amb_config::ConfigError>>,
 }
 
 impl BoardError {
@@ -85,7 +86,7 @@ impl BoardError {
 
     /// The configuration error behind a bad input, if a file was refused.
     pub fn config_error(&self) -> Option<&amb_config::ConfigError> {
-        self.config.as_ref()
+        self.config.as_deref()
     }
 }
 
@@ -106,7 +107,7 @@ impl From<amb_config::ConfigError> for BoardError {
         BoardError {
             kind: ErrorKind::BadInput,
             message: e.to_string(),
-            config: Some(e),
+            config: Some(Box::new(e)),
         }
     }
 }

@@ -282,7 +282,7 @@ fn filters_of(
     if raw.filter.len() > MAX_FILTERS {
         return Err(ConfigError::at_key(
             origin,
-            &format!("{group}.filter"),
+            format!("{group}.filter"),
             format!(
                 "{} filters given; at most {MAX_FILTERS} per axis",
                 raw.filter.len()
@@ -297,14 +297,14 @@ fn filters_of(
         let extra = |key: &str, kind: &str, keys: &str| {
             ConfigError::at_key(
                 origin,
-                &at(key),
+                at(key),
                 format!("a {kind} has no {key} (its keys: kind, {keys})"),
             )
             .with_kind(ConfigErrorKind::UnknownKey)
         };
         let need = |v: Option<f64>, key: &str, kind: &str| {
             v.ok_or_else(|| {
-                ConfigError::at_key(origin, &at(key), format!("a {kind} needs {key}"))
+                ConfigError::at_key(origin, at(key), format!("a {kind} needs {key}"))
                     .with_kind(ConfigErrorKind::MissingKey)
             })
         };
@@ -334,7 +334,7 @@ fn filters_of(
                 } else {
                     return Err(ConfigError::at_key(
                         origin,
-                        &at("depth"),
+                        at("depth"),
                         "a lowpass2 has no depth (only notches do)",
                     ).with_kind(ConfigErrorKind::UnknownKey));
                 }
@@ -357,7 +357,7 @@ fn filters_of(
             other => {
                 return Err(ConfigError::at_key(
                     origin,
-                    &at("kind"),
+                    at("kind"),
                     format!("\"{other}\" is not a filter kind (allowed: \"notch\", \"lowpass2\", \"lead_lag\")"),
                 ).with_kind(ConfigErrorKind::Invalid))
             }

@@ -44,7 +44,9 @@ pub enum ConfigErrorKind {
 ///
 /// Shown as `{file}: {message}`; the message is a complete sentence that
 /// names the key, the value and the allowed range where there is one. The
-/// other fields give the same facts apart for programs.
+/// other fields give the same facts apart for programs. The optional
+/// facts are boxed (`value.as_deref()` reads one as a `&str`): the error
+/// stays small enough for the `Result`s of every loader.
 #[derive(Debug, Clone, PartialEq, Default, thiserror::Error)]
 #[error("{file}: {message}")]
 pub struct ConfigError {
@@ -58,15 +60,15 @@ pub struct ConfigError {
     pub message: String,
     /// The offending value as the message shows it (`-0.0003`,
     /// `"heavy"`), when there is one.
-    pub value: Option<String>,
+    pub value: Option<Box<str>>,
     /// The allowed range or choices as the message shows them
     /// (`1e-5 ..= 0.01`), when there is one.
-    pub allowed: Option<String>,
+    pub allowed: Option<Box<str>>,
     /// Byte span of the error in the file's text: the toml crate's span
     /// for TOML errors, else the `key = value` line (or `[table]` header)
     /// of [`Self::key`] where the file writes it; `None` when the key is
     /// not written (a default) or the error is not about the text.
-    pub span: Option<Range<usize>>,
+    pub span: Option<Box<Range<usize>>>,
     pub(crate) kind: ConfigErrorKind,
 }
 
@@ -151,19 +153,19 @@ impl ConfigError {
 
     /// The same error with the offending value.
     pub fn with_value(mut self, value: impl Into<String>) -> Self {
-        self.value = Some(value.into());
+        self.value = Some(value.into().into_boxed_str());
         self
     }
 
     /// The same error with the allowed range or choices.
     pub fn with_allowed(mut self, allowed: impl Into<String>) -> Self {
-        self.allowed = Some(allowed.into());
+        self.allowed = Some(allowed.into().into_boxed_str());
         self
     }
 
     /// The same error with its byte span in the file's text.
     pub fn with_span(mut self, span: Range<usize>) -> Self {
-        self.span = Some(span);
+        self.span = Some(Box::new(span));
         self
     }
 
@@ -171,7 +173,7 @@ impl ConfigError {
     /// its key ([`key_span`]), unless it has one.
     pub fn located_in(mut self, text: &str) -> Self {
         if self.span.is_none() {
-            self.span = key_span(text, &self.key);
+            self.span = key_span(text, &self.key).map(Box::new);
         }
         self
     }
