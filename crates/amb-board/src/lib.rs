@@ -17,8 +17,6 @@
 //! input was bad, a check failed or the link failed.
 #![forbid(unsafe_code)]
 
-use std::fmt;
-
 use serde_json::{json, Value};
 
 use amb_config::board::Profile;
@@ -47,11 +45,13 @@ pub enum ErrorKind {
 /// An error of this crate: its kind and the whole message (file, key,
 /// value and allowed range for bad input; the interface and what to check
 /// for a link failure), on one line.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{message}")]
 pub struct BoardError {
     kind: ErrorKind,
     message: String,
-    config: Option<amb_config::ConfigError>,
+    /// Boxed: a `Result` of this error stays small.
+    config: Option<Box<amb_config::ConfigError>>,
 }
 
 impl BoardError {
@@ -86,7 +86,7 @@ impl BoardError {
 
     /// The configuration error behind a bad input, if a file was refused.
     pub fn config_error(&self) -> Option<&amb_config::ConfigError> {
-        self.config.as_ref()
+        self.config.as_deref()
     }
 }
 
@@ -102,20 +102,12 @@ fn chain(e: &dyn std::error::Error) -> String {
     s
 }
 
-impl fmt::Display for BoardError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl std::error::Error for BoardError {}
-
 impl From<amb_config::ConfigError> for BoardError {
     fn from(e: amb_config::ConfigError) -> Self {
         BoardError {
             kind: ErrorKind::BadInput,
             message: e.to_string(),
-            config: Some(e),
+            config: Some(Box::new(e)),
         }
     }
 }

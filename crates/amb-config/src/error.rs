@@ -2,15 +2,14 @@
 //! mapping of the toml crate's errors onto it (line, dotted key, span), and
 //! the reading of a file.
 
-use std::fmt;
 use std::ops::Range;
 use std::path::Path;
 
 /// Numbers in messages: plain decimals in the usual range, exponent
 /// notation for very small or large magnitudes (`0.0003`, `1e-5`, `1e7`).
-/// The one number formatter of the project, re-exported from amb-plant (the
-/// plant's own errors use it).
-pub use amb_plant::format_number;
+/// The one number formatter of the project, amb-rotor's, re-exported from
+/// amb-plant (the rotor's and the plant's own errors use it).
+pub use amb_plant::{format_number, format_number_in};
 
 /// What kind of mistake a [`ConfigError`] reports, for callers that branch
 /// on it (the message says the rest).
@@ -45,8 +44,11 @@ pub enum ConfigErrorKind {
 ///
 /// Shown as `{file}: {message}`; the message is a complete sentence that
 /// names the key, the value and the allowed range where there is one. The
-/// other fields give the same facts apart for programs.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// other fields give the same facts apart for programs. The optional
+/// facts are boxed (`value.as_deref()` reads one as a `&str`): the error
+/// stays small enough for the `Result`s of every loader.
+#[derive(Debug, Clone, PartialEq, Default, thiserror::Error)]
+#[error("{file}: {message}")]
 pub struct ConfigError {
     /// The file (as given, or the `origin` passed to the parse functions).
     pub file: String,
@@ -58,15 +60,15 @@ pub struct ConfigError {
     pub message: String,
     /// The offending value as the message shows it (`-0.0003`,
     /// `"heavy"`), when there is one.
-    pub value: Option<String>,
+    pub value: Option<Box<str>>,
     /// The allowed range or choices as the message shows them
     /// (`1e-5 ..= 0.01`), when there is one.
-    pub allowed: Option<String>,
+    pub allowed: Option<Box<str>>,
     /// Byte span of the error in the file's text: the toml crate's span
     /// for TOML errors, else the `key = value` line (or `[table]` header)
     /// of [`Self::key`] where the file writes it; `None` when the key is
     /// not written (a default) or the error is not about the text.
-    pub span: Option<Range<usize>>,
+    pub span: Option<Box<Range<usize>>>,
     pub(crate) kind: ConfigErrorKind,
 }
 
@@ -121,6 +123,22 @@ impl ConfigError {
             .with_allowed(allowed)
     }
 
+    /// `Ok` when `value` is finite and in `min ..= max`, else
+    /// [`Self::out_of_range`].
+    pub fn check_range(
+        file: &str,
+        key: impl Into<String>,
+        value: f64,
+        min: f64,
+        max: f64,
+    ) -> Result<(), Self> {
+        if value.is_finite() && (min..=max).contains(&value) {
+            Ok(())
+        } else {
+            Err(Self::out_of_range(file, key, value, min, max))
+        }
+    }
+
     /// A file that cannot be read: `cannot read the file: {e}`.
     pub fn unreadable(file: impl Into<String>, e: &std::io::Error) -> Self {
         Self::new(file, "", format!("cannot read the file: {e}"))
@@ -135,19 +153,19 @@ impl ConfigError {
 
     /// The same error with the offending value.
     pub fn with_value(mut self, value: impl Into<String>) -> Self {
-        self.value = Some(value.into());
+        self.value = Some(value.into().into_boxed_str());
         self
     }
 
     /// The same error with the allowed range or choices.
     pub fn with_allowed(mut self, allowed: impl Into<String>) -> Self {
-        self.allowed = Some(allowed.into());
+        self.allowed = Some(allowed.into().into_boxed_str());
         self
     }
 
     /// The same error with its byte span in the file's text.
     pub fn with_span(mut self, span: Range<usize>) -> Self {
-        self.span = Some(span);
+        self.span = Some(Box::new(span));
         self
     }
 
@@ -155,7 +173,7 @@ impl ConfigError {
     /// its key ([`key_span`]), unless it has one.
     pub fn located_in(mut self, text: &str) -> Self {
         if self.span.is_none() {
-            self.span = key_span(text, &self.key);
+            self.span = key_span(text, &self.key).map(Box::new);
         }
         self
     }
@@ -165,14 +183,6 @@ impl ConfigError {
         self.kind
     }
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.file, self.message)
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// Read a configuration file; the error names it.
 pub fn read(path: &Path) -> Result<String, ConfigError> {

@@ -5,7 +5,6 @@
 //!
 //! A [`SensReport`] is plain serde data; serialised through
 //! `serde_json::to_value` it is the JSON `amb sensitivity --json` prints.
-use std::fmt;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -27,12 +26,14 @@ pub enum SensReportErrorKind {
 }
 
 /// Why no sensitivity report.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum SensReportError {
     /// A request value is out of range; the message names its flag, the
     /// value and the allowed range.
+    #[error("{0}")]
     OutOfRange(String),
     /// No linearised model of the rig with the controller.
+    #[error("{rig} with {ctrl}: no linearised model: {reason}")]
     NoModel {
         /// The rig file's name.
         rig: String,
@@ -42,6 +43,7 @@ pub enum SensReportError {
         reason: String,
     },
     /// The measurement through the loop failed.
+    #[error("{0}")]
     Measure(String),
 }
 
@@ -56,19 +58,6 @@ impl SensReportError {
         }
     }
 }
-
-impl fmt::Display for SensReportError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SensReportError::OutOfRange(m) | SensReportError::Measure(m) => f.write_str(m),
-            SensReportError::NoModel { rig, ctrl, reason } => {
-                write!(f, "{rig} with {ctrl}: no linearised model: {reason}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for SensReportError {}
 
 /// What to measure. Errors name each field by its `amb sensitivity` flag.
 #[derive(Clone, Debug, PartialEq)]
@@ -141,16 +130,9 @@ pub struct AxisReport {
     pub zone: &'static str,
     /// ISO 14839-3 zone of the model's fine-grid peak.
     pub zone_model: &'static str,
-    /// See [`sens::AxisMeasurement::injection_clamped`].
-    pub injection_clamped: u64,
-    /// See [`sens::AxisMeasurement::coil_limit_rows`].
-    pub coil_limit_rows: u64,
-    /// See [`sens::AxisMeasurement::slew_limited_rows`].
-    pub slew_limited_rows: u64,
-    /// See [`sens::AxisMeasurement::gap_clamped`].
-    pub gap_clamped: u64,
-    /// See [`sens::AxisMeasurement::command_faults`].
-    pub command_faults: u64,
+    /// The run's counts ([`sens::AxisCounts`]), as keys of the axis.
+    #[serde(flatten)]
+    pub counts: sens::AxisCounts,
     /// Simulated time, s.
     pub simulated_s: f64,
     /// Wall-clock time of the axis, s.
@@ -325,11 +307,7 @@ pub fn run(
             max_abs_diff_db: diff,
             zone: sens::zone(lin(pk_m)),
             zone_model: sens::zone(lin(pk_f)),
-            injection_clamped: m.injection_clamped,
-            coil_limit_rows: m.coil_limit_rows,
-            slew_limited_rows: m.slew_limited_rows,
-            gap_clamped: m.gap_clamped,
-            command_faults: m.command_faults,
+            counts: m.counts,
             simulated_s: m.simulated_s,
             wall_s: m.wall_s,
         });

@@ -14,7 +14,6 @@
 #![forbid(unsafe_code)]
 
 use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
-use std::fmt;
 
 pub mod flex;
 pub mod force;
@@ -384,8 +383,10 @@ pub struct Observation {
     pub tdb_normal_force_n: [f64; 3],
 }
 
-/// Why a plant could not be built.
-#[derive(Debug, Clone, PartialEq)]
+/// Why a plant could not be built. Shown as `rig parameter {message}`, the
+/// range in `{:e}` notation, the rest as in [`PlantError::message_with`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("rig parameter {}", self.message(&str::to_string, &|v| format!("{v:e}")))]
 pub enum PlantError {
     /// A parameter is not finite or outside its allowed range.
     OutOfRange {
@@ -425,19 +426,9 @@ pub enum PlantError {
     },
 }
 
-/// Format a number as an operator would write it: plain decimals in the
-/// usual range, exponent notation for very small or large magnitudes, 12
-/// significant digits at most (`0.0003`, `1e-5`, `3.14`, `1e7`).
-pub fn format_number(v: f64) -> String {
-    // 12 significant digits: hides binary noise such as 0.6799999999999999.
-    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
-    let a = v.abs();
-    if v == 0.0 || (1e-4..1e7).contains(&a) || !v.is_finite() {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
-}
+/// The project's number formatter, from amb-rotor (the lowest crate whose
+/// messages print numbers): see [`amb_rotor::format_number`].
+pub use amb_rotor::{format_number, format_number_in};
 
 /// `v` (> 0) rounded to `digits` significant digits, up or down: a limit
 /// derived from other values, shown in a message rounded to the side that
@@ -529,13 +520,3 @@ impl PlantError {
         }
     }
 }
-
-impl fmt::Display for PlantError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        // The range in `{:e}` notation; the rest as in `message_with`.
-        let message = self.message(&|k| k.to_string(), &|v| format!("{v:e}"));
-        write!(f, "rig parameter {message}")
-    }
-}
-
-impl std::error::Error for PlantError {}
