@@ -10,43 +10,10 @@ use std::time::Instant;
 use serde_json::{json, Value};
 
 use amb_config::board::Profile;
-use amb_link::{Endpoint, LinkError, LinkStats, PeerStatus};
-use amb_signals::can::Status;
+use amb_link::{Endpoint, LinkError};
 use amb_signals::{CurrentCommand, SensorSample, AXES, AXIS_NAMES};
 
 use crate::{refuse, BoardError};
-
-/// The [`Endpoint`] methods a wrapper with an `inner` endpoint passes
-/// through unchanged: `stats`, `name`, `set_tx_faults`, `send_status`,
-/// `peer_status`, and with `recv` also `try_recv` and `recv_until`.
-macro_rules! forward_to_inner {
-    (recv) => {
-        fn try_recv(&mut self) -> Result<Option<Self::Rx>, LinkError> {
-            self.inner.try_recv()
-        }
-        fn recv_until(&mut self, deadline: Instant) -> Result<Option<Self::Rx>, LinkError> {
-            self.inner.recv_until(deadline)
-        }
-        forward_to_inner!();
-    };
-    () => {
-        fn stats(&self) -> LinkStats {
-            self.inner.stats()
-        }
-        fn name(&self) -> &'static str {
-            self.inner.name()
-        }
-        fn set_tx_faults(&mut self, f: amb_link::faults::TxFaults) -> Result<(), LinkError> {
-            self.inner.set_tx_faults(f)
-        }
-        fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
-            self.inner.send_status(status)
-        }
-        fn peer_status(&self) -> Option<PeerStatus> {
-            self.inner.peer_status()
-        }
-    };
-}
 
 /// The controller's end with the board's current limit: every coil
 /// reference above `max_counts` is clamped to it before it is sent (the
@@ -84,7 +51,9 @@ impl<L: Endpoint<Tx = CurrentCommand, Rx = SensorSample>> Endpoint for Clamped<L
         }
         self.inner.send(msg)
     }
-    forward_to_inner!(recv);
+    amb_link::forward_endpoint!(
+        self.inner => try_recv, recv_until, stats, name, set_tx_faults, send_status, peer_status
+    );
 }
 
 /// Axis index of a name (`x1`, `y1`, `x2`, `y2`, `z`).
@@ -143,7 +112,7 @@ impl<L: Endpoint<Tx = SensorSample, Rx = CurrentCommand>> Endpoint for Miswired<
     fn recv_until(&mut self, deadline: Instant) -> Result<Option<CurrentCommand>, LinkError> {
         Ok(self.inner.recv_until(deadline)?.map(|c| self.swap(c)))
     }
-    forward_to_inner!();
+    amb_link::forward_endpoint!(self.inner => stats, name, set_tx_faults, send_status, peer_status);
 }
 
 /// The plant as this board: the rotor starts resting on its touchdown

@@ -9,7 +9,7 @@
 //! allocation, no lock: [`TxFaults::roll`] is a few integer operations.
 use std::time::{Duration, Instant};
 
-use crate::{Endpoint, LinkError, LinkStats};
+use crate::{Endpoint, LinkError};
 
 /// What happens to one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -190,9 +190,7 @@ impl<E: Endpoint> Endpoint for Delayed<E> {
     type Tx = E::Tx;
     type Rx = E::Rx;
 
-    fn send(&mut self, msg: &E::Tx) -> Result<(), LinkError> {
-        self.inner.send(msg)
-    }
+    crate::forward_endpoint!(self.inner => send);
 
     fn try_recv(&mut self) -> Result<Option<E::Rx>, LinkError> {
         let now = Instant::now();
@@ -215,25 +213,7 @@ impl<E: Endpoint> Endpoint for Delayed<E> {
         Ok(None)
     }
 
-    fn stats(&self) -> LinkStats {
-        self.inner.stats()
-    }
-
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-
-    fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
-        self.inner.set_tx_faults(f)
-    }
-
-    fn send_status(&mut self, status: &amb_signals::can::Status) -> Result<bool, LinkError> {
-        self.inner.send_status(status)
-    }
-
-    fn peer_status(&self) -> Option<crate::PeerStatus> {
-        self.inner.peer_status()
-    }
+    crate::forward_endpoint!(self.inner => stats, name, set_tx_faults, send_status, peer_status);
 }
 
 #[cfg(test)]

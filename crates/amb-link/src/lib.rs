@@ -188,28 +188,91 @@ impl<T: Endpoint<Tx = CurrentCommand, Rx = SensorSample>> CtrlEnd for T {}
 impl<E: Endpoint + ?Sized> Endpoint for Box<E> {
     type Tx = E::Tx;
     type Rx = E::Rx;
-    fn send(&mut self, msg: &Self::Tx) -> Result<(), LinkError> {
-        (**self).send(msg)
-    }
-    fn try_recv(&mut self) -> Result<Option<Self::Rx>, LinkError> {
-        (**self).try_recv()
-    }
-    fn recv_until(&mut self, deadline: Instant) -> Result<Option<Self::Rx>, LinkError> {
-        (**self).recv_until(deadline)
-    }
-    fn stats(&self) -> LinkStats {
-        (**self).stats()
-    }
-    fn name(&self) -> &'static str {
-        (**self).name()
-    }
-    fn set_tx_faults(&mut self, f: faults::TxFaults) -> Result<(), LinkError> {
-        (**self).set_tx_faults(f)
-    }
-    fn send_status(&mut self, status: &Status) -> Result<bool, LinkError> {
-        (**self).send_status(status)
-    }
-    fn peer_status(&self) -> Option<PeerStatus> {
-        (**self).peer_status()
-    }
+    crate::forward_endpoint!(
+        **self => send, try_recv, recv_until, stats, name, set_tx_faults, send_status, peer_status
+    );
+}
+
+#[doc(hidden)]
+pub mod __forward {
+    pub use amb_signals::can::Status;
+}
+
+/// Writes [`Endpoint`] methods that pass straight through to a wrapped end,
+/// inside an `impl Endpoint for ...` block: `forward_endpoint!(self.inner
+/// => stats, name)` forwards to the field `inner`, `forward_endpoint!(**self
+/// => ...)` through a pointer. The names are the trait's methods (`send`,
+/// `try_recv`, `recv_until`, `stats`, `name`, `set_tx_faults`,
+/// `send_status`, `peer_status`); each is written `#[inline]`. The ones not
+/// named keep their own (or the trait's default) body.
+#[macro_export]
+macro_rules! forward_endpoint {
+    (self . $field:ident => $($method:ident),+ $(,)?) => {
+        $( $crate::forward_endpoint!(@method [field $field] $method); )+
+    };
+    (* * self => $($method:ident),+ $(,)?) => {
+        $( $crate::forward_endpoint!(@method [deref] $method); )+
+    };
+    // `$s` is the `self` of the method being written (one hygiene context).
+    (@to $s:ident [field $field:ident]) => { $s.$field };
+    (@to $s:ident [deref]) => { (**$s) };
+    (@method $to:tt send) => {
+        #[inline]
+        fn send(&mut self, msg: &Self::Tx) -> ::core::result::Result<(), $crate::LinkError> {
+            $crate::forward_endpoint!(@to self $to).send(msg)
+        }
+    };
+    (@method $to:tt try_recv) => {
+        #[inline]
+        fn try_recv(
+            &mut self,
+        ) -> ::core::result::Result<::core::option::Option<Self::Rx>, $crate::LinkError> {
+            $crate::forward_endpoint!(@to self $to).try_recv()
+        }
+    };
+    (@method $to:tt recv_until) => {
+        #[inline]
+        fn recv_until(
+            &mut self,
+            deadline: ::std::time::Instant,
+        ) -> ::core::result::Result<::core::option::Option<Self::Rx>, $crate::LinkError> {
+            $crate::forward_endpoint!(@to self $to).recv_until(deadline)
+        }
+    };
+    (@method $to:tt stats) => {
+        #[inline]
+        fn stats(&self) -> $crate::LinkStats {
+            $crate::forward_endpoint!(@to self $to).stats()
+        }
+    };
+    (@method $to:tt name) => {
+        #[inline]
+        fn name(&self) -> &'static str {
+            $crate::forward_endpoint!(@to self $to).name()
+        }
+    };
+    (@method $to:tt set_tx_faults) => {
+        #[inline]
+        fn set_tx_faults(
+            &mut self,
+            f: $crate::faults::TxFaults,
+        ) -> ::core::result::Result<(), $crate::LinkError> {
+            $crate::forward_endpoint!(@to self $to).set_tx_faults(f)
+        }
+    };
+    (@method $to:tt send_status) => {
+        #[inline]
+        fn send_status(
+            &mut self,
+            status: &$crate::__forward::Status,
+        ) -> ::core::result::Result<bool, $crate::LinkError> {
+            $crate::forward_endpoint!(@to self $to).send_status(status)
+        }
+    };
+    (@method $to:tt peer_status) => {
+        #[inline]
+        fn peer_status(&self) -> ::core::option::Option<$crate::PeerStatus> {
+            $crate::forward_endpoint!(@to self $to).peer_status()
+        }
+    };
 }

@@ -201,57 +201,46 @@ pub trait CanMessage: Copy + sealed::Sealed {
     fn from_wire(tick: u32, flags_nibble: u8, counts: &[u8]) -> Self;
 }
 
-impl CanMessage for SensorSample {
-    const KIND: MessageKind = MessageKind::Sensor;
-    fn tick(&self) -> u32 {
-        self.tick
-    }
-    fn flags_nibble(&self) -> u8 {
-        (self.flags & SAMPLE_FLAGS_ON_WIRE) as u8
-    }
-    fn write_counts(&self, out: &mut [u8]) {
-        for (c, o) in self.adc_counts.iter().zip(out.chunks_exact_mut(2)) {
-            o.copy_from_slice(&c.to_le_bytes());
+/// The [`CanMessage`] impl of a message type: its kind, the field that
+/// carries the tick, the flags that travel and the counts array (element
+/// type and length).
+macro_rules! impl_can_message {
+    ($msg:ident, $kind:ident, $tick:ident, $on_wire:ident, $counts:ident: [$c:ty; $n:expr]) => {
+        impl CanMessage for $msg {
+            const KIND: MessageKind = MessageKind::$kind;
+            fn tick(&self) -> u32 {
+                self.$tick
+            }
+            fn flags_nibble(&self) -> u8 {
+                (self.flags & $on_wire) as u8
+            }
+            fn write_counts(&self, out: &mut [u8]) {
+                for (c, o) in self.$counts.iter().zip(out.chunks_exact_mut(2)) {
+                    o.copy_from_slice(&c.to_le_bytes());
+                }
+            }
+            fn from_wire(tick: u32, flags_nibble: u8, counts: &[u8]) -> Self {
+                let mut $counts: [$c; $n] = [0; $n];
+                for (c, b) in $counts.iter_mut().zip(counts.chunks_exact(2)) {
+                    *c = <$c>::from_le_bytes([b[0], b[1]]);
+                }
+                $msg {
+                    $tick: tick,
+                    flags: flags_nibble as u16 & $on_wire,
+                    $counts,
+                }
+            }
         }
-    }
-    fn from_wire(tick: u32, flags_nibble: u8, counts: &[u8]) -> Self {
-        let mut adc_counts = [0i16; AXES];
-        for (c, b) in adc_counts.iter_mut().zip(counts.chunks_exact(2)) {
-            *c = i16::from_le_bytes([b[0], b[1]]);
-        }
-        SensorSample {
-            tick,
-            flags: flags_nibble as u16 & SAMPLE_FLAGS_ON_WIRE,
-            adc_counts,
-        }
-    }
+    };
 }
-
-impl CanMessage for CurrentCommand {
-    const KIND: MessageKind = MessageKind::Command;
-    fn tick(&self) -> u32 {
-        self.answers_tick
-    }
-    fn flags_nibble(&self) -> u8 {
-        (self.flags & COMMAND_FLAGS_ON_WIRE) as u8
-    }
-    fn write_counts(&self, out: &mut [u8]) {
-        for (c, o) in self.coil_counts.iter().zip(out.chunks_exact_mut(2)) {
-            o.copy_from_slice(&c.to_le_bytes());
-        }
-    }
-    fn from_wire(tick: u32, flags_nibble: u8, counts: &[u8]) -> Self {
-        let mut coil_counts = [0u16; COILS];
-        for (c, b) in coil_counts.iter_mut().zip(counts.chunks_exact(2)) {
-            *c = u16::from_le_bytes([b[0], b[1]]);
-        }
-        CurrentCommand {
-            answers_tick: tick,
-            flags: flags_nibble as u16 & COMMAND_FLAGS_ON_WIRE,
-            coil_counts,
-        }
-    }
-}
+impl_can_message!(SensorSample, Sensor, tick, SAMPLE_FLAGS_ON_WIRE, adc_counts: [i16; AXES]);
+impl_can_message!(
+    CurrentCommand,
+    Command,
+    answers_tick,
+    COMMAND_FLAGS_ON_WIRE,
+    coil_counts: [u16; COILS]
+);
 
 /// Where the E2E data ids come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
