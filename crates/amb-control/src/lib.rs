@@ -1107,8 +1107,7 @@ pub struct ControllerOf<R: Real> {
     bias_ramp: [Option<(R, R)>; AXES],
     max_coil_a: [R; AXES],
     trip_m: [R; AXES],
-    sensor_m_per_count: R,
-    current_a_per_count: R,
+    scaling: CountScaling<R>,
     speed_rpm: f64,
     state: SupervisorState,
     last_control_a: [R; AXES],
@@ -1140,19 +1139,42 @@ fn narrow<R: Real, const N: usize>(x: [f64; N]) -> [R; N] {
     x.map(R::from_f64)
 }
 
-/// Coil current to command counts in `R`: round half away from zero,
-/// saturate at 0 and `u16::MAX`, NaN to 0 (as
-/// [`Scaling::current_to_counts`]).
-#[inline]
-fn current_to_counts<R: Real>(current_a: R, a_per_count: R) -> u16 {
-    let c = current_a / a_per_count;
-    if c.is_nan() {
-        0
-    } else {
-        c.max(R::ZERO)
-            .min(R::from_f64(u16::MAX as f64))
-            .round()
-            .to_f64() as u16
+/// The interface's [`Scaling`] in `R`: the count conversions of
+/// [`Controller::step`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CountScaling<R: Real> {
+    sensor_m_per_count: R,
+    current_a_per_count: R,
+}
+
+impl<R: Real> CountScaling<R> {
+    fn new(s: &Scaling) -> Self {
+        Self {
+            sensor_m_per_count: R::from_f64(s.sensor_m_per_count),
+            current_a_per_count: R::from_f64(s.current_a_per_count),
+        }
+    }
+
+    /// Sensor ADC counts to displacement, m.
+    #[inline]
+    fn displacement_m(self, counts: i16) -> R {
+        R::from_f64(counts as f64) * self.sensor_m_per_count
+    }
+
+    /// Coil current to command counts: round half away from zero,
+    /// saturate at 0 and `u16::MAX`, NaN to 0 (as
+    /// [`Scaling::current_to_counts`]).
+    #[inline]
+    fn current_to_counts(self, current_a: R) -> u16 {
+        let c = current_a / self.current_a_per_count;
+        if c.is_nan() {
+            0
+        } else {
+            c.max(R::ZERO)
+                .min(R::from_f64(u16::MAX as f64))
+                .round()
+                .to_f64() as u16
+        }
     }
 }
 
@@ -1207,8 +1229,7 @@ impl<R: Real> ControllerOf<R> {
             bias_ramp: [None; AXES],
             max_coil_a: narrow(p.axes.map(|a| a.max_coil_current_a)),
             trip_m: narrow(p.axes.map(|a| a.trip_displacement_m)),
-            sensor_m_per_count: R::from_f64(p.scaling.sensor_m_per_count),
-            current_a_per_count: R::from_f64(p.scaling.current_a_per_count),
+            scaling: CountScaling::new(&p.scaling),
             speed_rpm: 0.0,
             state: SupervisorState::Idle,
             last_control_a: [R::ZERO; AXES],
@@ -1542,7 +1563,7 @@ impl<R: Real> ControllerOf<R> {
     pub fn step(&mut self, s: &SensorSample) -> CurrentCommand {
         let mut y = [R::ZERO; AXES];
         for (k, yk) in y.iter_mut().enumerate() {
-            *yk = R::from_f64(s.adc_counts[k] as f64) * self.sensor_m_per_count;
+            *yk = self.scaling.displacement_m(s.adc_counts[k]);
         }
         let (coils_a, flags) = self.step_flags_r(&y, s.flags);
         let mut cmd = CurrentCommand {
@@ -1552,7 +1573,7 @@ impl<R: Real> ControllerOf<R> {
         };
         if flags & command_flags::ENABLE != 0 {
             for k in 0..COILS {
-                cmd.coil_counts[k] = current_to_counts(coils_a[k], self.current_a_per_count);
+                cmd.coil_counts[k] = self.scaling.current_to_counts(coils_a[k]);
             }
         }
         cmd

@@ -87,12 +87,12 @@
 //! `step` allocates nothing and uses a fixed operation order: the same rig,
 //! motion and commands give the same bits.
 
-use crate::force::MagnetAxis;
+use crate::force::Electrics;
 use crate::tdb::{Contact, TouchdownStats};
 use crate::{Observation, PlantError, PlantModel, RigParams};
 use amb_motion::{BaseState, Motion};
 use amb_rotor::{PlaneModel, Reduction};
-use amb_signals::{command_flags, CurrentCommand, Scaling, AXES, COILS};
+use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
 use nalgebra::{Matrix3, Matrix4};
 use std::f64::consts::PI;
 
@@ -199,7 +199,7 @@ struct StepConsts {
 }
 
 impl StepConsts {
-    fn new(red: &PlaneModel, wa: f64, ws: f64, e: &crate::force::Electrics, h: f64) -> Self {
+    fn new(red: &PlaneModel, wa: f64, ws: f64, e: &Electrics, h: f64) -> Self {
         Self {
             h_s: h,
             prop: (0..red.n())
@@ -258,15 +258,10 @@ struct Model {
     tdb_rows: [Vec<f64>; 2],
     /// (row, m_u e in kg m, phase in rad).
     unbalance: Vec<(Vec<f64>, f64, f64)>,
-    magnets: [MagnetAxis; AXES],
-    amb_dir: [(f64, f64); 4],
-    sensor_dir: [(f64, f64); 2],
+    /// Magnets, actuator and sensor axes, coils, amplifier supply and limit.
+    el: Electrics,
     mass_kg: f64,
     com_z_m: f64,
-    supply_v: f64,
-    max_current_a: f64,
-    coil_r_ohm: [f64; COILS],
-    coil_inv_l_per_h: [f64; COILS],
     /// Test configuration: `[k_r, c_r, k_z, c_z]` springs instead of magnets.
     springs: Option<[f64; 4]>,
 }
@@ -357,8 +352,7 @@ impl Model {
                 );
                 for k in 0..2 {
                     let m = 2 * j + k;
-                    let (c, s) = self.amb_dir[m];
-                    f[m] = -kr * (xa * c + ya * s) - cr * (vxa * c + vya * s);
+                    f[m] = -kr * self.el.along(m, xa, ya) - cr * self.el.along(m, vxa, vya);
                 }
             }
             f[4] = -kz * st.z - cz * st.vz;
@@ -369,23 +363,13 @@ impl Model {
             let ya = dot(&self.amb_rows[j], &st.ey);
             for k in 0..2 {
                 let m = 2 * j + k;
-                let (c, s) = self.amb_dir[m];
-                let along = xa * c + ya * s;
-                if self.geometric[j] {
-                    let across = -xa * s + ya * c;
-                    let (fa, fx, n) =
-                        self.magnets[m].force_per_pole_n(along, across, cur[2 * m], cur[2 * m + 1]);
-                    clamped += n;
-                    f[m] = fa;
-                    fc[m] = fx;
-                } else {
-                    let (fm, n) = self.magnets[m].force_n(along, cur[2 * m], cur[2 * m + 1]);
-                    clamped += n;
-                    f[m] = fm;
-                }
+                let (fa, fx, n) = self.el.radial_force(m, xa, ya, self.geometric[j], cur);
+                clamped += n;
+                f[m] = fa;
+                fc[m] = fx;
             }
         }
-        let (fz, n) = self.magnets[4].force_n(st.z, cur[8], cur[9]);
+        let (fz, n) = self.el.magnets[4].force_n(st.z, cur[8], cur[9]);
         f[4] = fz;
         (f, fc, clamped + n)
     }
@@ -461,16 +445,7 @@ impl Model {
     ) -> (f64, u32) {
         let n = self.n;
         let (f, fc, clamped) = self.actuator_forces(st, cur);
-        let mut fxa = [0.0; 2];
-        let mut fya = [0.0; 2];
-        for j in 0..2 {
-            for q in 0..2 {
-                let m = 2 * j + q;
-                let (c, s) = self.amb_dir[m];
-                fxa[j] += f[m] * c - fc[m] * s;
-                fya[j] += f[m] * s + fc[m] * c;
-            }
-        }
+        let (fxa, fya) = self.el.plane_forces(&f, &fc);
         let [w, wd, ab, g] = *base;
         let (ftdb, fz_tdb) = self.contact_forces(st, k.spin + w[2], cont);
         let (spin, spin_rate) = (k.spin, k.spin_rate);
@@ -806,7 +781,7 @@ impl FlexPlant {
 
     fn sensor_truth(&self, st: &St) -> [f64; AXES] {
         let mut out = [0.0; AXES];
-        let (c0, c1) = (self.model.sensor_dir[0], self.model.sensor_dir[1]);
+        let (c0, c1) = (self.model.el.sensor_dir[0], self.model.el.sensor_dir[1]);
         for j in 0..2 {
             let xs = dot(&self.model.sensor_rows[j], &st.ex);
             let ys = dot(&self.model.sensor_rows[j], &st.ey);
@@ -863,11 +838,11 @@ impl FlexPlant {
                 continue;
             }
             let r = self.refs_a[k];
-            let r_drop = m.coil_r_ohm[k] * i0;
-            let lo = (-m.supply_v - r_drop) * m.coil_inv_l_per_h[k] * h;
-            let hi = (m.supply_v - r_drop) * m.coil_inv_l_per_h[k] * h;
+            let r_drop = m.el.coil_r_ohm[k] * i0;
+            let lo = (-m.el.supply_v - r_drop) * m.el.coil_inv_l_per_h[k] * h;
+            let hi = (m.el.supply_v - r_drop) * m.el.coil_inv_l_per_h[k] * h;
             let di = ((r + (i0 - r) * c.amp_decay) - i0).max(lo).min(hi);
-            *c1 = (i0 + di).max(0.0).min(m.max_current_a);
+            *c1 = (i0 + di).max(0.0).min(m.el.max_current_a);
         }
         let cur0 = self.st.cur;
         let truth0 = self.sensor_truth(&self.st);
@@ -1070,7 +1045,7 @@ fn model_from_reduced(
         v
     };
     let vecd = |d: &nalgebra::DVector<f64>| d.iter().copied().collect::<Vec<f64>>();
-    let e = crate::force::Electrics::new(rig);
+    let e = Electrics::new(rig);
     let wa = 2.0 * PI * rig.amplifier.cutoff_hz;
     let ws = 2.0 * PI * rig.sensors.cutoff_hz;
     let contact = Contact::new(rig);
@@ -1122,15 +1097,9 @@ fn model_from_reduced(
                 )
             })
             .collect(),
-        magnets: e.magnets,
-        amb_dir: e.amb_dir,
-        sensor_dir: e.sensor_dir,
+        el: e,
         mass_kg: asm.mass_kg,
         com_z_m: asm.center_of_mass_z_m,
-        supply_v: rig.amplifier.supply_voltage_v,
-        max_current_a: rig.amplifier.max_current_a,
-        coil_r_ohm: e.coil_r_ohm,
-        coil_inv_l_per_h: e.coil_inv_l_per_h,
         springs: None,
     };
     let hz = red.omega_rad_s.iter().map(|w| w / (2.0 * PI)).collect();
@@ -1138,13 +1107,7 @@ fn model_from_reduced(
 }
 
 impl PlantModel for FlexPlant {
-    fn period_s(&self) -> f64 {
-        self.period_s
-    }
-
-    fn time_s(&self) -> f64 {
-        self.tick as f64 * self.period_s
-    }
+    crate::plant::plant_model_common!();
 
     fn read_sensors(&self) -> [i16; AXES] {
         let sc: Scaling = self.rig.scaling;
@@ -1152,22 +1115,10 @@ impl PlantModel for FlexPlant {
     }
 
     fn step(&mut self, cmd: &CurrentCommand) {
-        let enabled = cmd.flags & command_flags::ENABLE != 0;
-        for k in 0..COILS {
-            self.refs_a[k] = if enabled {
-                self.rig
-                    .scaling
-                    .counts_to_current_a(cmd.coil_counts[k])
-                    .min(self.model.max_current_a)
-            } else {
-                0.0
-            };
-        }
+        self.model
+            .el
+            .coil_refs_a(cmd, &self.rig.scaling, &mut self.refs_a);
         self.advance_period();
-    }
-
-    fn set_amplifiers_off(&mut self, off: bool) {
-        self.amps_off = off;
     }
 
     fn inject_non_finite(&mut self) {
@@ -1198,7 +1149,7 @@ impl FlexPlant {
     /// [`FlexPlant::sensor_filtered_m`].
     pub fn step_currents(&mut self, refs_a: &[f64; COILS]) {
         for (r, &a) in self.refs_a.iter_mut().zip(refs_a) {
-            *r = a.max(0.0).min(self.model.max_current_a);
+            *r = a.max(0.0).min(self.model.el.max_current_a);
         }
         self.advance_period();
     }

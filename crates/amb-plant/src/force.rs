@@ -139,8 +139,8 @@ impl MagnetAxis {
     }
 }
 
-/// The actuators' and sensors' geometry and the coils' electrical
-/// constants of a rig, as both plants use them.
+/// The actuators' and sensors' geometry, the coils' electrical constants
+/// and the amplifiers' supply and limit of a rig, as both plants use them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Electrics {
     /// Magnet axes, order x1 y1 x2 y2 z.
@@ -149,6 +149,10 @@ pub(crate) struct Electrics {
     pub(crate) amb_dir: [(f64, f64); 4],
     /// Unit vectors of the sensor axes "x" and "y".
     pub(crate) sensor_dir: [(f64, f64); 2],
+    /// Amplifier supply voltage, V.
+    pub(crate) supply_v: f64,
+    /// Amplifier current limit, A.
+    pub(crate) max_current_a: f64,
     /// Coil resistance, ohm, order of the coils.
     pub(crate) coil_r_ohm: [f64; amb_signals::COILS],
     /// Inverse coil inductance, 1/H.
@@ -195,8 +199,86 @@ impl Electrics {
             magnets: [m1, m1, m2, m2, mz],
             amb_dir: [d1[0], d1[1], d2[0], d2[1]],
             sensor_dir: dir(rig.sensors.axis_angle_deg),
+            supply_v: rig.amplifier.supply_voltage_v,
+            max_current_a: rig.amplifier.max_current_a,
             coil_r_ohm,
             coil_inv_l_per_h,
+        }
+    }
+
+    /// Displacement `(x, y)` at radial magnet axis `m`'s AMB plane (base
+    /// axes) along that axis (x1 y1 x2 y2).
+    #[inline]
+    pub(crate) fn along(&self, m: usize, x: f64, y: f64) -> f64 {
+        let (c, s) = self.amb_dir[m];
+        x * c + y * s
+    }
+
+    /// Force of radial magnet axis `m` (x1 y1 x2 y2) with the rotor at
+    /// `(x, y)` in its AMB plane (base axes) and the coil currents
+    /// `currents` (order of the coils): along the axis, across it (with
+    /// the geometric coupling, else 0), N; and the clamped gaps.
+    #[inline]
+    pub(crate) fn radial_force(
+        &self,
+        m: usize,
+        x: f64,
+        y: f64,
+        geometric: bool,
+        currents: &[f64],
+    ) -> (f64, f64, u32) {
+        let along = self.along(m, x, y);
+        let (i_plus, i_minus) = (currents[2 * m], currents[2 * m + 1]);
+        if geometric {
+            let (c, s) = self.amb_dir[m];
+            let across = -x * s + y * c;
+            self.magnets[m].force_per_pole_n(along, across, i_plus, i_minus)
+        } else {
+            let (f, n) = self.magnets[m].force_n(along, i_plus, i_minus);
+            (f, 0.0, n)
+        }
+    }
+
+    /// The radial forces along and across the magnet axes (x1 y1 x2 y2,
+    /// as [`Self::radial_force`] gives them) as base-axis forces at the two
+    /// AMB planes: `(fx, fy)`, N.
+    #[inline]
+    pub(crate) fn plane_forces(
+        &self,
+        along: &[f64; amb_signals::AXES],
+        across: &[f64; 4],
+    ) -> ([f64; 2], [f64; 2]) {
+        let mut fx = [0.0; 2];
+        let mut fy = [0.0; 2];
+        for j in 0..2 {
+            for k in 0..2 {
+                let m = 2 * j + k;
+                let (c, s) = self.amb_dir[m];
+                fx[j] += along[m] * c - across[m] * s;
+                fy[j] += along[m] * s + across[m] * c;
+            }
+        }
+        (fx, fy)
+    }
+
+    /// The coil current references `cmd` asks for, A: its counts through
+    /// `scaling`, clamped to the amplifier's limit; zero without ENABLE.
+    #[inline]
+    pub(crate) fn coil_refs_a(
+        &self,
+        cmd: &amb_signals::CurrentCommand,
+        scaling: &amb_signals::Scaling,
+        refs_a: &mut [f64; amb_signals::COILS],
+    ) {
+        let enabled = cmd.flags & amb_signals::command_flags::ENABLE != 0;
+        for k in 0..amb_signals::COILS {
+            refs_a[k] = if enabled {
+                scaling
+                    .counts_to_current_a(cmd.coil_counts[k])
+                    .min(self.max_current_a)
+            } else {
+                0.0
+            };
         }
     }
 }

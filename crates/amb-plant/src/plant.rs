@@ -4,6 +4,26 @@ use crate::{FlexPlant, Observation, PlantError, PlantModel, RigParams, RigidPlan
 use amb_motion::Motion;
 use amb_signals::{CurrentCommand, AXES};
 
+/// The [`PlantModel`] methods both plants write the same, inside their
+/// `impl PlantModel`: the period, the time from the tick count and the
+/// amplifiers' off switch (fields `period_s`, `tick`, `amps_off`).
+macro_rules! plant_model_common {
+    () => {
+        fn period_s(&self) -> f64 {
+            self.period_s
+        }
+
+        fn time_s(&self) -> f64 {
+            self.tick as f64 * self.period_s
+        }
+
+        fn set_amplifiers_off(&mut self, off: bool) {
+            self.amps_off = off;
+        }
+    };
+}
+pub(crate) use plant_model_common;
+
 /// Either plant behind one type (no allocation, no dynamic dispatch in the
 /// loop): [`FlexPlant`] when the rig has a finite-element rotor, else
 /// [`RigidPlant`].

@@ -64,10 +64,10 @@
 //! are bit-identical between runs, and across IEEE-754 machines up to the
 //! platform `cos`/`sin` used once in `new` for the axis and pole angles.
 
-use crate::force::MagnetAxis;
+use crate::force::Electrics;
 use crate::tdb::{Contact, TouchdownStats};
 use crate::{Observation, PlantError, PlantModel, RigParams};
-use amb_signals::{command_flags, CurrentCommand, Scaling, AXES, COILS};
+use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
 use std::f64::consts::PI;
 
 const NQ: usize = 5; // x, y, a, b, z
@@ -137,16 +137,9 @@ pub struct RigidPlant {
     ip_kg_m2: f64,
     amb_lever_m: [f64; 2],
     sensor_lever_m: [f64; 2],
-    magnets: [MagnetAxis; AXES],
-    /// Unit vector (cos, sin) of each radial magnet axis, order x1 y1 x2 y2.
-    amb_dir: [(f64, f64); 4],
-    /// Unit vectors of the sensor axes "x" and "y".
-    sensor_dir: [(f64, f64); 2],
+    /// Magnets, actuator and sensor axes, coils, amplifier supply and limit.
+    el: Electrics,
     amp_w_rad_s: f64,
-    supply_v: f64,
-    max_current_a: f64,
-    coil_r_ohm: [f64; COILS],
-    coil_inv_l_per_h: [f64; COILS],
     sensor_w_rad_s: f64,
     scaling: Scaling,
     contact: Contact,
@@ -385,6 +378,36 @@ pub fn tdb_reach_factor(tdb_z_m: [f64; 2], z: f64) -> f64 {
     1.0 + 2.0 * d / span
 }
 
+/// A resolution `res` (`field`, per count) whose full scale,
+/// `full_scale_counts` x `res`, must reach `need`: at least `need /
+/// full_scale_counts` rounded up to 3 significant digits. `full_scale`
+/// names that full scale and its unit; `must` says what it must reach.
+fn resolution_covers(
+    field: &str,
+    res: f64,
+    full_scale_counts: f64,
+    need: f64,
+    (full_scale, unit): (&str, &str),
+    must: impl FnOnce() -> String,
+) -> Result<(), PlantError> {
+    let min_res = crate::round_significant(need / full_scale_counts, 3, true);
+    if res < min_res {
+        return Err(PlantError::Bound {
+            field: field.into(),
+            value: res,
+            relation: "must be at least".into(),
+            limit: min_res,
+            note: format!(
+                ": {full_scale}, {} counts x the resolution = {} {unit}, must {}",
+                full_scale_counts,
+                crate::format_number(res * full_scale_counts),
+                must()
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Clearances and ranges against each other: the rotor inside its TDB
 /// clearances must stay clear of the AMB poles and within the sensors'
 /// range, and the command range must reach the amplifier's limit.
@@ -465,44 +488,34 @@ fn check_clearances(r: &RigParams) -> Result<(), PlantError> {
             reach = (c * f, what, "touchdown.radial_clearance_m".to_string());
         }
     }
-    let res = r.scaling.sensor_m_per_count;
-    let min_res = crate::round_significant(reach.0 / SENSOR_FULL_SCALE_COUNTS, 3, true);
-    if res < min_res {
-        return Err(PlantError::Bound {
-            field: "scaling.sensor_m_per_count".into(),
-            value: res,
-            relation: "must be at least".into(),
-            limit: min_res,
-            note: format!(
-                ": the sensors' full scale, {} counts x the resolution = {} m, must cover {}, {} m ({{{}}}), or the controller cannot see the rotor on its touchdown bearings",
-                SENSOR_FULL_SCALE_COUNTS,
-                crate::format_number(res * SENSOR_FULL_SCALE_COUNTS),
+    resolution_covers(
+        "scaling.sensor_m_per_count",
+        r.scaling.sensor_m_per_count,
+        SENSOR_FULL_SCALE_COUNTS,
+        reach.0,
+        ("the sensors' full scale", "m"),
+        || {
+            format!(
+                "cover {}, {} m ({{{}}}), or the controller cannot see the rotor on its touchdown bearings",
                 reach.1,
                 crate::format_number(crate::round_significant(reach.0, 4, true)),
                 reach.2
-            ),
-        });
-    }
-    let ires = r.scaling.current_a_per_count;
-    let min_ires = crate::round_significant(
-        r.amplifier.max_current_a / CURRENT_FULL_SCALE_COUNTS,
-        3,
-        true,
-    );
-    if ires < min_ires {
-        return Err(PlantError::Bound {
-            field: "scaling.current_a_per_count".into(),
-            value: ires,
-            relation: "must be at least".into(),
-            limit: min_ires,
-            note: format!(
-                ": the current command's full scale, {} counts x the resolution = {} A, must reach the amplifier's largest current, {} A ({{amplifier.max_current_a}})",
-                CURRENT_FULL_SCALE_COUNTS,
-                crate::format_number(ires * CURRENT_FULL_SCALE_COUNTS),
+            )
+        },
+    )?;
+    resolution_covers(
+        "scaling.current_a_per_count",
+        r.scaling.current_a_per_count,
+        CURRENT_FULL_SCALE_COUNTS,
+        r.amplifier.max_current_a,
+        ("the current command's full scale", "A"),
+        || {
+            format!(
+                "reach the amplifier's largest current, {} A ({{amplifier.max_current_a}})",
                 crate::format_number(r.amplifier.max_current_a)
-            ),
-        });
-    }
+            )
+        },
+    )?;
     Ok(())
 }
 
@@ -513,7 +526,6 @@ impl RigidPlant {
         validate_rig(rig)?;
         let ro = &rig.rotor;
         let zc = ro.center_of_mass_z_m;
-        let e = crate::force::Electrics::new(rig);
         let period_s = rig.period_s();
         let contact = Contact::new(rig);
         Ok(Self {
@@ -534,14 +546,8 @@ impl RigidPlant {
             ip_kg_m2: ro.polar_inertia_kg_m2,
             amb_lever_m: [rig.radial_amb[0].z_m - zc, rig.radial_amb[1].z_m - zc],
             sensor_lever_m: [rig.sensors.plane_z_m[0] - zc, rig.sensors.plane_z_m[1] - zc],
-            magnets: e.magnets,
-            amb_dir: e.amb_dir,
-            sensor_dir: e.sensor_dir,
+            el: Electrics::new(rig),
             amp_w_rad_s: 2.0 * PI * rig.amplifier.cutoff_hz,
-            supply_v: rig.amplifier.supply_voltage_v,
-            max_current_a: rig.amplifier.max_current_a,
-            coil_r_ohm: e.coil_r_ohm,
-            coil_inv_l_per_h: e.coil_inv_l_per_h,
             sensor_w_rad_s: 2.0 * PI * rig.sensors.cutoff_hz,
             scaling: rig.scaling,
             contact,
@@ -674,7 +680,7 @@ impl RigidPlant {
     #[inline]
     fn sensor_truth(&self, q: &[f64]) -> [f64; AXES] {
         let mut out = [0.0; AXES];
-        let (c0, c1) = (self.sensor_dir[0], self.sensor_dir[1]);
+        let (c0, c1) = (self.el.sensor_dir[0], self.el.sensor_dir[1]);
         for j in 0..2 {
             let l = self.sensor_lever_m[j];
             let xs = q[0] + q[3] * l;
@@ -699,34 +705,23 @@ impl RigidPlant {
             let ya = q[1] - q[2] * l;
             for k in 0..2 {
                 let m = 2 * j + k;
-                let (c, s) = self.amb_dir[m];
-                let disp = xa * c + ya * s;
                 f[m] = match self.bearings {
-                    Bearings::Magnetic if self.rig.radial_amb[j].geometric_coupling => {
-                        let across = -xa * s + ya * c;
-                        let (fm, fx, n) = self.magnets[m].force_per_pole_n(
-                            disp,
-                            across,
-                            currents[2 * m],
-                            currents[2 * m + 1],
-                        );
+                    Bearings::Magnetic => {
+                        let geometric = self.rig.radial_amb[j].geometric_coupling;
+                        let (fm, fx, n) = self.el.radial_force(m, xa, ya, geometric, currents);
                         clamped += n;
                         fc[m] = fx;
                         fm
                     }
-                    Bearings::Magnetic => {
-                        let (fm, n) =
-                            self.magnets[m].force_n(disp, currents[2 * m], currents[2 * m + 1]);
-                        clamped += n;
-                        fm
+                    Bearings::LinearSprings { radial_n_per_m, .. } => {
+                        -radial_n_per_m * self.el.along(m, xa, ya)
                     }
-                    Bearings::LinearSprings { radial_n_per_m, .. } => -radial_n_per_m * disp,
                 };
             }
         }
         f[4] = match self.bearings {
             Bearings::Magnetic => {
-                let (fm, n) = self.magnets[4].force_n(q[4], currents[8], currents[9]);
+                let (fm, n) = self.el.magnets[4].force_n(q[4], currents[8], currents[9]);
                 clamped += n;
                 fm
             }
@@ -783,16 +778,7 @@ impl RigidPlant {
         let v = &x[I_V..I_COIL];
         let cur = &x[I_COIL..I_SENS];
         let (f, fc, clamped) = self.actuator_forces(q, cur);
-        let mut fx = [0.0; 2];
-        let mut fy = [0.0; 2];
-        for j in 0..2 {
-            for k in 0..2 {
-                let m = 2 * j + k;
-                let (c, s) = self.amb_dir[m];
-                fx[j] += f[m] * c - fc[m] * s;
-                fy[j] += f[m] * s + fc[m] * c;
-            }
-        }
+        let (fx, fy) = self.el.plane_forces(&f, &fc);
         let (ft, fzt, _, _, race) = self.contact_forces(x);
         let g = &self.gravity_b_m_s2;
         let (l1, l2) = (self.amb_lever_m[0], self.amb_lever_m[1]);
@@ -810,16 +796,16 @@ impl RigidPlant {
         dx[I_RACE + 1] = race[1];
         for k in 0..COILS {
             let i = cur[k];
-            let r = self.coil_r_ohm[k] * i;
-            let lo = (-self.supply_v - r) * self.coil_inv_l_per_h[k];
-            let hi = (self.supply_v - r) * self.coil_inv_l_per_h[k];
+            let r = self.el.coil_r_ohm[k] * i;
+            let lo = (-self.el.supply_v - r) * self.el.coil_inv_l_per_h[k];
+            let hi = (self.el.supply_v - r) * self.el.coil_inv_l_per_h[k];
             let mut di = if self.amps_off {
                 // Bridge open: the coil current decays on L/R alone.
-                -r * self.coil_inv_l_per_h[k]
+                -r * self.el.coil_inv_l_per_h[k]
             } else {
                 (self.amp_w_rad_s * (self.refs_a[k] - i)).max(lo).min(hi)
             };
-            if (i <= 0.0 && di < 0.0) || (i >= self.max_current_a && di > 0.0) {
+            if (i <= 0.0 && di < 0.0) || (i >= self.el.max_current_a && di > 0.0) {
                 di = 0.0;
             }
             dx[I_COIL + k] = di;
@@ -856,7 +842,7 @@ impl RigidPlant {
             self.x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
         for i in I_COIL..I_SENS {
-            self.x[i] = self.x[i].max(0.0).min(self.max_current_a);
+            self.x[i] = self.x[i].max(0.0).min(self.el.max_current_a);
         }
     }
 
@@ -900,13 +886,7 @@ impl RigidPlant {
 }
 
 impl PlantModel for RigidPlant {
-    fn period_s(&self) -> f64 {
-        self.period_s
-    }
-
-    fn time_s(&self) -> f64 {
-        self.tick as f64 * self.period_s
-    }
+    crate::plant::plant_model_common!();
 
     fn read_sensors(&self) -> [i16; AXES] {
         let mut c = [0i16; AXES];
@@ -917,25 +897,12 @@ impl PlantModel for RigidPlant {
     }
 
     fn step(&mut self, cmd: &CurrentCommand) {
-        let enabled = cmd.flags & command_flags::ENABLE != 0;
-        for k in 0..COILS {
-            self.refs_a[k] = if enabled {
-                self.scaling
-                    .counts_to_current_a(cmd.coil_counts[k])
-                    .min(self.max_current_a)
-            } else {
-                0.0
-            };
-        }
+        self.el.coil_refs_a(cmd, &self.scaling, &mut self.refs_a);
         let t0 = self.time_s();
         for j in 0..self.substeps {
             self.substep(t0 + j as f64 * self.h_s);
         }
         self.tick += 1;
-    }
-
-    fn set_amplifiers_off(&mut self, off: bool) {
-        self.amps_off = off;
     }
 
     fn inject_non_finite(&mut self) {
