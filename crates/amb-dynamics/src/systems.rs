@@ -8,6 +8,31 @@ use std::f64::consts::PI;
 
 use crate::flow::{rk4_step, Flow};
 
+/// Sets the field of parameter `name` to `value`: `fields` in the order of
+/// `names` (a system's `PARAMS`); an unknown name is refused, naming
+/// `system` and the allowed names.
+fn set_named<const N: usize>(
+    system: &str,
+    names: &[&str],
+    fields: [&mut f64; N],
+    name: &str,
+    value: f64,
+) -> Result<(), String> {
+    debug_assert_eq!(names.len(), N);
+    match names.iter().position(|n| *n == name) {
+        Some(k) => {
+            if let Some(f) = fields.into_iter().nth(k) {
+                *f = value;
+            }
+            Ok(())
+        }
+        None => Err(format!(
+            "{system} has no parameter {name:?} (allowed: {})",
+            names.join(", ")
+        )),
+    }
+}
+
 /// The Lorenz system `x' = sigma (y - x)`, `y' = x (rho - z) - y`,
 /// `z' = x y - beta z` (dimensionless time), RK4 with a fixed step.
 ///
@@ -56,18 +81,8 @@ impl Lorenz {
 
     /// Sets parameter `name` (one of [`Lorenz::PARAMS`]) to `value`.
     pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), String> {
-        match name {
-            "sigma" => self.sigma = value,
-            "rho" => self.rho = value,
-            "beta" => self.beta = value,
-            _ => {
-                return Err(format!(
-                    "the Lorenz system has no parameter {name:?} (allowed: {})",
-                    Self::PARAMS.join(", ")
-                ))
-            }
-        }
-        Ok(())
+        let fields = [&mut self.sigma, &mut self.rho, &mut self.beta];
+        set_named("the Lorenz system", Self::PARAMS, fields, name, value)
     }
 
     fn rhs(&self, _t: f64, s: &[f64; 3]) -> [f64; 3] {
@@ -209,20 +224,14 @@ impl ForcedOscillator {
     /// Sets parameter `name` (one of [`ForcedOscillator::PARAMS`]: zeta,
     /// omega_n rad/s, cubic 1/(m^2 s^2), accel m/s^2, omega rad/s).
     pub fn set_param(&mut self, name: &str, value: f64) -> Result<(), String> {
-        match name {
-            "zeta" => self.zeta = value,
-            "omega_n" => self.omega_n_rad_s = value,
-            "cubic" => self.cubic = value,
-            "accel" => self.accel_m_s2 = value,
-            "omega" => self.omega_rad_s = value,
-            _ => {
-                return Err(format!(
-                    "the forced oscillator has no parameter {name:?} (allowed: {})",
-                    Self::PARAMS.join(", ")
-                ))
-            }
-        }
-        Ok(())
+        let fields = [
+            &mut self.zeta,
+            &mut self.omega_n_rad_s,
+            &mut self.cubic,
+            &mut self.accel_m_s2,
+            &mut self.omega_rad_s,
+        ];
+        set_named("the forced oscillator", Self::PARAMS, fields, name, value)
     }
 
     /// The exact largest Lyapunov exponent of the linear oscillator, 1/s:

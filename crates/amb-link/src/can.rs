@@ -37,7 +37,6 @@ use std::time::Instant;
 use amb_signals::can::{
     CanId, CanLayout, CanMessage, Decoder, DecoderStats, Encoder, WireFrame, MAX_FRAMES,
 };
-use amb_signals::{CurrentCommand, SensorSample};
 use socketcan::{
     CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, EmbeddedFrame, ExtendedId, Id, Socket,
     SocketOptions, StandardId,
@@ -71,10 +70,7 @@ pub struct CanEnd<Tx: CanMessage, Rx: CanMessage> {
     status_rx: StatusRx,
 }
 
-/// The plant's (or board's) end: sends samples, receives commands.
-pub type CanPlantEnd = CanEnd<SensorSample, CurrentCommand>;
-/// The controller's end: sends commands, receives samples.
-pub type CanCtrlEnd = CanEnd<CurrentCommand, SensorSample>;
+crate::end_aliases!(CanEnd: CanPlantEnd, CanCtrlEnd);
 
 /// Opens the plant end on `iface` (e.g. `"vcan0"`).
 pub fn open_plant(iface: &str, layout: &CanLayout) -> Result<CanPlantEnd, LinkError> {
@@ -551,6 +547,7 @@ mod tests {
     use amb_signals::can::{CanLayout, Encoder};
     use amb_signals::e2e::next_counter;
     use amb_signals::{command_flags, sample_flags, AXES, COILS};
+    use amb_signals::{CurrentCommand, SensorSample};
 
     /// Counts heap allocations per thread, to check that `send`, `try_recv`
     /// and `recv_until` allocate nothing.

@@ -2,8 +2,6 @@
 //! benchmarks. Both ends live in one process (usually two threads).
 use crossbeam::channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
 
-use amb_signals::{CurrentCommand, SensorSample};
-
 use crate::{Endpoint, LinkError, LinkStats};
 
 /// One end of an in-process link.
@@ -13,15 +11,12 @@ pub struct InprocEnd<Tx, Rx> {
     stats: LinkStats,
 }
 
+crate::end_aliases!(InprocEnd: InprocPlantEnd, InprocCtrlEnd);
+
 /// Creates a connected pair `(plant_end, ctrl_end)`; each direction buffers
 /// `capacity` messages (at least 1). A send into a full buffer drops the
 /// message and counts it in `overflow_dropped`.
-pub fn pair(
-    capacity: usize,
-) -> (
-    InprocEnd<SensorSample, CurrentCommand>,
-    InprocEnd<CurrentCommand, SensorSample>,
-) {
+pub fn pair(capacity: usize) -> (InprocPlantEnd, InprocCtrlEnd) {
     let (s_tx, s_rx) = bounded(capacity.max(1));
     let (c_tx, c_rx) = bounded(capacity.max(1));
     (
@@ -83,6 +78,7 @@ impl<Tx: Copy, Rx: Copy> Endpoint for InprocEnd<Tx, Rx> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use amb_signals::SensorSample;
 
     #[test]
     fn delivers_in_order_and_counts_overflow() {

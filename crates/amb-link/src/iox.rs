@@ -173,10 +173,7 @@ pub struct IoxEnd<Tx: Wire, Rx: Wire> {
     faults: TxFaults,
 }
 
-/// The plant's end: publishes samples, subscribes to commands.
-pub type IoxPlantEnd = IoxEnd<SensorSample, CurrentCommand>;
-/// The controller's end: publishes commands, subscribes to samples.
-pub type IoxCtrlEnd = IoxEnd<CurrentCommand, SensorSample>;
+crate::end_aliases!(IoxEnd: IoxPlantEnd, IoxCtrlEnd);
 
 fn open_err(what: impl Into<String>, e: impl Debug) -> LinkError {
     LinkError::Open {

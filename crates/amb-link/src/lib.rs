@@ -177,6 +177,18 @@ pub trait Endpoint {
     }
 }
 
+/// The two ends of a transport whose end type is `$end<Tx, Rx>`: `$plant`
+/// sends samples and receives commands, `$ctrl` the reverse.
+macro_rules! end_aliases {
+    ($end:ident: $plant:ident, $ctrl:ident) => {
+        /// The plant's (or board's) end: sends samples, receives commands.
+        pub type $plant = $end<amb_signals::SensorSample, amb_signals::CurrentCommand>;
+        /// The controller's end: sends commands, receives samples.
+        pub type $ctrl = $end<amb_signals::CurrentCommand, amb_signals::SensorSample>;
+    };
+}
+pub(crate) use end_aliases;
+
 /// The plant's (or board's) end of a link.
 pub trait PlantEnd: Endpoint<Tx = SensorSample, Rx = CurrentCommand> {}
 impl<T: Endpoint<Tx = SensorSample, Rx = CurrentCommand>> PlantEnd for T {}

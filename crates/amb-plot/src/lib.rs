@@ -841,25 +841,33 @@ fn draw_polyline(cv: &mut Canvas, xs: &[f64], ys: &[f64], lay: &PanelLayout, w: 
         })
     };
     if monotonic && n > 2 * lay.plot.width().max(1) as usize {
-        draw_columns(cv, n, map, w, c);
+        draw_columns(cv, n, map, Pen { w, c });
     } else {
-        draw_dedup(cv, n, map, w, c);
+        draw_dedup(cv, n, map, Pen { w, c });
+    }
+}
+
+/// A polyline's width and colour.
+#[derive(Clone, Copy)]
+struct Pen {
+    w: f64,
+    c: [u8; 3],
+}
+
+impl Pen {
+    /// The segment from `p` to `q` (a dot where they are one point).
+    fn stroke(self, cv: &mut Canvas, p: (f64, f64), q: (f64, f64)) {
+        cv.line(p.0, p.1, q.0, q.1, self.w, self.c);
     }
 }
 
 /// Every segment, skipping points that stay in the pen's pixel.
-fn draw_dedup(
-    cv: &mut Canvas,
-    n: usize,
-    map: impl Fn(usize) -> Option<(f64, f64)>,
-    w: f64,
-    c: [u8; 3],
-) {
+fn draw_dedup(cv: &mut Canvas, n: usize, map: impl Fn(usize) -> Option<(f64, f64)>, style: Pen) {
     let same_pixel =
         |a: (f64, f64), b: (f64, f64)| a.0.floor() == b.0.floor() && a.1.floor() == b.1.floor();
     let mut pen: Option<(f64, f64)> = None;
     let mut drew = false;
-    let dot = |cv: &mut Canvas, p: (f64, f64)| cv.line(p.0, p.1, p.0, p.1, w, c);
+    let dot = |cv: &mut Canvas, p: (f64, f64)| style.stroke(cv, p, p);
     for i in 0..n {
         match (map(i), pen) {
             (None, Some(p)) => {
@@ -875,7 +883,7 @@ fn draw_dedup(
             }
             (Some(q), Some(p)) => {
                 if !same_pixel(p, q) {
-                    cv.line(p.0, p.1, q.0, q.1, w, c);
+                    style.stroke(cv, p, q);
                     pen = Some(q);
                     drew = true;
                 }
@@ -889,13 +897,7 @@ fn draw_dedup(
 
 /// Per pixel column: a vertical stroke from the column's minimum to its
 /// maximum, joined to the neighbouring columns' last and first points.
-fn draw_columns(
-    cv: &mut Canvas,
-    n: usize,
-    map: impl Fn(usize) -> Option<(f64, f64)>,
-    w: f64,
-    c: [u8; 3],
-) {
+fn draw_columns(cv: &mut Canvas, n: usize, map: impl Fn(usize) -> Option<(f64, f64)>, style: Pen) {
     struct Bucket {
         col: f64,
         first: (f64, f64),
@@ -907,9 +909,9 @@ fn draw_columns(
     let mut cur: Option<Bucket> = None;
     let flush = |cv: &mut Canvas, b: Bucket, prev: &mut Option<(f64, f64)>| {
         if let Some(p) = *prev {
-            cv.line(p.0, p.1, b.first.0, b.first.1, w, c);
+            style.stroke(cv, p, b.first);
         }
-        cv.line(b.first.0, b.ymin, b.first.0, b.ymax, w, c);
+        style.stroke(cv, (b.first.0, b.ymin), (b.first.0, b.ymax));
         *prev = Some(b.last);
     };
     for i in 0..n {

@@ -147,21 +147,7 @@ impl Canvas {
     /// Draw `text` with its top-left corner at `(x, y)`, each font pixel a
     /// `scale x scale` square.
     pub fn text(&mut self, x: i64, y: i64, text: &str, scale: u32, c: [u8; 3]) {
-        let s = scale as i64;
-        let mut cx = x;
-        for ch in text.chars() {
-            let g = glyph(ch);
-            for (col, bits) in g.iter().enumerate() {
-                for row in 0..8 {
-                    if bits >> row & 1 == 1 {
-                        let px = cx + col as i64 * s;
-                        let py = y + row * s;
-                        self.fill_rect(px, py, px + s, py + s, c, 1.0);
-                    }
-                }
-            }
-            cx += CELL_W as i64 * s;
-        }
+        self.glyph_pixels(text, scale, c, |adv, col, row| (x + adv + col, y + row));
     }
 
     /// Draw `text` rotated 90 degrees counter-clockwise (reading bottom to
@@ -169,19 +155,33 @@ impl Canvas {
     /// `(x, y)`.
     pub fn text_vertical(&mut self, x: i64, y: i64, text: &str, scale: u32, c: [u8; 3]) {
         let s = scale as i64;
-        let mut cy = y;
+        self.glyph_pixels(text, scale, c, |adv, col, row| (x + row, y - adv - col - s));
+    }
+
+    /// Fill the `scale x scale` square of every lit font pixel of `text`;
+    /// `at(advance, col, row)` places its top-left corner from the
+    /// character's advance along the text and the pixel's column and row
+    /// in the glyph (all in pixels).
+    fn glyph_pixels(
+        &mut self,
+        text: &str,
+        scale: u32,
+        c: [u8; 3],
+        at: impl Fn(i64, i64, i64) -> (i64, i64),
+    ) {
+        let s = scale as i64;
+        let mut adv = 0;
         for ch in text.chars() {
             let g = glyph(ch);
             for (col, bits) in g.iter().enumerate() {
                 for row in 0..8 {
                     if bits >> row & 1 == 1 {
-                        let px = x + row * s;
-                        let py = cy - (col as i64 + 1) * s;
+                        let (px, py) = at(adv, col as i64 * s, row * s);
                         self.fill_rect(px, py, px + s, py + s, c, 1.0);
                     }
                 }
             }
-            cy -= CELL_W as i64 * s;
+            adv += CELL_W as i64 * s;
         }
     }
 }
