@@ -271,11 +271,9 @@ impl Electrics {
         refs_a: &mut [f64; amb_signals::COILS],
     ) {
         let enabled = cmd.flags & amb_signals::command_flags::ENABLE != 0;
-        for k in 0..amb_signals::COILS {
-            refs_a[k] = if enabled {
-                scaling
-                    .counts_to_current_a(cmd.coil_counts[k])
-                    .min(self.max_current_a)
+        for (r, &counts) in refs_a.iter_mut().zip(&cmd.coil_counts) {
+            *r = if enabled {
+                scaling.counts_to_current_a(counts).min(self.max_current_a)
             } else {
                 0.0
             };
