@@ -1,7 +1,7 @@
 //! Helpers for the cross-process integration tests in this folder: locate the
 //! release binaries, run them, parse their JSON.
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 use serde_json::Value;
 
@@ -34,6 +34,18 @@ pub fn bin_dir() -> PathBuf {
         dir.display()
     );
     dir
+}
+
+/// Runs the release binary `bin` with `args` from the workspace root (any
+/// exit status): its output and its stderr as text.
+pub fn run(bin: &str, args: &[&str]) -> (Output, String) {
+    let out = Command::new(bin_dir().join(bin))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("spawn");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, stderr)
 }
 
 /// Runs `amb ARGS...` from the workspace root and parses the last JSON line.

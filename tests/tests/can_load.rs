@@ -3,21 +3,11 @@
 //! so these tests need no CAN interface. What passes the check goes on to
 //! open the interface; the tests give one that does not exist, so a passing
 //! configuration ends there (exit code 1, "cannot open CAN interface").
-use std::process::{Command, Output};
+use std::process::Output;
 
-use amb_integration_tests::{bin_dir, root};
+use amb_integration_tests::run;
 
 const NO_IFACE: &str = "amb-test-none";
-
-fn run(bin: &str, args: &[&str]) -> (Output, String) {
-    let out = Command::new(bin_dir().join(bin))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("spawn");
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    (out, stderr)
-}
 
 /// `amb hil` over CAN (`--can-fd` with `fd`) in real time at `rate` Hz for
 /// 0.5 s on the missing interface.

@@ -550,33 +550,31 @@ fn anchor(heading: &str) -> String {
         .collect()
 }
 
-fn anchors(text: &str) -> BTreeSet<String> {
+/// The lines of `text` outside fenced blocks (the fence lines dropped too),
+/// with their line numbers (1-based).
+fn prose_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     let mut fence = false;
-    let mut v = BTreeSet::new();
-    for l in text.lines() {
+    text.lines().enumerate().filter_map(move |(i, l)| {
         if l.trim_start().starts_with("```") {
             fence = !fence;
+            return None;
         }
-        if !fence && l.starts_with('#') {
-            v.insert(anchor(l.trim_start_matches('#')));
-        }
-    }
-    v
+        (!fence).then_some((i + 1, l))
+    })
+}
+
+fn anchors(text: &str) -> BTreeSet<String> {
+    prose_lines(text)
+        .filter(|(_, l)| l.starts_with('#'))
+        .map(|(_, l)| anchor(l.trim_start_matches('#')))
+        .collect()
 }
 
 /// The targets of the inline links `[text](target)` of `text`, outside
 /// code, with their line numbers.
 fn links(text: &str) -> Vec<(usize, String)> {
     let mut v = Vec::new();
-    let mut fence = false;
-    for (i, l) in text.lines().enumerate() {
-        if l.trim_start().starts_with("```") {
-            fence = !fence;
-            continue;
-        }
-        if fence {
-            continue;
-        }
+    for (line, l) in prose_lines(text) {
         // drop inline code spans
         let mut plain = String::new();
         let mut in_code = false;
@@ -591,7 +589,7 @@ fn links(text: &str) -> Vec<(usize, String)> {
         while let Some(p) = rest.find("](") {
             let after = &rest[p + 2..];
             let Some(end) = after.find(')') else { break };
-            v.push((i + 1, after[..end].to_string()));
+            v.push((line, after[..end].to_string()));
             rest = &after[end..];
         }
     }
@@ -694,21 +692,13 @@ fn named_paths(text: &str) -> Vec<(usize, String)> {
         "crates/", "configs/", "tests/", "hil/", "systemd/", "docs/", ".ci/",
     ];
     let mut v = Vec::new();
-    let mut fence = false;
-    for (i, l) in text.lines().enumerate() {
-        if l.trim_start().starts_with("```") {
-            fence = !fence;
-            continue;
-        }
-        if fence {
-            continue;
-        }
+    for (line, l) in prose_lines(text) {
         for w in l.split(|c: char| c.is_whitespace() || "`()[]|\"'".contains(c)) {
             let w = w.trim_end_matches([':', ',', '.', ';']);
             if !TOP.iter().any(|t| w.starts_with(t)) || w.contains(['<', '*', '$']) {
                 continue;
             }
-            v.extend(expand_braces(w).into_iter().map(|p| (i + 1, p)));
+            v.extend(expand_braces(w).into_iter().map(|p| (line, p)));
         }
     }
     v

@@ -2,18 +2,13 @@
 //! `amb_launch::ExitKind`) produced by the situation it names. Code 1 (a
 //! check's criteria failed) needs a board on a CAN bus: tests/tests/boards.rs
 //! asserts it in the guest (`amb board check` against a mismatched board).
-use std::process::{Command, Output};
+use amb_integration_tests::{run, serial};
 
-use amb_integration_tests::{bin_dir, root, serial};
-
-fn run(bin: &str, args: &[&str]) -> (Output, String) {
-    let out = Command::new(bin_dir().join(bin))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("spawn");
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    (out, err)
+/// Runs `bin ARGS...`, asserts that it exited with `code`; its stderr.
+fn exits_with(code: i32, bin: &str, args: &[&str]) -> String {
+    let (out, err) = run(bin, args);
+    assert_eq!(out.status.code(), Some(code), "{err}");
+    err
 }
 
 #[test]
@@ -36,29 +31,27 @@ fn the_help_lists_every_code_once() {
 #[test]
 fn code_0_a_run_that_finished() {
     let _s = serial();
-    let (out, err) = run(
+    exits_with(
+        0,
         "amb",
         &["hil", "--link", "inproc", "--duration", "0.2", "--json"],
     );
-    assert_eq!(out.status.code(), Some(0), "{err}");
 }
 
 #[test]
 fn code_2_bad_arguments_and_files() {
-    let (out, err) = run("amb", &["hil", "--duration", "-1"]);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = exits_with(2, "amb", &["hil", "--duration", "-1"]);
     assert!(err.contains("--duration -1 is out of range"), "{err}");
-    let (out, err) = run("amb", &["sim", "--rig", "no/such/rig.toml"]);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = exits_with(2, "amb", &["sim", "--rig", "no/such/rig.toml"]);
     assert!(err.contains("no/such/rig.toml"), "{err}");
-    let (out, err) = run("amb", &["hil", "--no-such-flag"]);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    exits_with(2, "amb", &["hil", "--no-such-flag"]);
 }
 
 #[test]
 fn code_3_the_plant_blew_up() {
     let _s = serial();
-    let (out, err) = run(
+    let err = exits_with(
+        3,
         "amb",
         &[
             "hil",
@@ -71,13 +64,13 @@ fn code_3_the_plant_blew_up() {
             "--json",
         ],
     );
-    assert_eq!(out.status.code(), Some(3), "{err}");
     assert!(err.contains("numerical blow-up"), "{err}");
 }
 
 #[test]
 fn code_4_an_infeasible_request() {
-    let (out, err) = run(
+    exits_with(
+        4,
         "amb",
         &[
             "motion",
@@ -87,17 +80,16 @@ fn code_4_an_infeasible_request() {
             "configs/platform/zhang2023-6ups.toml",
         ],
     );
-    assert_eq!(out.status.code(), Some(4), "{err}");
 }
 
 #[test]
 fn code_5_a_link_that_fails_or_a_peer_that_never_answers() {
     let _s = serial();
     // No such CAN interface (and no CAN at all on a host without it).
-    let (out, err) = run("amb-plant", &["--link", "can", "--iface", "nosuchcan0"]);
-    assert_eq!(out.status.code(), Some(5), "{err}");
+    exits_with(5, "amb-plant", &["--link", "can", "--iface", "nosuchcan0"]);
     // A plant with no controller on its instance.
-    let (out, err) = run(
+    let err = exits_with(
+        5,
         "amb-plant",
         &[
             "--link",
@@ -108,14 +100,14 @@ fn code_5_a_link_that_fails_or_a_peer_that_never_answers() {
             "0.3",
         ],
     );
-    assert_eq!(out.status.code(), Some(5), "{err}");
     assert!(err.contains("no controller answered"), "{err}");
 }
 
 #[test]
 fn code_6_the_machine_refused_to_write_the_results() {
     let _s = serial();
-    let (out, err) = run(
+    let err = exits_with(
+        6,
         "amb",
         &[
             "sim",
@@ -125,6 +117,5 @@ fn code_6_the_machine_refused_to_write_the_results() {
             "/proc/no-such-dir/trace.csv",
         ],
     );
-    assert_eq!(out.status.code(), Some(6), "{err}");
     assert!(err.contains("trace"), "{err}");
 }
