@@ -27,6 +27,14 @@ fn rig_err(text: &str) -> ConfigError {
     parse_rig(text, "configs/rigs/x.toml").unwrap_err()
 }
 
+/// The error of the seed rig with `key = value` after `after`, asserted to
+/// name `expected_key`.
+fn seed_rig_err(after: &str, key: &str, value: &str, expected_key: &str) -> ConfigError {
+    let e = rig_err(&set(&seed_rig_text(), after, key, value));
+    assert_eq!(e.key, expected_key);
+    e
+}
+
 #[test]
 fn every_shipped_config_loads() {
     let mut rigs = 0;
@@ -75,21 +83,19 @@ fn shipped_seed_files_equal_the_code_presets() {
 
 #[test]
 fn bad_value_names_file_key_value_and_range() {
-    let e = rig_err(&set(&seed_rig_text(), "[amb1]", "air_gap_m", "-0.0003"));
+    let e = seed_rig_err("[amb1]", "air_gap_m", "-0.0003", "amb1.air_gap_m");
     assert_eq!(e.file, "configs/rigs/x.toml");
-    assert_eq!(e.key, "amb1.air_gap_m");
     assert_eq!(
         e.to_string(),
         "configs/rigs/x.toml: amb1.air_gap_m = -0.0003 is out of range (allowed 1e-5 ..= 0.01)"
     );
 
-    let e = rig_err(&set(
-        &seed_rig_text(),
+    let e = seed_rig_err(
         "[interface]",
         "sensor_resolution_m_per_count",
         "0.0",
-    ));
-    assert_eq!(e.key, "interface.sensor_resolution_m_per_count");
+        "interface.sensor_resolution_m_per_count",
+    );
     assert!(
         e.message
             .contains("= 0 is out of range (allowed 1e-12 ..= 0.01)"),
@@ -97,8 +103,7 @@ fn bad_value_names_file_key_value_and_range() {
     );
 
     // A position off the rotor: the range is the rotor's span.
-    let e = rig_err(&set(&seed_rig_text(), "[sensors]", "plane2_z_m", "0.9"));
-    assert_eq!(e.key, "sensors.plane2_z_m");
+    let e = seed_rig_err("[sensors]", "plane2_z_m", "0.9", "sensors.plane2_z_m");
     assert!(
         e.message
             .contains("0.9 is out of range (allowed -0.16 ..= 0.68)"),
@@ -106,38 +111,34 @@ fn bad_value_names_file_key_value_and_range() {
     );
 
     // TDB clearance must stay below the AMB gap.
-    let e = rig_err(&set(
-        &seed_rig_text(),
+    let e = seed_rig_err(
         "[touchdown]",
         "radial_clearance_m",
         "0.4e-3",
-    ));
-    assert_eq!(e.key, "touchdown.radial_clearance_m");
+        "touchdown.radial_clearance_m",
+    );
     assert_eq!(
         e.message,
         "touchdown.radial_clearance_m = 0.0004 must be smaller than the smallest radial AMB air gap 0.0003 (amb1.air_gap_m)"
     );
 
-    let e = rig_err(&set(
-        &seed_rig_text(),
+    seed_rig_err(
         "[environment]",
         "gravity_b_m_s2",
         "[-9.81, 0.0, 1e9]",
-    ));
-    assert_eq!(e.key, "environment.gravity_b_m_s2[2]");
+        "environment.gravity_b_m_s2[2]",
+    );
 }
 
 #[test]
 fn inconsistent_values_name_the_key_and_the_fix() {
-    let e = rig_err(&set(&seed_rig_text(), "[interface]", "substeps", "1"));
-    assert_eq!(e.key, "interface.substeps");
+    let e = seed_rig_err("[interface]", "substeps", "1", "interface.substeps");
     assert!(
         e.message
             .starts_with("interface.substeps = 1 must be at least 4: "),
         "{e}"
     );
-    let e = rig_err(&set(&seed_rig_text(), "[amb2]", "z_m", "-0.1"));
-    assert_eq!(e.key, "amb2.z_m");
+    let e = seed_rig_err("[amb2]", "z_m", "-0.1", "amb2.z_m");
     assert!(e.message.contains("AMB2 must lie beyond AMB1"), "{e}");
 }
 

@@ -37,6 +37,13 @@ fn err(text: &str) -> ConfigError {
     parse_controller(text, "c.toml", &rig()).unwrap_err()
 }
 
+/// The error of `with(start_lines, levitation)`, asserted to name `key`.
+fn err_at(start_lines: &str, levitation: &str, key: &str) -> ConfigError {
+    let e = err(&with(start_lines, levitation));
+    assert_eq!(e.key, key);
+    e
+}
+
 #[test]
 fn start_takes_the_new_key_and_the_old_one() {
     for (line, mode) in [
@@ -53,9 +60,8 @@ fn start_takes_the_new_key_and_the_old_one() {
 
 #[test]
 fn start_and_start_enabled_together_is_an_error_naming_both() {
-    let e = err(&with("start = \"idle\"\nstart_enabled = false", ""));
+    let e = err_at("start = \"idle\"\nstart_enabled = false", "", "start");
     assert_eq!(e.file, "c.toml");
-    assert_eq!(e.key, "start");
     assert!(
         e.message.contains("`start`") && e.message.contains("`start_enabled`"),
         "{}",
@@ -65,8 +71,7 @@ fn start_and_start_enabled_together_is_an_error_naming_both() {
 
 #[test]
 fn unknown_start_mode_names_the_allowed_ones() {
-    let e = err(&with("start = \"float\"", ""));
-    assert_eq!(e.key, "start");
+    let e = err_at("start = \"float\"", "", "start");
     assert_eq!(
         e.to_string(),
         "c.toml: start: \"float\" is not a start mode (allowed: \"run\", \"idle\", \"levitate\")"
@@ -126,8 +131,11 @@ fn levitation_keys_map_to_the_parameters() {
 
 #[test]
 fn bad_levitation_values_name_file_key_value_and_range() {
-    let e = err(&with("", "[levitation]\nramp_jerk_m_s3 = 0.0"));
-    assert_eq!(e.key, "levitation.ramp_jerk_m_s3");
+    let e = err_at(
+        "",
+        "[levitation]\nramp_jerk_m_s3 = 0.0",
+        "levitation.ramp_jerk_m_s3",
+    );
     assert_eq!(
         e.to_string(),
         "c.toml: levitation.ramp_jerk_m_s3 = 0 is out of range (allowed 1e-6 ..= 1000000)"
@@ -144,10 +152,16 @@ fn bad_levitation_values_name_file_key_value_and_range() {
         e.to_string(),
         "c.toml: levitation.landing_target_x_m = -0.00025 is out of range (allowed -0.000125 ..= 0.000125: within touchdown.radial_clearance_m of the rig \"zhang2023-rigid\")"
     );
-    let e = err(&with("", "[levitation]\nlanding_target_y_m = 0.3e-3"));
-    assert_eq!(e.key, "levitation.landing_target_y_m");
-    let e = err(&with("", "[levitation]\nlanding_target_z_m = 0.21e-3"));
-    assert_eq!(e.key, "levitation.landing_target_z_m");
+    err_at(
+        "",
+        "[levitation]\nlanding_target_y_m = 0.3e-3",
+        "levitation.landing_target_y_m",
+    );
+    let e = err_at(
+        "",
+        "[levitation]\nlanding_target_z_m = 0.21e-3",
+        "levitation.landing_target_z_m",
+    );
     assert!(
         e.message.contains("allowed -0.0002 ..= 0.0002"),
         "{}",
@@ -166,7 +180,10 @@ fn bad_levitation_values_name_file_key_value_and_range() {
 
 #[test]
 fn unknown_levitation_key_is_rejected_naming_it() {
-    let e = err(&with("", "[levitation]\nramp_velocity_mm_s = 2.0"));
-    assert_eq!(e.key, "levitation.ramp_velocity_mm_s");
+    let e = err_at(
+        "",
+        "[levitation]\nramp_velocity_mm_s = 2.0",
+        "levitation.ramp_velocity_mm_s",
+    );
     assert!(e.message.contains("unknown key"), "{}", e.message);
 }

@@ -8,7 +8,7 @@ use amb_control::Controller;
 use amb_motion::Motion;
 use amb_plant::{FlexPlant, PlantModel, RigParams};
 use amb_signals::{CurrentCommand, AXES};
-use amb_testkit::OnePeriodDelay;
+use amb_testkit::{assert_static_correction_matters, worst_error, OnePeriodDelay};
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -46,23 +46,6 @@ fn seed_rig_weighs_5_25_kg_and_bends_first_at_150_hz() {
     assert!((r.rotor.mass_kg / a.mass_kg - 1.0).abs() < 1e-12);
 }
 
-/// Worst relative Frobenius error of `h` against `reference` over
-/// frequency.
-fn worst(h: &[Vec<Vec<(f64, f64)>>], reference: &[Vec<Vec<(f64, f64)>>]) -> f64 {
-    let mut w = 0.0f64;
-    for (a, b) in h.iter().zip(reference) {
-        let (mut num, mut den) = (0.0, 0.0);
-        for (ra, rb) in a.iter().zip(b) {
-            for (x, y) in ra.iter().zip(rb) {
-                num += (x.0 - y.0).powi(2) + (x.1 - y.1).powi(2);
-                den += y.0 * y.0 + y.1 * y.1;
-            }
-        }
-        w = w.max((num / den).sqrt());
-    }
-    w
-}
-
 #[test]
 fn plants_reduced_model_matches_the_full_model_within_1_percent_below_1_khz() {
     let r = rig();
@@ -80,9 +63,10 @@ fn plants_reduced_model_matches_the_full_model_within_1_percent_below_1_khz() {
         .map(|k| 10f64.powf(3.0 * k as f64 / 299.0))
         .collect();
     let full = amb_rotor::receptance_full(&a, &inputs, &outputs, &f);
-    let e_red = worst(
+    let (e_red, _) = worst_error(
         &amb_rotor::receptance(&red.model, &inputs, &outputs, &f),
         &full,
+        &f,
     );
     // The same truncation without the static correction.
     let fx = r.flexible.as_ref().unwrap();
@@ -94,7 +78,11 @@ fn plants_reduced_model_matches_the_full_model_within_1_percent_below_1_khz() {
         },
     )
     .unwrap();
-    let e_plain = worst(&amb_rotor::receptance(&plain, &inputs, &outputs, &f), &full);
+    let (e_plain, _) = worst_error(
+        &amb_rotor::receptance(&plain, &inputs, &outputs, &f),
+        &full,
+        &f,
+    );
     eprintln!(
         "{} modes/plane: worst error 1 Hz..1 kHz {:.2e} (plain truncation, {} modes: {:.2e})",
         red.model.n(),
@@ -102,11 +90,7 @@ fn plants_reduced_model_matches_the_full_model_within_1_percent_below_1_khz() {
         plain.n(),
         e_plain
     );
-    assert!(e_red < 0.01, "{e_red}");
-    assert!(
-        e_plain > 10.0 * e_red,
-        "static correction must matter: {e_plain} vs {e_red}"
-    );
+    assert_static_correction_matters(e_red, e_plain);
 }
 
 fn closed_loop(rig: &RigParams, motion: &Motion, secs: f64) -> Vec<[f64; AXES]> {

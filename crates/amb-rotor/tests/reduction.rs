@@ -5,30 +5,9 @@ use amb_rotor::{
     free_free_modes, full_plane_model, receptance, receptance_full, reduce, seed_like_rotor,
     Assembled, PlaneModel, Reduction,
 };
+use amb_testkit::{assert_static_correction_matters, worst_error};
 use common::log_space;
 use nalgebra::DMatrix;
-
-type H = Vec<Vec<Vec<(f64, f64)>>>;
-
-/// Worst relative Frobenius error over frequencies, and where.
-fn worst(h: &H, href: &H, f: &[f64]) -> (f64, f64) {
-    let mut out = (0.0, 0.0);
-    for (k, (a, b)) in h.iter().zip(href).enumerate() {
-        let mut num = 0.0;
-        let mut den = 0.0;
-        for (ra, rb) in a.iter().zip(b) {
-            for (x, y) in ra.iter().zip(rb) {
-                num += (x.0 - y.0).powi(2) + (x.1 - y.1).powi(2);
-                den += y.0 * y.0 + y.1 * y.1;
-            }
-        }
-        let e = (num / den).sqrt();
-        if e > out.0 {
-            out = (e, f[k]);
-        }
-    }
-    out
-}
 
 struct Seed {
     a: Assembled,
@@ -94,24 +73,20 @@ fn reduced_receptance_matches_full_and_beats_plain_truncation() {
     let kept = modes.freq_hz.iter().filter(|&&f| f <= 2500.0).count();
     assert_eq!(trunc.n(), kept);
     assert_eq!(red.n(), kept + 6);
-    let (e_red, f_red) = worst(&receptance(&red, &s.amb, &s.outputs, &f), &full, &f);
-    let (e_tr, f_tr) = worst(&receptance(&trunc, &s.amb, &s.outputs, &f), &full, &f);
+    let (e_red, f_red) = worst_error(&receptance(&red, &s.amb, &s.outputs, &f), &full, &f);
+    let (e_tr, f_tr) = worst_error(&receptance(&trunc, &s.amb, &s.outputs, &f), &full, &f);
     println!(
         "reduced: {} modes ({} kept up to 2.5 kHz + 6 residual), worst error {e_red:.3e} at {f_red:.1} Hz; \
          truncation only: worst {e_tr:.3e} at {f_tr:.1} Hz",
         red.n(),
         kept
     );
-    assert!(e_red < 0.01, "reduced vs full {e_red}");
-    assert!(
-        e_tr > 10.0 * e_red,
-        "truncation {e_tr} vs corrected {e_red}"
-    );
+    assert_static_correction_matters(e_red, e_tr);
 
     // The every-mode plane model is the full model.
     let all = full_plane_model(&s.a);
     check_modal(&all, &s.a);
-    let (e_all, _) = worst(&receptance(&all, &s.amb, &s.outputs, &f), &full, &f);
+    let (e_all, _) = worst_error(&receptance(&all, &s.amb, &s.outputs, &f), &full, &f);
     println!("full plane model vs direct solve: {e_all:.3e}");
     assert!(e_all < 1e-6);
 }
@@ -179,7 +154,7 @@ fn contact_at_the_tdbs_needs_their_static_correction() {
     let full = receptance_full(&s.a, &tdb, &tdb, &f);
     let err = |inputs: Vec<usize>| {
         let red = reduce_to(&s.a, 2000.0, inputs).unwrap();
-        worst(&receptance(&red, &tdb, &tdb, &f), &full, &f).0
+        worst_error(&receptance(&red, &tdb, &tdb, &f), &full, &f).0
     };
     let amb_only = err(s.amb.clone());
     let with_tdb = err(vec![s.amb[0], s.amb[1], tdb[0], tdb[1]]);

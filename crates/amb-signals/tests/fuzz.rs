@@ -41,7 +41,7 @@ use amb_signals::can::{
 };
 use amb_signals::e2e::{self, E2eRx, E2eStatus, E2eTx};
 use amb_signals::{CurrentCommand, SensorSample, AXES, COILS};
-use fuzzkit::{cases, seed, Rng, Tally};
+use fuzzkit::{cases, run_cases, seed, Rng, Tally};
 
 // ------------------------------------------------------------ references
 
@@ -482,12 +482,9 @@ fn check_fd_message<M: Msg>(r: &Decoded<M>, f: &WireFrame, be: bool, ctx: &dyn F
 fn can_random_frames() {
     let target = "can_random_frames";
     let seed = seed(target);
-    let mut tally = Tally::new(target, seed);
     let layouts = layouts();
     let n = cases();
-    let mut stream = 0u64;
-    while tally.inputs() < n {
-        let mut rng = Rng::for_case(seed, stream);
+    run_cases(target, |mut rng, stream, tally| {
         let (lname, l) = *rng.pick(&layouts);
         let mut ds = Decoder::<SensorSample>::new(&l).unwrap();
         let mut dc = Decoder::<CurrentCommand>::new(&l).unwrap();
@@ -525,9 +522,8 @@ fn can_random_frames() {
         let ctx = format!("{target} stream {stream}, layout {lname}");
         assert_totals(&ds.stats(), len, &ctx);
         assert_totals(&dc.stats(), len, &ctx);
-        stream += 1;
-    }
-    tally.report();
+    })
+    .report();
 }
 
 // ------------------------------------------------------ mutated streams
@@ -614,12 +610,8 @@ fn spoil(rng: &mut Rng, l: &CanLayout, kind: MessageKind, f: &mut WireFrame) {
 
 fn mutated_streams<M: Msg, O: Msg>(target: &str) {
     let seed = seed(target);
-    let mut tally = Tally::new(target, seed);
     let layouts = layouts();
-    let n = cases();
-    let mut stream_no = 0u64;
-    while tally.inputs() < n {
-        let mut rng = Rng::for_case(seed, stream_no);
+    run_cases(target, |mut rng, stream_no, tally| {
         let (lname, l) = *rng.pick(&layouts);
         let w = replay_window(&l);
         let mut enc = Encoder::<M>::new(&l).unwrap();
@@ -637,7 +629,7 @@ fn mutated_streams<M: Msg, O: Msg>(target: &str) {
             dec,
             encoded: HashSet::new(),
             fed: 0,
-            tally: &mut tally,
+            tally: &mut *tally,
             ctx: format!("{target} stream {stream_no} (seed {seed:#x}), layout {lname}"),
             group: 0,
         };
@@ -826,9 +818,8 @@ fn mutated_streams<M: Msg, O: Msg>(target: &str) {
             }
         }
         assert_totals(&s.dec.stats(), s.fed, &s.ctx);
-        stream_no += 1;
-    }
-    tally.report();
+    })
+    .report();
 }
 
 #[test]
@@ -902,22 +893,16 @@ fn bit_flips<M: Msg>(rng: &mut Rng, l: &CanLayout, lname: &str, tally: &mut Tall
 #[test]
 fn can_bit_flips() {
     let target = "can_bit_flips";
-    let seed = seed(target);
-    let mut tally = Tally::new(target, seed);
     let layouts = layouts();
-    let n = cases();
-    let mut case = 0;
-    while tally.inputs() < n {
-        let mut rng = Rng::for_case(seed, case);
+    run_cases(target, |mut rng, case, tally| {
         let (lname, l) = *rng.pick(&layouts);
         if rng.chance(1, 2) {
-            bit_flips::<SensorSample>(&mut rng, &l, lname, &mut tally);
+            bit_flips::<SensorSample>(&mut rng, &l, lname, tally);
         } else {
-            bit_flips::<CurrentCommand>(&mut rng, &l, lname, &mut tally);
+            bit_flips::<CurrentCommand>(&mut rng, &l, lname, tally);
         }
-        case += 1;
-    }
-    tally.report();
+    })
+    .report();
 }
 
 // ------------------------------------------------------------------- E2E
@@ -943,16 +928,12 @@ fn status_name(s: E2eStatus) -> &'static str {
 fn e2e_random_frames() {
     let target = "e2e_random_frames";
     let seed = seed(target);
-    let mut tally = Tally::new(target, seed);
-    let n = cases();
     assert_eq!(
         e2e::crc8_sae_j1850(b"123456789"),
         e2e::CRC8_SAE_J1850_CHECK,
         "catalogue check value"
     );
-    let mut stream = 0u64;
-    while tally.inputs() < n {
-        let mut rng = Rng::for_case(seed, stream);
+    run_cases(target, |mut rng, stream, tally| {
         let data_id = match rng.below(4) {
             0 => 0,
             1 => 0xFFFF,
@@ -1034,9 +1015,8 @@ fn e2e_random_frames() {
                 model.last = None;
             }
         }
-        stream += 1;
-    }
-    tally.report();
+    })
+    .report();
 }
 
 /// Every single-bit error of a protected frame (each bit of every byte, and
@@ -1047,11 +1027,7 @@ fn e2e_random_frames() {
 fn e2e_bit_errors() {
     let target = "e2e_bit_errors";
     let seed = seed(target);
-    let mut tally = Tally::new(target, seed);
-    let n = cases();
-    let mut case = 0;
-    while tally.inputs() < n {
-        let mut rng = Rng::for_case(seed, case);
+    let mut tally = run_cases(target, |mut rng, case, tally| {
         let data_id = rng.u16();
         let len = rng.range(2, FD_MAX_LEN);
         let mut f = vec![0u8; len];
@@ -1074,7 +1050,7 @@ fn e2e_bit_errors() {
         for bit in 0..len * 8 {
             let mut g = f.clone();
             g[bit / 8] ^= 1 << (bit % 8);
-            expect_wrong(&g, &format!("bit {bit} flipped"), &mut tally);
+            expect_wrong(&g, &format!("bit {bit} flipped"), tally);
         }
         for bit in 0..16 {
             let mut other = E2eRx::new(data_id ^ (1 << bit));
@@ -1102,10 +1078,9 @@ fn e2e_bit_errors() {
                     g[byte] ^= 1 << b;
                 }
             }
-            expect_wrong(&g, &format!("burst of {blen} at bit {start}"), &mut tally);
+            expect_wrong(&g, &format!("burst of {blen} at bit {start}"), tally);
         }
-        case += 1;
-    }
+    });
     tally.add("all_rejected");
     tally.report();
 }

@@ -8,11 +8,15 @@
 //!   project's timing rule (the command answering sample k is applied from
 //!   tick k+1 on), for the tests, examples and benches that drive a loop
 //!   by hand. The library runner with traces is `amb_hil::sim::run_direct`.
+//! - [`worst_error`], [`assert_static_correction_matters`]: a reduced rotor
+//!   model's receptance against the full model's.
 mod alloc;
 mod closed_loop;
+mod receptance;
 
 pub use alloc::{assert_counter_counts, count_allocations, CountingAlloc};
 pub use closed_loop::{bias_command, OnePeriodDelay, Tick};
+pub use receptance::{assert_static_correction_matters, worst_error, Receptance};
 
 /// xorshift64*: deterministic test randomness (not for anything else).
 #[derive(Clone, Copy, Debug)]

@@ -242,6 +242,21 @@ impl Tally {
     }
 }
 
+/// Runs the cases of fuzz target `target`, case `k` with
+/// `Rng::for_case(seed(target), k)`, until the tally holds [`cases()`]
+/// inputs; the tally, to report.
+pub fn run_cases(target: &str, mut case: impl FnMut(Rng, u64, &mut Tally)) -> Tally {
+    let seed = seed(target);
+    let mut tally = Tally::new(target, seed);
+    let n = cases();
+    let mut k = 0;
+    while tally.inputs() < n {
+        case(Rng::for_case(seed, k), k, &mut tally);
+        k += 1;
+    }
+    tally
+}
+
 thread_local! {
     static CATCHING: Cell<bool> = const { Cell::new(false) };
     static LAST_PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
