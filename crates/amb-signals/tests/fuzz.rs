@@ -894,7 +894,7 @@ fn bit_flips<M: Msg>(rng: &mut Rng, l: &CanLayout, lname: &str, tally: &mut Tall
 fn can_bit_flips() {
     let target = "can_bit_flips";
     let layouts = layouts();
-    run_cases(target, |mut rng, case, tally| {
+    run_cases(target, |mut rng, _, tally| {
         let (lname, l) = *rng.pick(&layouts);
         if rng.chance(1, 2) {
             bit_flips::<SensorSample>(&mut rng, &l, lname, tally);
