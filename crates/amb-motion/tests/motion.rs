@@ -21,18 +21,33 @@ fn times(n: usize, t_end: f64) -> impl Iterator<Item = f64> {
     (0..n).map(move |k| t_end * ((k as f64 * 0.618_033_988_749_895) % 1.0))
 }
 
+/// For each (file, amplitude in degrees, period in s) of `files`: `check`
+/// of the file's name, a sample time t over four periods (2000 of them),
+/// the amplitude in rad, the angular frequency and the state at t.
+fn each_sinusoid_state(
+    files: &[(&str, f64, f64)],
+    mut check: impl FnMut(&str, f64, f64, f64, BaseState),
+) {
+    for &(f, amp_deg, period) in files {
+        let m = load(f);
+        let (amp, w) = (amp_deg.to_radians(), 2.0 * PI / period);
+        for t in times(2000, 4.0 * period) {
+            check(f, t, amp, w, m.state(t));
+        }
+    }
+}
+
 #[test]
 fn case1_files_satisfy_eqs_7_8_exactly() {
-    for (f, amp_deg, period) in [
-        ("zhang2023-case1-5deg-3s.toml", 5.0f64, 3.0),
-        ("zhang2023-case1-15deg-3s.toml", 15.0, 3.0),
-        ("zhang2023-case1-5deg-2s.toml", 5.0, 2.0),
-        ("zhang2023-case1-5deg-1s.toml", 5.0, 1.0),
-    ] {
-        let m = load(f);
-        let (ab, w, l0b) = (amp_deg.to_radians(), 2.0 * PI / period, 0.26);
-        for t in times(2000, 4.0 * period) {
-            let s = m.state(t);
+    let l0b = 0.26;
+    each_sinusoid_state(
+        &[
+            ("zhang2023-case1-5deg-3s.toml", 5.0, 3.0),
+            ("zhang2023-case1-15deg-3s.toml", 15.0, 3.0),
+            ("zhang2023-case1-5deg-2s.toml", 5.0, 2.0),
+            ("zhang2023-case1-5deg-1s.toml", 5.0, 1.0),
+        ],
+        |f, t, ab, w, s| {
             let alpha = ab * (w * t).sin();
             // the pose is a rotation about x by alpha
             assert_eq!(s.rotation_b_to_i[2][1], alpha.sin(), "{f} t={t}");
@@ -48,23 +63,22 @@ fn case1_files_satisfy_eqs_7_8_exactly() {
             // w' = alpha''
             let wd = -(w * w * ab * (w * t).sin());
             assert!((s.omega_dot_b_rad_s2[0] - wd).abs() <= 1e-15 * (1.0 + wd.abs()));
-        }
-    }
+        },
+    );
 }
 
 #[test]
 fn case2_files_satisfy_eqs_9_11_exactly() {
-    for (f, amp_deg, period) in [
-        ("zhang2023-case2-5deg-5s.toml", 5.0f64, 5.0),
-        ("zhang2023-case2-15deg-5s.toml", 15.0, 5.0),
-        ("zhang2023-case2-5deg-3s.toml", 5.0, 3.0),
-        ("zhang2023-case2-5deg-1s.toml", 5.0, 1.0),
-        ("zhang2023-case2-45deg-5s.toml", 45.0, 5.0),
-    ] {
-        let m = load(f);
-        let (gb, w, h0b) = (amp_deg.to_radians(), 2.0 * PI / period, 0.25);
-        for t in times(2000, 4.0 * period) {
-            let s = m.state(t);
+    let h0b = 0.25;
+    each_sinusoid_state(
+        &[
+            ("zhang2023-case2-5deg-5s.toml", 5.0, 5.0),
+            ("zhang2023-case2-15deg-5s.toml", 15.0, 5.0),
+            ("zhang2023-case2-5deg-3s.toml", 5.0, 3.0),
+            ("zhang2023-case2-5deg-1s.toml", 5.0, 1.0),
+            ("zhang2023-case2-45deg-5s.toml", 45.0, 5.0),
+        ],
+        |f, t, gb, w, s| {
             let gamma = gb * (w * t).sin();
             assert_eq!(
                 s.omega_b_rad_s,
@@ -81,8 +95,8 @@ fn case2_files_satisfy_eqs_9_11_exactly() {
                     && (g[1] - 9.81 * gamma.sin()).abs() < 1e-14
             );
             assert_eq!(g[2], 0.0);
-        }
-    }
+        },
+    );
 }
 
 #[test]
