@@ -35,6 +35,16 @@ fn params(a: AxisParams) -> ControllerParams {
     }
 }
 
+/// The PID of the axis `a` at the test period.
+fn pid_of(a: AxisParams) -> AxisPid {
+    AxisPid::new(&a, T)
+}
+
+/// The controller with the axis `a` on every axis.
+fn ctrl_of(a: AxisParams) -> Controller {
+    Controller::new(&params(a)).unwrap()
+}
+
 fn sample(tick: u32, counts: [i16; AXES]) -> SensorSample {
     SensorSample {
         tick,
@@ -49,11 +59,10 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 
 #[test]
 fn p_only_is_minus_kp_times_displacement() {
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         kp_a_per_m: 2000.0,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     for k in 0..10 {
         let y = (k as f64 - 4.0) * 1e-4;
         let ic = pid.update(y);
@@ -63,11 +72,10 @@ fn p_only_is_minus_kp_times_displacement() {
 
 #[test]
 fn integral_ramp_matches_backward_euler_closed_form() {
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         ki_a_per_m_s: 5.0e4,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     let y = -1e-5; // error +1e-5
     for k in 0..100 {
         let ic = pid.update(y);
@@ -88,7 +96,7 @@ fn derivative_filter_step_matches_discrete_closed_form() {
         max_control_current_a: 100.0,
         ..axis()
     };
-    let mut pid = AxisPid::new(&a, T);
+    let mut pid = pid_of(a);
     assert_eq!(pid.update(0.0), 0.0); // primes, no kick
     let step = 2e-5;
     let tau = 1.0 / (2.0 * PI * fd);
@@ -110,7 +118,7 @@ fn derivative_filter_step_matches_discrete_closed_form() {
     // (Tustin preserves the DC gain of the integrated response).
     assert!(close(area, -kd * step, 1e-9 * kd * step), "area {area}");
     // Close to the continuous first-order decay -Kd y / tau exp(-t / tau) at t >= 3T.
-    let mut pid = AxisPid::new(&a, T);
+    let mut pid = pid_of(a);
     pid.update(0.0);
     for k in 0..20 {
         let d = pid.update(step);
@@ -127,11 +135,10 @@ fn derivative_filter_step_matches_discrete_closed_form() {
 
 #[test]
 fn setpoint_change_does_not_kick_the_derivative() {
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         kd_a_s_per_m: 20.0,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     pid.update(0.0);
     pid.setpoint = 1e-5;
     pid.update(0.0);
@@ -141,13 +148,12 @@ fn setpoint_change_does_not_kick_the_derivative() {
 #[test]
 fn anti_windup_freezes_integrator_while_saturated_and_recovers_at_once() {
     let lim = 0.455;
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         kp_a_per_m: 1000.0,
         ki_a_per_m_s: 1.0e6,
         max_control_current_a: lim,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     let y = -1e-4; // e = +1e-4: P = 0.1 A, integral grows 0.01 A per sample
     let mut saturated_at = None;
     for k in 0..1000 {
@@ -182,13 +188,12 @@ fn anti_windup_freezes_integrator_while_saturated_and_recovers_at_once() {
 fn anti_windup_integrates_out_of_saturation() {
     // Saturated high by a large P term, but the error is negative: the
     // integrator must keep integrating (it pulls the output out).
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         kp_a_per_m: 1000.0,
         ki_a_per_m_s: 1.0e6,
         max_control_current_a: 0.5,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     pid.integral_a = 0.5;
     pid.primed = true;
     let ic = pid.update(1e-5); // e = -1e-5: P = -0.01, I -> 0.499
@@ -198,12 +203,11 @@ fn anti_windup_integrates_out_of_saturation() {
 
 #[test]
 fn output_is_limited() {
-    let a = AxisParams {
+    let mut pid = pid_of(AxisParams {
         kp_a_per_m: 1e6,
         max_control_current_a: 0.7,
         ..axis()
-    };
-    let mut pid = AxisPid::new(&a, T);
+    });
     assert_eq!(pid.update(1e-3), -0.7);
     assert_eq!(pid.update(-1e-3), 0.7);
     assert!(close(pid.update(1e-7), -0.1, 1e-12));
@@ -221,13 +225,12 @@ fn bias_and_differential_currents_with_clamping() {
 
 #[test]
 fn command_quantises_and_drives_the_minus_coil_for_positive_displacement() {
-    let a = AxisParams {
+    let mut c = ctrl_of(AxisParams {
         kp_a_per_m: 1000.0,
         bias_current_a: 1.3,
         max_coil_current_a: 2.6,
         ..axis()
-    };
-    let mut c = Controller::new(&params(a)).unwrap();
+    });
     // +100 counts = +10 um -> ic = -10 mA: i+ = 1.290 A, i- = 1.310 A.
     let cmd = c.step(&sample(7, [100, -100, 0, 3, -1]));
     assert_eq!(cmd.answers_tick, 7);
@@ -240,38 +243,35 @@ fn command_quantises_and_drives_the_minus_coil_for_positive_displacement() {
     // -0.1 um -> +0.1 mA -> rounds to bias.
     assert_eq!(&cmd.coil_counts[8..10], &[1300, 1300]);
     // Sub-count currents round to the nearest count: 1300.7 -> 1301, 1299.3 -> 1299.
-    let a = AxisParams {
+    let mut c = ctrl_of(AxisParams {
         kp_a_per_m: 7000.0,
         bias_current_a: 1.3,
         max_coil_current_a: 2.6,
         ..axis()
-    };
-    let mut c = Controller::new(&params(a)).unwrap();
+    });
     let cmd = c.step(&sample(0, [-1, 0, 0, 0, 0]));
     assert_eq!(&cmd.coil_counts[0..2], &[1301, 1299]);
 }
 
 #[test]
 fn controller_saturates_coils_at_limit() {
-    let a = AxisParams {
+    let mut c = ctrl_of(AxisParams {
         kp_a_per_m: 1e5,
         bias_current_a: 1.3,
         max_control_current_a: 2.0,
         max_coil_current_a: 2.6,
         ..axis()
-    };
-    let mut c = Controller::new(&params(a)).unwrap();
+    });
     let cmd = c.step(&sample(0, [-9000, 9000, 0, 0, 0]));
     assert_eq!(&cmd.coil_counts[0..4], &[2600, 0, 0, 2600]);
 }
 
 #[test]
 fn supervisor_faults_on_plant_fault_flag_and_latches() {
-    let mut c = Controller::new(&params(AxisParams {
+    let mut c = ctrl_of(AxisParams {
         kp_a_per_m: 1000.0,
         ..axis()
-    }))
-    .unwrap();
+    });
     assert_eq!(c.state(), SupervisorState::Run);
     let mut s = sample(1, [0; AXES]);
     s.flags = sample_flags::FAULT;
@@ -290,12 +290,11 @@ fn supervisor_faults_on_plant_fault_flag_and_latches() {
 
 #[test]
 fn supervisor_trips_beyond_limit() {
-    let a = AxisParams {
+    let mut c = ctrl_of(AxisParams {
         trip_displacement_m: 0.2e-3,
         filters: [Filter::None; MAX_FILTERS],
         ..axis()
-    };
-    let mut c = Controller::new(&params(a)).unwrap();
+    });
     // 2000 counts = 0.2 mm exactly: not beyond.
     assert_eq!(
         c.step(&sample(0, [0, 0, 2000, 0, 0])).flags,
@@ -336,11 +335,10 @@ fn idle_start_sends_zero_without_enable_until_enabled() {
 
 #[test]
 fn reset_clears_integrators() {
-    let mut c = Controller::new(&params(AxisParams {
+    let mut c = ctrl_of(AxisParams {
         ki_a_per_m_s: 1e5,
         ..axis()
-    }))
-    .unwrap();
+    });
     for k in 0..10 {
         c.step(&sample(k, [10; AXES]));
     }
@@ -407,7 +405,7 @@ fn nan_free_on_extreme_samples() {
         .axes
         .iter_mut()
         .for_each(|a| a.trip_displacement_m = 1.0);
-    c.pid = [AxisPid::new(&c.params.axes[0], T); AXES];
+    c.pid = [pid_of(c.params.axes[0]); AXES];
     for k in 0..100 {
         let v = if k % 2 == 0 { i16::MAX } else { i16::MIN };
         let cmd = c.step(&sample(k, [v; AXES]));

@@ -300,19 +300,11 @@ fn schedule_interpolates_linearly_and_clamps_outside() {
 #[test]
 fn schedule_change_is_bumpless() {
     let mut p = seed_controller(T, SC);
-    let mut s = GainSchedule::NONE;
-    s.points[0] = SchedulePoint::ONE;
-    s.points[1] = SchedulePoint {
+    p.schedule = schedule_after_one(&[SchedulePoint {
         speed_rpm: 1000.0,
-        radial: GainScale {
-            kp: 1.5,
-            ki: 3.0,
-            kd: 2.0,
-        },
+        radial: scale(1.5, 3.0, 2.0),
         axial: GainScale::ONE,
-    };
-    s.len = 2;
-    p.schedule = s;
+    }]);
     let mut a = Controller::new(&p).unwrap();
     let mut b = Controller::new(&p).unwrap();
     // A constant offset builds up the integral (0.2 A), plus a slow motion.

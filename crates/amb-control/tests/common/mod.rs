@@ -36,33 +36,33 @@ pub fn cog_params(cog_z_m: f64) -> CogParams {
     }
 }
 
-pub fn schedule() -> GainSchedule {
+/// A group's gain multipliers.
+pub fn scale(kp: f64, ki: f64, kd: f64) -> GainScale {
+    GainScale { kp, ki, kd }
+}
+
+/// The schedule of [`SchedulePoint::ONE`] followed by `points`.
+pub fn schedule_after_one(points: &[SchedulePoint]) -> GainSchedule {
     let mut s = GainSchedule::NONE;
     s.points[0] = SchedulePoint::ONE;
-    s.points[1] = SchedulePoint {
-        speed_rpm: 3000.0,
-        radial: GainScale {
-            kp: 1.2,
-            ki: 0.8,
-            kd: 1.5,
-        },
-        axial: GainScale {
-            kp: 0.9,
-            ki: 1.0,
-            kd: 1.1,
-        },
-    };
-    s.points[2] = SchedulePoint {
-        speed_rpm: 9000.0,
-        radial: GainScale {
-            kp: 1.4,
-            ki: 0.6,
-            kd: 2.0,
-        },
-        axial: GainScale::ONE,
-    };
-    s.len = 3;
+    s.points[1..=points.len()].copy_from_slice(points);
+    s.len = points.len() + 1;
     s
+}
+
+pub fn schedule() -> GainSchedule {
+    schedule_after_one(&[
+        SchedulePoint {
+            speed_rpm: 3000.0,
+            radial: scale(1.2, 0.8, 1.5),
+            axial: scale(0.9, 1.0, 1.1),
+        },
+        SchedulePoint {
+            speed_rpm: 9000.0,
+            radial: scale(1.4, 0.6, 2.0),
+            axial: GainScale::ONE,
+        },
+    ])
 }
 
 /// Seed controller with a notch (incl. the 1.5 kHz worst case), a
