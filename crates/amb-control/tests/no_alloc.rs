@@ -48,52 +48,36 @@ fn exercise<R: Real>(c: &mut ControllerOf<R>, counts: bool) -> u32 {
                 SupervisorState::Fault(_) => 4,
             };
     };
-    for _ in 0..100 {
-        step(c, 0, &mut seen);
-    }
+    // `n` steps with the sample flags `flags`.
+    let mut steps = |c: &mut ControllerOf<R>, n: usize, flags: u16| {
+        for _ in 0..n {
+            step(c, flags, &mut seen);
+        }
+    };
+    steps(c, 100, 0);
     c.levitate();
-    for _ in 0..2000 {
-        step(c, 0, &mut seen);
-    }
+    steps(c, 2000, 0);
     for i in 0..2000 {
         c.set_speed_rpm(i as f64 * 6.0);
-        step(c, 0, &mut seen);
+        steps(c, 1, 0);
     }
     c.set_bias_current_a(2, 1.0).unwrap();
     c.ramp_bias_current_a(0, 0.9, 5.0).unwrap();
     assert!(c.set_bias_current_a(2, 99.0).is_err());
-    for _ in 0..200 {
-        step(c, 0, &mut seen);
-    }
+    steps(c, 200, 0);
     c.land();
-    for _ in 0..3000 {
-        step(c, 0, &mut seen);
-    }
+    steps(c, 3000, 0);
     c.levitate();
-    for _ in 0..2000 {
-        step(c, 0, &mut seen);
-    }
-    for _ in 0..100 {
-        step(c, sample_flags::AMP_OFF, &mut seen);
-    }
-    for _ in 0..2000 {
-        step(c, 0, &mut seen);
-    }
+    steps(c, 2000, 0);
+    steps(c, 100, sample_flags::AMP_OFF);
+    steps(c, 2000, 0);
     c.plant_silent();
-    for _ in 0..10 {
-        step(c, sample_flags::AMP_OFF, &mut seen);
-    }
-    for _ in 0..2000 {
-        step(c, 0, &mut seen);
-    }
-    for _ in 0..10 {
-        step(c, sample_flags::FAULT, &mut seen);
-    }
+    steps(c, 10, sample_flags::AMP_OFF);
+    steps(c, 2000, 0);
+    steps(c, 10, sample_flags::FAULT);
     c.reset();
     c.enable();
-    for _ in 0..500 {
-        step(c, 0, &mut seen);
-    }
+    steps(c, 500, 0);
     seen
 }
 

@@ -136,14 +136,20 @@ fn read_all(paths: &[PathBuf]) -> Vec<(String, SweepFile)> {
 fn merge_errors_name_the_problem() {
     let dir = tmpdir("merge-errors");
     let paths: Vec<PathBuf> = (0..4).map(|i| shard_file(i, 4, &dir)).collect();
+    // The merge error of the shard files `picks` (indices into `paths`).
+    let merge_picked = |picks: &[usize]| {
+        let picked: Vec<PathBuf> = picks.iter().map(|&i| paths[i].clone()).collect();
+        merge(&read_all(&picked)).unwrap_err()
+    };
+    // The merge error, as text, of all shard files after `edit`.
+    let merge_edited = |edit: &dyn Fn(&mut [(String, SweepFile)])| {
+        let mut files = read_all(&paths);
+        edit(&mut files);
+        merge(&files).unwrap_err().to_string()
+    };
 
     // A missing shard: its indices and the shard are named.
-    let e = merge(&read_all(&[
-        paths[0].clone(),
-        paths[1].clone(),
-        paths[3].clone(),
-    ]))
-    .unwrap_err();
+    let e = merge_picked(&[0, 1, 3]);
     let m = e.to_string();
     assert!(e.is_input_error());
     assert!(
@@ -152,12 +158,7 @@ fn merge_errors_name_the_problem() {
     );
 
     // A duplicate shard file.
-    let e = merge(&read_all(&[
-        paths[0].clone(),
-        paths[1].clone(),
-        paths[1].clone(),
-    ]))
-    .unwrap_err();
+    let e = merge_picked(&[0, 1, 1]);
     let m = e.to_string();
     assert!(
         m.contains("shard 1/4 is given twice") && m.contains("shard-1.json"),
@@ -165,18 +166,18 @@ fn merge_errors_name_the_problem() {
     );
 
     // Mismatched specs.
-    let mut files = read_all(&paths);
-    files[2].1.spec.to = 31.0;
-    let m = merge(&files).unwrap_err().to_string();
+    let m = merge_edited(&|files| {
+        files[2].1.spec.to = 31.0;
+    });
     assert!(
         m.contains("shard-2.json has spec") && m.contains("different sweeps"),
         "{m}"
     );
 
     // Mismatched context.
-    let mut files = read_all(&paths);
-    files[3].1.context = json!({"system": "lorenz", "coord": "z"});
-    let m = merge(&files).unwrap_err().to_string();
+    let m = merge_edited(&|files| {
+        files[3].1.context = json!({"system": "lorenz", "coord": "z"});
+    });
     assert!(m.contains("shard-3.json has context"), "{m}");
 
     // Mismatched shard counts.
@@ -198,14 +199,14 @@ fn merge_errors_name_the_problem() {
     assert!(m.contains("not a shard file"), "{m}");
 
     // A point in the wrong shard, and an incomplete shard file.
-    let mut files = read_all(&paths);
-    files[0].1.points[0].index = 1;
-    files[0].1.points[0].value = spec().value(1);
-    let m = merge(&files).unwrap_err().to_string();
+    let m = merge_edited(&|files| {
+        files[0].1.points[0].index = 1;
+        files[0].1.points[0].value = spec().value(1);
+    });
     assert!(m.contains("does not belong to shard 0/4"), "{m}");
-    let mut files = read_all(&paths);
-    files[0].1.points.pop();
-    let m = merge(&files).unwrap_err().to_string();
+    let m = merge_edited(&|files| {
+        files[0].1.points.pop();
+    });
     assert!(m.contains("index 4") && m.contains("incomplete"), "{m}");
 
     // Garbage and an unreadable file.

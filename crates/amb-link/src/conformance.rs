@@ -37,19 +37,17 @@ impl Digest {
             self.0 = (self.0 ^ u64::from(x)).wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
+    /// A message: its tick, its flags and its counts, each little-endian.
+    fn message(&mut self, tick: u32, flags: u16, counts: impl IntoIterator<Item = [u8; 2]>) {
+        self.bytes(&tick.to_le_bytes());
+        self.bytes(&flags.to_le_bytes());
+        counts.into_iter().for_each(|c| self.bytes(&c));
+    }
     fn sample(&mut self, s: &SensorSample) {
-        self.bytes(&s.tick.to_le_bytes());
-        self.bytes(&s.flags.to_le_bytes());
-        s.adc_counts
-            .iter()
-            .for_each(|c| self.bytes(&c.to_le_bytes()));
+        self.message(s.tick, s.flags, s.adc_counts.map(i16::to_le_bytes));
     }
     fn command(&mut self, c: &CurrentCommand) {
-        self.bytes(&c.answers_tick.to_le_bytes());
-        self.bytes(&c.flags.to_le_bytes());
-        c.coil_counts
-            .iter()
-            .for_each(|c| self.bytes(&c.to_le_bytes()));
+        self.message(c.answers_tick, c.flags, c.coil_counts.map(u16::to_le_bytes));
     }
 }
 

@@ -9,6 +9,13 @@ fn off() -> CurrentCommand {
     CurrentCommand::default()
 }
 
+/// `ticks` steps of `p` with the amplifiers off.
+fn unpowered(p: &mut impl PlantModel, ticks: usize) {
+    for _ in 0..ticks {
+        p.step(&off());
+    }
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -86,9 +93,7 @@ fn geometric_coupling_reduces_to_the_axis_law_on_the_axis() {
 fn resting_rigid_rotor_sinks_by_its_weight_over_the_contact_stiffness() {
     let rig = seed_rig();
     let mut p = RigidPlant::new(&rig).unwrap();
-    for _ in 0..10_000 {
-        p.step(&off());
-    }
+    unpowered(&mut p, 10_000);
     let ro = &rig.rotor;
     let (z1, z2) = (rig.touchdown.z_m[0], rig.touchdown.z_m[1]);
     let w = ro.mass_kg * 9.81;
@@ -123,9 +128,7 @@ fn resting_flexible_rotor_carries_its_weight_on_the_tdbs() {
     let mut p = FlexPlant::new(&rig).unwrap();
     // 6 s: the shaft's first bending mode on the TDBs (about 140 Hz) rings
     // with a damping ratio of about 0.2 % after the fall from the centre.
-    for _ in 0..60_000 {
-        p.step(&off());
-    }
+    unpowered(&mut p, 60_000);
     let f = p.observe().tdb_normal_force_n;
     let mass = amb_rotor::seed_like_rotor().assemble().unwrap().mass_kg;
     let w = mass * 9.81;
@@ -232,9 +235,7 @@ fn spinning_rotor_on_the_race_spins_it_up_and_climbs_against_the_spin() {
         if let amb_plant::Plant::Rigid(r) = &mut p {
             r.set_spin_speed_rad_s(3000.0 * std::f64::consts::PI / 30.0);
         }
-        for _ in 0..2000 {
-            p.step(&off());
-        }
+        unpowered(&mut p, 2000);
         let td = p.touchdown();
         // Positive spin (about +z, x up): the contact point at the bottom
         // moves towards -y, friction pushes the rotor to +y and drives the

@@ -279,54 +279,31 @@ fn modal_damping_matrix_gives_the_ratio() {
 #[test]
 fn validation_errors_name_the_field() {
     type Edit = Box<dyn Fn(&mut RotorModel)>;
+    // `set!(path = value)`: the edit that sets the field at `path`, and
+    // `path` as the field the error must name.
+    macro_rules! set {
+        ($head:ident $([$i:literal])? $(. $rest:ident)* = $v:expr) => {
+            (
+                Box::new(|r: &mut RotorModel| r.$head $([$i])? $(.$rest)* = $v) as Edit,
+                concat!(stringify!($head) $(, "[", stringify!($i), "]")? $(, ".", stringify!($rest))*),
+            )
+        };
+    }
     let cases: Vec<(Edit, &str)> = vec![
-        (
-            Box::new(|r| r.sections[2].inner_diameter_m = 0.03),
-            "sections[2].inner_diameter_m",
-        ),
-        (
-            Box::new(|r| r.sections[1].outer_diameter_m = 6.0),
-            "sections[1].outer_diameter_m",
-        ),
-        (
-            Box::new(|r| r.sections[0].length_m = 0.0),
-            "sections[0].length_m",
-        ),
-        (
-            Box::new(|r| r.sections[0].elements = 0),
-            "sections[0].elements",
-        ),
-        (
-            Box::new(|r| r.sections[1].material.poisson_ratio = 0.6),
-            "sections[1].material.poisson_ratio",
-        ),
-        (
-            Box::new(|r| r.sections[1].material.density_kg_m3 = f64::NAN),
-            "sections[1].material.density_kg_m3",
-        ),
-        (
-            Box::new(|r| r.sections[2].material.youngs_modulus_pa = 1.0),
-            "sections[2].material.youngs_modulus_pa",
-        ),
+        set!(sections[2].inner_diameter_m = 0.03),
+        set!(sections[1].outer_diameter_m = 6.0),
+        set!(sections[0].length_m = 0.0),
+        set!(sections[0].elements = 0),
+        set!(sections[1].material.poisson_ratio = 0.6),
+        set!(sections[1].material.density_kg_m3 = f64::NAN),
+        set!(sections[2].material.youngs_modulus_pa = 1.0),
         (Box::new(|r| r.sections.clear()), "sections"),
-        (Box::new(|r| r.disks[1].z_m = 0.5), "disks[1].z_m"),
-        (Box::new(|r| r.disks[0].mass_kg = -1.0), "disks[0].mass_kg"),
-        (
-            Box::new(|r| r.disks[0].polar_inertia_kg_m2 = 2e4),
-            "disks[0].polar_inertia_kg_m2",
-        ),
-        (
-            Box::new(|r| r.sleeves[0].z_end_m = 0.01),
-            "sleeves[0].z_end_m",
-        ),
-        (
-            Box::new(|r| r.sleeves[1].inner_diameter_m = 0.05),
-            "sleeves[1].inner_diameter_m",
-        ),
-        (
-            Box::new(|r| r.sleeves[1].material.poisson_ratio = -0.1),
-            "sleeves[1].material.poisson_ratio",
-        ),
+        set!(disks[1].z_m = 0.5),
+        set!(disks[0].mass_kg = -1.0),
+        set!(disks[0].polar_inertia_kg_m2 = 2e4),
+        set!(sleeves[0].z_end_m = 0.01),
+        set!(sleeves[1].inner_diameter_m = 0.05),
+        set!(sleeves[1].material.poisson_ratio = -0.1),
         (
             Box::new(|r| r.damping = Damping::Modal { ratio: 1.5 }),
             "damping.ratio",
@@ -340,12 +317,12 @@ fn validation_errors_name_the_field() {
             }),
             "damping.beta_s",
         ),
-        (Box::new(|r| r.stations_z_m[1] = -0.2), "stations_z_m[1]"),
+        set!(stations_z_m[1] = -0.2),
         (
             Box::new(|r| r.stations_z_m.push(0.1 + 5e-7)),
             "stations_z_m[4]",
         ),
-        (Box::new(|r| r.left_end_z_m = f64::INFINITY), "left_end_z_m"),
+        set!(left_end_z_m = f64::INFINITY),
     ];
     for (edit, field) in cases {
         let mut r = stepped();
