@@ -4,9 +4,11 @@
 //! asserts it in the guest (`amb board check` against a mismatched board).
 use amb_integration_tests::{run, serial};
 
-/// Runs `bin ARGS...`, asserts that it exited with `code`; its stderr.
-fn exits_with(code: i32, bin: &str, args: &[&str]) -> String {
-    let (out, err) = run(bin, args);
+/// Runs `command` (a binary and its arguments, split at white space),
+/// asserts that it exited with `code`; its stderr.
+fn exits_with(code: i32, command: &str) -> String {
+    let words: Vec<&str> = command.split_whitespace().collect();
+    let (out, err) = run(words[0], &words[1..]);
     assert_eq!(out.status.code(), Some(code), "{err}");
     err
 }
@@ -31,20 +33,16 @@ fn the_help_lists_every_code_once() {
 #[test]
 fn code_0_a_run_that_finished() {
     let _s = serial();
-    exits_with(
-        0,
-        "amb",
-        &["hil", "--link", "inproc", "--duration", "0.2", "--json"],
-    );
+    exits_with(0, "amb hil --link inproc --duration 0.2 --json");
 }
 
 #[test]
 fn code_2_bad_arguments_and_files() {
-    let err = exits_with(2, "amb", &["hil", "--duration", "-1"]);
+    let err = exits_with(2, "amb hil --duration -1");
     assert!(err.contains("--duration -1 is out of range"), "{err}");
-    let err = exits_with(2, "amb", &["sim", "--rig", "no/such/rig.toml"]);
+    let err = exits_with(2, "amb sim --rig no/such/rig.toml");
     assert!(err.contains("no/such/rig.toml"), "{err}");
-    exits_with(2, "amb", &["hil", "--no-such-flag"]);
+    exits_with(2, "amb hil --no-such-flag");
 }
 
 #[test]
@@ -52,53 +50,28 @@ fn code_3_the_plant_blew_up() {
     let _s = serial();
     let err = exits_with(
         3,
-        "amb",
-        &[
-            "hil",
-            "--link",
-            "inproc",
-            "--duration",
-            "0.4",
-            "--fault",
-            "nan@0.2",
-            "--json",
-        ],
+        "amb hil --link inproc --duration 0.4 --fault nan@0.2 --json",
     );
     assert!(err.contains("numerical blow-up"), "{err}");
 }
 
 #[test]
 fn code_4_an_infeasible_request() {
-    exits_with(
-        4,
-        "amb",
-        &[
-            "motion",
-            "check",
-            "configs/motion/zhang2023-case2-45deg-5s.toml",
-            "--platform",
-            "configs/platform/zhang2023-6ups.toml",
-        ],
-    );
+    exits_with(4, "amb motion check configs/motion/zhang2023-case2-45deg-5s.toml --platform configs/platform/zhang2023-6ups.toml");
 }
 
 #[test]
 fn code_5_a_link_that_fails_or_a_peer_that_never_answers() {
     let _s = serial();
     // No such CAN interface (and no CAN at all on a host without it).
-    exits_with(5, "amb-plant", &["--link", "can", "--iface", "nosuchcan0"]);
+    exits_with(5, "amb-plant --link can --iface nosuchcan0");
     // A plant with no controller on its instance.
     let err = exits_with(
         5,
-        "amb-plant",
-        &[
-            "--link",
-            "iceoryx2",
-            "--instance",
-            &format!("lonely-{}", std::process::id()),
-            "--handshake-timeout",
-            "0.3",
-        ],
+        &format!(
+            "amb-plant --link iceoryx2 --instance lonely-{} --handshake-timeout 0.3",
+            std::process::id()
+        ),
     );
     assert!(err.contains("no controller answered"), "{err}");
 }
@@ -108,14 +81,7 @@ fn code_6_the_machine_refused_to_write_the_results() {
     let _s = serial();
     let err = exits_with(
         6,
-        "amb",
-        &[
-            "sim",
-            "--duration",
-            "0.1",
-            "--out",
-            "/proc/no-such-dir/trace.csv",
-        ],
+        "amb sim --duration 0.1 --out /proc/no-such-dir/trace.csv",
     );
     assert!(err.contains("trace"), "{err}");
 }

@@ -21,18 +21,21 @@ fn times(n: usize, t_end: f64) -> impl Iterator<Item = f64> {
     (0..n).map(move |k| t_end * ((k as f64 * 0.618_033_988_749_895) % 1.0))
 }
 
-/// For each (file, amplitude in degrees, period in s) of `files`: `check`
-/// of the file's name, a sample time t over four periods (2000 of them),
-/// the amplitude in rad, the angular frequency and the state at t.
+/// For each (amplitude in degrees, period in s) of `runs`, the motion file
+/// `zhang2023-case{case}-{amplitude}deg-{period}s.toml`: `check` of the
+/// file's name, a sample time t over four periods (2000 of them), the
+/// amplitude in rad, the angular frequency and the state at t.
 fn each_sinusoid_state(
-    files: &[(&str, f64, f64)],
+    case: u32,
+    runs: &[(f64, f64)],
     mut check: impl FnMut(&str, f64, f64, f64, BaseState),
 ) {
-    for &(f, amp_deg, period) in files {
-        let m = load(f);
+    for &(amp_deg, period) in runs {
+        let f = format!("zhang2023-case{case}-{amp_deg}deg-{period}s.toml");
+        let m = load(&f);
         let (amp, w) = (amp_deg.to_radians(), 2.0 * PI / period);
         for t in times(2000, 4.0 * period) {
-            check(f, t, amp, w, m.state(t));
+            check(&f, t, amp, w, m.state(t));
         }
     }
 }
@@ -41,12 +44,8 @@ fn each_sinusoid_state(
 fn case1_files_satisfy_eqs_7_8_exactly() {
     let l0b = 0.26;
     each_sinusoid_state(
-        &[
-            ("zhang2023-case1-5deg-3s.toml", 5.0, 3.0),
-            ("zhang2023-case1-15deg-3s.toml", 15.0, 3.0),
-            ("zhang2023-case1-5deg-2s.toml", 5.0, 2.0),
-            ("zhang2023-case1-5deg-1s.toml", 5.0, 1.0),
-        ],
+        1,
+        &[(5.0, 3.0), (15.0, 3.0), (5.0, 2.0), (5.0, 1.0)],
         |f, t, ab, w, s| {
             let alpha = ab * (w * t).sin();
             // the pose is a rotation about x by alpha
@@ -71,13 +70,8 @@ fn case1_files_satisfy_eqs_7_8_exactly() {
 fn case2_files_satisfy_eqs_9_11_exactly() {
     let h0b = 0.25;
     each_sinusoid_state(
-        &[
-            ("zhang2023-case2-5deg-5s.toml", 5.0, 5.0),
-            ("zhang2023-case2-15deg-5s.toml", 15.0, 5.0),
-            ("zhang2023-case2-5deg-3s.toml", 5.0, 3.0),
-            ("zhang2023-case2-5deg-1s.toml", 5.0, 1.0),
-            ("zhang2023-case2-45deg-5s.toml", 45.0, 5.0),
-        ],
+        2,
+        &[(5.0, 5.0), (15.0, 5.0), (5.0, 3.0), (5.0, 1.0), (45.0, 5.0)],
         |f, t, gb, w, s| {
             let gamma = gb * (w * t).sin();
             assert_eq!(
