@@ -13,7 +13,7 @@ pub enum ExitKind {
     /// 0: the run or check finished and met its criteria.
     Ok = 0,
     /// 1: the run finished but its criteria failed (a board check, pulse
-    /// or levitation step that did not pass, a jitter ratio over its limit).
+    /// or levitation step that did not pass).
     CriteriaFailed = 1,
     /// 2: bad input: arguments, files, a configuration refused before
     /// anything started (file, key, value and what is allowed on stderr).
@@ -52,7 +52,7 @@ impl ExitKind {
     pub fn meaning(self) -> &'static str {
         match self {
             ExitKind::Ok => "ok",
-            ExitKind::CriteriaFailed => "the run's criteria failed (a check, pulse or levitation step, a jitter ratio)",
+            ExitKind::CriteriaFailed => "the run's criteria failed (a board check, pulse or levitation step)",
             ExitKind::BadInput => "bad input: arguments or files (the message names file, key, value and what is allowed)",
             ExitKind::BlowUp => "the plant blew up (NaN, infinity, past the air gap); the summary is still printed",
             ExitKind::Infeasible => "infeasible request (a motion beyond the platform's limits)",
