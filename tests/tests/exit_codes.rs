@@ -38,7 +38,7 @@ fn code_0_a_run_that_finished() {
 
 #[test]
 fn code_2_bad_arguments_and_files() {
-    let err = exits_with(2, "amb hil --duration -1");
+    let err = exits_with(2, "amb hil --duration=-1");
     assert!(err.contains("--duration -1 is out of range"), "{err}");
     let err = exits_with(2, "amb sim --rig no/such/rig.toml");
     assert!(err.contains("no/such/rig.toml"), "{err}");

@@ -24,7 +24,8 @@ fn edit(text: &str, from: &str, to: &str) -> String {
 
 /// The text the error's span covers.
 fn spanned<'a>(text: &'a str, e: &ConfigError) -> &'a str {
-    &text[e.span.clone().unwrap_or_else(|| panic!("no span: {e}"))]
+    let span = e.span.as_deref().unwrap_or_else(|| panic!("no span: {e}"));
+    &text[span.clone()]
 }
 
 #[test]

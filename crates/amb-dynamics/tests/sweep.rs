@@ -132,6 +132,9 @@ fn read_all(paths: &[PathBuf]) -> Vec<(String, SweepFile)> {
         .collect()
 }
 
+/// A shard file read back: (path, contents).
+type ShardFile = (String, SweepFile);
+
 #[test]
 fn merge_errors_name_the_problem() {
     let dir = tmpdir("merge-errors");
@@ -142,7 +145,7 @@ fn merge_errors_name_the_problem() {
         merge(&read_all(&picked)).unwrap_err()
     };
     // The merge error, as text, of all shard files after `edit`.
-    let merge_edited = |edit: &dyn Fn(&mut [(String, SweepFile)])| {
+    let merge_edited = |edit: &dyn Fn(&mut [ShardFile])| {
         let mut files = read_all(&paths);
         edit(&mut files);
         merge(&files).unwrap_err().to_string()
