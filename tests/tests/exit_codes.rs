@@ -45,14 +45,20 @@ fn code_2_bad_arguments_and_files() {
     exits_with(2, "amb hil --no-such-flag");
 }
 
+/// `cmd` exits with `code` and its stderr says `words`.
+fn exits_saying(code: i32, cmd: &str, words: &str) {
+    let err = exits_with(code, cmd);
+    assert!(err.contains(words), "{cmd}: {err}");
+}
+
 #[test]
 fn code_3_the_plant_blew_up() {
     let _s = serial();
-    let err = exits_with(
+    exits_saying(
         3,
         "amb hil --link inproc --duration 0.4 --fault nan@0.2 --json",
+        "numerical blow-up",
     );
-    assert!(err.contains("numerical blow-up"), "{err}");
 }
 
 #[test]
@@ -79,9 +85,9 @@ fn code_5_a_link_that_fails_or_a_peer_that_never_answers() {
 #[test]
 fn code_6_the_machine_refused_to_write_the_results() {
     let _s = serial();
-    let err = exits_with(
+    exits_saying(
         6,
         "amb sim --duration 0.1 --out /proc/no-such-dir/trace.csv",
+        "trace",
     );
-    assert!(err.contains("trace"), "{err}");
 }

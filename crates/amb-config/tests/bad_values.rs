@@ -3,16 +3,8 @@
 //! (`file: key = value ... allowed ...`). The command-line side (exit code
 //! 2, one stderr line) is `tests/tests/bad_configs.rs`.
 use amb_config::{parse_controller, parse_rig};
-use std::path::Path;
 
-fn shipped(rel: &str) -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs")
-            .join(rel),
-    )
-    .unwrap()
-}
+use amb_testkit::shipped_config as shipped;
 
 /// Replace the first `key = ...` line after the line starting with `after`
 /// (`""`: the top) with `key = value`.

@@ -7,14 +7,7 @@ use amb_config::{
 };
 use std::path::Path;
 
-fn shipped(rel: &str) -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs")
-            .join(rel),
-    )
-    .unwrap()
-}
+use amb_testkit::shipped_config as shipped;
 
 /// `text` with the first `from` replaced by `to`.
 fn edit(text: &str, from: &str, to: &str) -> String {

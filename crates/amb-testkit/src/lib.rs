@@ -36,3 +36,12 @@ impl XorShift {
         lo + (hi - lo) * self.next_f64()
     }
 }
+
+/// The text of a shipped configuration file, `rel` below the repository's
+/// `configs/` (e.g. `rigs/zhang2023-rigid.toml`); panics naming the file.
+pub fn shipped_config(rel: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs")
+        .join(rel);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
