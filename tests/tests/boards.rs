@@ -173,8 +173,9 @@ echo "C2 $(tail -n 1 /run/c2.json)"
             .trim()
             .to_string()
     };
-    // Other ids: the board never hears a command it owns.
-    assert_eq!(line("P1RC "), "1", "{so}");
+    // Other ids: the board never hears a command it owns; exit code 5,
+    // the other process did not answer.
+    assert_eq!(line("P1RC "), "5", "{so}");
     let e = line("P1ERR ");
     assert!(e.contains("no controller answered"), "{e}");
     let foreign: u64 = e
