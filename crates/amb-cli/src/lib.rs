@@ -15,12 +15,6 @@ pub mod dynamics;
 pub mod sensitivity;
 pub mod usage;
 
-/// Exit code of a configuration refused before anything started: 2.
-pub const EXIT_CONFIG_REFUSED: u8 = ExitKind::BadInput as u8;
-
-/// Exit code of a run stopped by its blow-up guard: 3.
-pub const EXIT_BLOW_UP: u8 = ExitKind::BlowUp as u8;
-
 /// The exit code of an error, from the typed errors in its chain: a
 /// [`LaunchError`] by its kind, a refused configuration
 /// ([`usage::is_refusal`]) or a bad `--fault` 2; anything else 6 (a
@@ -30,7 +24,7 @@ pub fn exit_code_of(e: &anyhow::Error) -> u8 {
         return l.kind().code();
     }
     if usage::is_refusal(e) || e.chain().any(|c| c.is::<amb_hil::faults::FaultSpecError>()) {
-        EXIT_CONFIG_REFUSED
+        ExitKind::BadInput.code()
     } else {
         ExitKind::System.code()
     }
@@ -49,7 +43,7 @@ pub fn exit_with(who: &str, r: Result<Value, LaunchError>, pretty: bool) -> std:
                     "{who}: error: the run stopped on a numerical blow-up at t = {} s; the state is in the summary's blow_up",
                     v["blow_up"]["time_s"]
                 );
-                return std::process::ExitCode::from(EXIT_BLOW_UP);
+                return std::process::ExitCode::from(ExitKind::BlowUp.code());
             }
             std::process::ExitCode::SUCCESS
         }

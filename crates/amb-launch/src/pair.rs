@@ -52,9 +52,8 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     let ctrl = setup::load_ctrl(&a.common, &rig)?;
     let mut plant = setup::build_plant(&a.common, &rig)?;
     let mut pcfg = setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
-    if let Some(b) = &a.common.board {
+    if let Some(p) = setup::board_profile(&a.common)? {
         // The board's rig, limits and resting start; no wire format here.
-        let p = amb_config::board::load(b)?;
         amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
             .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
     }
@@ -363,12 +362,7 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
         .filter(|(i, _)| !cdone[*i].is_some_and(|st| killed_by_fault(&st, *i)))
         .map(|(_, o)| last_json(o, "amb-ctrl"))
         .collect::<Result<_>>()?;
-    let board = a
-        .common
-        .board
-        .as_deref()
-        .map(amb_config::board::load)
-        .transpose()?;
+    let board = setup::board_profile(&a.common)?;
     let fd = a.common.can_fd || board.as_ref().is_some_and(|p| p.layout.fd);
     let link = if a.common.link == LinkKind::Can && fd {
         "canfd"

@@ -12,7 +12,7 @@ use amb_hil::faults::{self, FaultKind};
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{ctrl_loop, plant_loop, summary};
 
-use crate::args::{CommonArgs, CtrlArgs, PlantArgs};
+use crate::args::{CtrlArgs, PlantArgs};
 use crate::setup::{self, CtrlLink, PlantLink};
 use crate::{refuse, LaunchError, Result};
 
@@ -69,15 +69,6 @@ fn handshake_diagnosis(e: &plant_loop::PlantLoopError, s: &amb_link::LinkStats) 
     )
 }
 
-/// The board profile of a run, if it names one.
-fn board_profile(args: &CommonArgs) -> Result<Option<amb_config::board::Profile>> {
-    Ok(args
-        .board
-        .as_deref()
-        .map(amb_config::board::load)
-        .transpose()?)
-}
-
 /// The body of the plant process: opens the link, waits for the controller,
 /// runs, records, returns the plant summary.
 pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
@@ -86,7 +77,7 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let rig = setup::load_rig(args)?;
     let mut plant = setup::build_plant(args, &rig)?;
     let mut cfg = setup::plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
-    let profile = board_profile(args)?;
+    let profile = setup::board_profile(args)?;
     let miswire = amb_board::emulator::miswire_mask(&a.miswire, profile.is_some())?;
     if let Some(p) = &profile {
         amb_board::emulator::emulate(p, &mut plant, &mut cfg)
@@ -166,7 +157,7 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;
     crate::can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
     let link = setup::open_ctrl_link(args)?;
-    let profile = board_profile(args)?;
+    let profile = setup::board_profile(args)?;
     let clamped = Arc::new(AtomicU64::new(0));
     let link: CtrlLink = match &profile {
         Some(p) => Box::new(amb_board::emulator::Clamped::new(

@@ -46,6 +46,15 @@ pub fn load_rig(args: &CommonArgs) -> Result<RigParams> {
     Ok(rig)
 }
 
+/// The board profile of a run (`--board`), if it names one.
+pub fn board_profile(args: &CommonArgs) -> Result<Option<amb_config::board::Profile>> {
+    Ok(args
+        .board
+        .as_deref()
+        .map(amb_config::board::load)
+        .transpose()?)
+}
+
 /// Builds the plant the rig describes, with the base motion of `--motion`.
 pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plant> {
     let origin = rig_origin(args);
