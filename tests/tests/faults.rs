@@ -40,6 +40,12 @@ fn tmp(name: &str) -> std::path::PathBuf {
     d.join(name)
 }
 
+/// Real time: the plant's command watchdog counts plant ticks, so the
+/// kill is detected within 3 of them whatever the machine's load; when the
+/// restarted controller's first command comes depends on how fast the
+/// machine starts a process, so only its lower bound (the restart time) is
+/// asserted. The drop's physics is checked where it is deterministic, in
+/// lockstep (the next test).
 #[test]
 fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitates_again() {
     let _serial = serial();
@@ -71,23 +77,60 @@ fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitate
     // The restarted controller levitated by itself (it saw the amplifiers
     // off) and the rotor landed on the TDBs in between.
     assert!(v["ctrl"]["recoveries"].as_u64().unwrap() >= 1, "{v}");
-    let td = &v["plant"]["touchdown_stats"];
-    assert!(td["contacts"].as_u64().unwrap() > 0, "{v}");
     assert!(
-        td["max_penetration_um"].as_f64().unwrap() < td["penetration_bound_um"].as_f64().unwrap(),
+        v["plant"]["touchdown_stats"]["contacts"].as_u64().unwrap() > 0,
         "{v}"
     );
-    // The amplifiers were off from the kill to the restart's first command.
+    // The amplifiers were off from the kill (+ at most 3 ticks) to the
+    // restart's first command, which cannot come before 2 s.
     let off = v["plant"]["watchdog"]["longest_off_ticks"]
         .as_u64()
         .unwrap();
     assert!(
-        (9_000..=11_000).contains(&off),
+        (9_997..20_000).contains(&off),
         "longest spell off {off} ticks: {v}"
     );
     // A complete trace: every tick, every line whole, nothing non-finite.
     assert_eq!(check_trace(&trace), 40_000);
     assert_eq!(v["plant"]["trace_rows"], 40_000);
+}
+
+/// Lockstep: the plant ticks only on the controller's answers, so a killed
+/// controller is seen at the very next tick, and the drop that follows is
+/// the same physics every run: within the free-fall penetration bound
+/// (`amb_hil::summary::touchdown`), the amplifiers off until the restart.
+#[test]
+fn a_killed_controller_in_lockstep_drops_the_rotor_within_the_penetration_bound() {
+    let _serial = serial();
+    let trace = tmp("kill-lockstep.csv");
+    let v = hil(
+        "iceoryx2",
+        "lockstep",
+        "4",
+        &[
+            "--fault",
+            "kill-ctrl@1",
+            "--fault",
+            "restart-ctrl@2",
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
+    );
+    let kill = fault(&v, "kill-ctrl");
+    assert_eq!(kill["detected_after_periods"], 1, "{v}");
+    assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");
+    assert_eq!(v["touchdown"], true, "{v}");
+    assert_eq!(v["relevitated"], true, "{v}");
+    let td = &v["plant"]["touchdown_stats"];
+    assert!(td["contacts"].as_u64().unwrap() > 0, "{v}");
+    let pen = td["max_penetration_um"].as_f64().unwrap();
+    let bound = td["penetration_bound_um"].as_f64().unwrap();
+    assert!(pen > 0.0 && pen < bound, "{pen} um against {bound} um: {v}");
+    let off = v["plant"]["watchdog"]["longest_off_ticks"]
+        .as_u64()
+        .unwrap();
+    assert!((9_999..20_000).contains(&off), "{off}: {v}");
+    assert_eq!(check_trace(&trace), 40_000);
 }
 
 #[test]
@@ -173,9 +216,12 @@ fn a_silent_plant_puts_the_controller_in_its_safe_state_and_the_rotor_is_lifted_
     let f = fault(&v, "mute-plant");
     assert_eq!(f["detected"], true, "{v}");
     let after = f["detected_after_periods"].as_f64().unwrap();
-    // The controller's timeout is 20 periods; its wake-up adds a little.
+    // The controller's timeout is 20 periods of its own clock: it cannot
+    // see the silence sooner, and it must see it while the plant is still
+    // silent (0.3 s = 3,000 periods). How much later than 20 it wakes is
+    // the machine's scheduling (35.5 seen under load), not asserted.
     assert!(
-        (20.0..30.0).contains(&after),
+        (20.0..3000.0).contains(&after),
         "safe state after {after} periods: {v}"
     );
     assert!(
