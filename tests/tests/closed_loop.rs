@@ -42,7 +42,32 @@ fn iceoryx2_two_processes_match_inproc_bit_for_bit() {
 #[test]
 fn iceoryx2_realtime_counts_late_commands_and_reports_latencies() {
     let _serial = serial();
-    let rt = hil("iceoryx2", "realtime", "1", &["--rate", "10000"]);
+    // Exit 0, or 1 when the machine's load dropped the rotor (then the
+    // summary says so): both are real-time outcomes; the counts are not.
+    let out = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
+        .args([
+            "hil",
+            "--link",
+            "iceoryx2",
+            "--mode",
+            "realtime",
+            "--duration",
+            "1",
+        ])
+        .args(["--rate", "10000", "--json"])
+        .current_dir(amb_integration_tests::root())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let rt: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().unwrap_or("null")).unwrap();
+    let dropped = rt["plant"]["judged_contact_rows"].as_u64().unwrap_or(0) > 0;
+    assert_eq!(
+        out.status.code(),
+        Some(if dropped { 1 } else { 0 }),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(rt["steps"], 10_000, "the full duration runs: {rt}");
     let late = rt["late_commands"].as_u64().expect("late_commands counted");
     for h in ["wakeup_latency_us", "loop_latency_us"] {

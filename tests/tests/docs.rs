@@ -14,6 +14,9 @@
 //!   while a quote is open. Lines that start with `#` are comments.
 //! - A trailing comment can mark the command:
 //!   - `# exit N`: the expected exit status is N;
+//!   - `# exit N or M: WHY`: either (a real-time run whose outcome
+//!     depends on the machine's load: 0 levitated, 1 the rotor touched
+//!     down unasked; the example's text says so);
 //!   - `# long`: a reproduction run of minutes; run only with
 //!     `AMB_DOCS_LONG=1`, else skipped with a note;
 //!   - `# needs PROGRAM`: skipped with a note when PROGRAM is not on `PATH`;
@@ -163,6 +166,8 @@ fn comment_start(cmd: &str) -> Option<usize> {
 #[derive(Debug, Default, PartialEq)]
 struct Marks {
     exit: i32,
+    /// `# exit N or M`: M is accepted too.
+    exit_or: Option<i32>,
     long: bool,
     needs: Vec<String>,
     not_run: Option<String>,
@@ -176,6 +181,13 @@ fn marks(comment: &str, at: &str) -> Marks {
         m.exit = n
             .parse()
             .unwrap_or_else(|_| panic!("{at}: `# exit N` needs a number: {comment}"));
+        if let Some(alt) = rest[n.len()..].trim_start().strip_prefix("or ") {
+            let k: String = alt.chars().take_while(|c| c.is_ascii_digit()).collect();
+            m.exit_or =
+                Some(k.parse().unwrap_or_else(|_| {
+                    panic!("{at}: `# exit N or M` needs two numbers: {comment}")
+                }));
+        }
     } else if c == "long" || c.starts_with("long:") || c.starts_with("long ") {
         m.long = true;
     } else if let Some(rest) = c.strip_prefix("needs ") {
@@ -488,7 +500,7 @@ fn every_documented_command_runs_with_its_documented_exit_status() {
             status,
             c.at
         );
-        if status != Some(c.marks.exit) {
+        if status != Some(c.marks.exit) && (status.is_none() || status != c.marks.exit_or) {
             failures.push(format!(
                 "{}: exit {status:?}, the doc says {}: {s}\n{}",
                 c.at,
@@ -643,6 +655,8 @@ fn the_parser_splits_commands_and_reads_their_marks() {
         ["a --x    --y", "b 'q # not a comment\n still q'", "c", "d"]
     );
     assert_eq!(cs[0].marks.exit, 4);
+    let m = marks("# exit 0 or 1: timing", "here");
+    assert_eq!((m.exit, m.exit_or), (0, Some(1)));
     assert!(cs[1].marks.long);
     assert_eq!(cs[2].marks.not_run.as_deref(), Some("root"));
     assert_eq!(cs[3].marks.needs, ["cyclictest"]);

@@ -30,6 +30,15 @@ pub fn exit_code_of(e: &anyhow::Error) -> u8 {
     }
 }
 
+/// `eprintln!` that never panics on a closed stderr.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Prints a process body's summary and maps it to an exit code
 /// ([`ExitKind`]): 0, or 3 for a run stopped on a blow-up (the summary is
 /// still printed), or the error's code with the message on stderr as
@@ -39,7 +48,7 @@ pub fn exit_with(who: &str, r: Result<Value, LaunchError>, pretty: bool) -> std:
         Ok(v) => {
             print_json(&v, pretty);
             if v.get("blow_up").is_some_and(|b| !b.is_null()) {
-                eprintln!(
+                say!(
                     "{who}: error: the run stopped on a numerical blow-up at t = {} s; the state is in the summary's blow_up",
                     v["blow_up"]["time_s"]
                 );
@@ -48,19 +57,24 @@ pub fn exit_with(who: &str, r: Result<Value, LaunchError>, pretty: bool) -> std:
             std::process::ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("{who}: error: {e}");
+            say!("{who}: error: {e}");
             std::process::ExitCode::from(e.kind().code())
         }
     }
 }
 
 /// Prints a JSON value on one line (the last line of stdout is the summary).
+/// A closed stdout (the reader gone: a killed launcher, `| head`) loses
+/// the line but never panics: the exit code still tells the outcome.
 pub fn print_json(v: &Value, pretty: bool) {
-    if pretty {
-        println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+    use std::io::Write;
+    let text = if pretty {
+        serde_json::to_string_pretty(v).unwrap_or_default()
     } else {
-        println!("{v}");
-    }
+        v.to_string()
+    };
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}").and_then(|_| out.flush());
 }
 
 /// The command line of a process binary (`amb-plant`, `amb-ctrl`): its

@@ -555,7 +555,7 @@ pub fn profile_path(board: &Path) -> PathBuf {
 pub fn load(board: &Path) -> Result<Profile, ConfigError> {
     let path = profile_path(board);
     let origin = path.display().to_string();
-    let text = std::fs::read_to_string(&path)
+    let text = crate::error::read_text(&path)
         .map_err(|e| refusal(&origin, "", format!("cannot read the board profile: {e}")))?;
     parse(&text, &origin)
 }

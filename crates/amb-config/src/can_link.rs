@@ -185,7 +185,7 @@ impl CanTiming {
 pub fn read_link_file(path: &Path) -> Result<(String, String), ConfigError> {
     let path = crate::resolve(path);
     let origin = path.display().to_string();
-    let text = std::fs::read_to_string(&path)
+    let text = crate::error::read_text(&path)
         .map_err(|e| refusal(&origin, "", format!("cannot read the CAN link file: {e}")))?;
     Ok((text, origin))
 }

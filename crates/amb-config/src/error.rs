@@ -184,10 +184,44 @@ impl ConfigError {
     }
 }
 
-/// Read a configuration file; the error names it.
+/// The largest file the project reads (a config, a board profile, a
+/// motion recording), bytes: 64 MiB.
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a text file the project takes as input: it must be a regular
+/// file (a FIFO would block, `/dev/zero` would never end) of at most
+/// [`MAX_FILE_BYTES`]; the error says which rule it broke.
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a FIFO, device or directory is refused)",
+        ));
+    }
+    let too_big = || {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("larger than the limit of {MAX_FILE_BYTES} bytes (64 MiB)"),
+        )
+    };
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(too_big());
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(MAX_FILE_BYTES + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_FILE_BYTES {
+        return Err(too_big());
+    }
+    Ok(text)
+}
+
+/// Read a configuration file ([`read_text`]); the error names it.
 pub fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::unreadable(path.display().to_string(), &e))
+    read_text(path).map_err(|e| ConfigError::unreadable(path.display().to_string(), &e))
 }
 
 // ---------------------------------------------------------------- TOML errors

@@ -701,7 +701,7 @@ fn replay(mut t: Tab<'_>, rest: V3, origin: &str) -> R<Motion> {
         .parent()
         .unwrap_or(std::path::Path::new(""));
     let path = base.join(csv);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
+    let text = crate::error::read_text(&path).map_err(|e| {
         err(
             origin,
             &key,

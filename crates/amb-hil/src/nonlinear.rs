@@ -248,7 +248,7 @@ impl System {
                     )));
                 }
                 let ctrl_file = resolve(ctrl_path);
-                let ctrl_text = std::fs::read_to_string(&ctrl_file)
+                let ctrl_text = amb_config::error::read_text(&ctrl_file)
                     .map_err(|e| input(format!("--ctrl {}: {e}", ctrl_path.display())))?;
                 let speed_rpm = match a.speed_rpm {
                     Some(v) => finite("speed-rpm", v)?,

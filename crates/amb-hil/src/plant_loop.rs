@@ -71,6 +71,12 @@ pub struct PlantLoopConfig {
     /// The board's status frame goes out every this many ticks, where the
     /// link carries one (CAN); 0: never.
     pub status_interval: u64,
+    /// A stop request (SIGINT/SIGTERM, the launcher gone) does not end the
+    /// run at once: the amplifiers go off and the plant runs this many
+    /// more ticks without commands, so the rotor lands on its touchdown
+    /// bearings in the record (a free fall through a 0.25 mm clearance
+    /// takes 7 ms). 0: end at once.
+    pub landing_ticks: u64,
 }
 
 impl PlantLoopConfig {
@@ -118,6 +124,7 @@ impl Default for PlantLoopConfig {
             ctrl_pid: Arc::new(AtomicI32::new(0)),
             events: None,
             status_interval: 100,
+            landing_ticks: 0,
         }
     }
 }
@@ -172,6 +179,9 @@ pub struct PlantLoopReport {
     pub records_dropped: u64,
     /// True if SIGINT/SIGTERM ended the run early.
     pub interrupted: bool,
+    /// Ticks run after the stop request with the amplifiers off
+    /// ([`PlantLoopConfig::landing_ticks`]).
+    pub landing_ticks: u64,
     /// Link counters of the plant's end.
     pub link: LinkStats,
     /// Wake-up latency past each deadline (real-time mode).
@@ -290,6 +300,8 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut prev_sample: Option<SensorSample> = None;
 
     let mut end_sample: Option<SensorSample> = None;
+    // Set at a stop request: the last tick of the landing that follows.
+    let mut landing_until: Option<u64> = None;
     let mut k: u64 = 0;
     while k < steps {
         let mut row = TraceRow::default();
@@ -338,7 +350,20 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             });
         }
         let muted = k < mute_until;
-        let last = k + 1 == steps || crate::signal::stop_requested();
+        let stop = crate::signal::stop_requested();
+        if stop && landing_until.is_none() && cfg.landing_ticks > 0 && k + 1 < steps {
+            landing_until = Some((k + cfg.landing_ticks - 1).min(steps - 1));
+            if !amps_off {
+                amps_off = true;
+                off_since = k;
+                plant.set_amplifiers_off(true);
+            }
+        }
+        let landing = landing_until.is_some();
+        if landing {
+            rep.landing_ticks += 1;
+        }
+        let last = k + 1 == steps || landing_until == Some(k) || (stop && cfg.landing_ticks == 0);
         if last && k + 1 != steps {
             rep.interrupted = true;
         }
@@ -378,7 +403,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
 
         // The command answering k-1 is due now.
         let mut fresh = false;
-        if k > 0 {
+        if k > 0 && !landing {
             let want = (k - 1) as u32;
             match cfg.mode {
                 Mode::Lockstep if !amps_off => {
@@ -495,8 +520,9 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         row.applied_flags = applied.flags;
         row.applied_coil_counts = applied.coil_counts;
         row.amplifiers_off = amps_off;
+        row.landing = landing;
 
-        if cfg.mode == Mode::Realtime && !muted {
+        if cfg.mode == Mode::Realtime && !muted && !landing {
             // Poll for the answer to sample k until it comes or the window
             // closes, then step. The answer is applied only from tick k+1,
             // so waiting here changes nothing in the trace; it times the

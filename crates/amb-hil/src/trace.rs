@@ -37,6 +37,10 @@ pub struct TraceRow {
     /// The amplifiers were off during this tick (the board's command
     /// watchdog had tripped): the applied command was not followed.
     pub amplifiers_off: bool,
+    /// A tick of the landing after a stop request
+    /// ([`crate::plant_loop::PlantLoopConfig::landing_ticks`]): recorded,
+    /// but not judged for levitation (the rotor is being set down).
+    pub landing: bool,
 }
 
 /// FNV-1a, 64 bit: a small, fixed, dependency-free hash of the exact bits.
@@ -97,6 +101,10 @@ pub struct TraceSummary {
     pub levitated: bool,
     /// Rows with a touchdown bearing in contact (any normal force).
     pub contact_rows: u64,
+    /// Rows in contact that were judged for levitation (after settling,
+    /// not landing): a rotor that should have been levitated but was on
+    /// a TDB.
+    pub judged_contact_rows: u64,
     /// Plant time of the first and the last row in contact, s.
     pub first_contact_s: Option<f64>,
     /// See `first_contact_s`.
@@ -145,6 +153,7 @@ pub struct TraceSink {
     rows: u64,
     judged: u64,
     contact_rows: u64,
+    judged_contact_rows: u64,
     first_contact_s: Option<f64>,
     last_contact_s: Option<f64>,
     last_out_of_band_s: Option<f64>,
@@ -211,6 +220,7 @@ impl TraceSink {
             rows: 0,
             judged: 0,
             contact_rows: 0,
+            judged_contact_rows: 0,
             first_contact_s: None,
             last_contact_s: None,
             last_out_of_band_s: None,
@@ -225,7 +235,7 @@ impl TraceSink {
         self.digest.add_row(r);
         self.rows += 1;
         self.end_s = r.time_s;
-        if r.time_s >= self.check.settle_s {
+        if r.time_s >= self.check.settle_s && !r.landing {
             self.judged += 1;
             for (m, d) in self.max_abs_m.iter_mut().zip(r.obs.sensor_displacement_m) {
                 *m = m.max(d.abs());
@@ -242,6 +252,9 @@ impl TraceSink {
         }
         if r.obs.tdb_normal_force_n.iter().any(|f| *f > 0.0) {
             self.contact_rows += 1;
+            if r.time_s >= self.check.settle_s && !r.landing {
+                self.judged_contact_rows += 1;
+            }
             self.first_contact_s.get_or_insert(r.time_s);
             self.last_contact_s = Some(r.time_s);
         }
@@ -303,6 +316,7 @@ impl TraceSink {
             max_abs_displacement_um: self.max_abs_m.map(|m| m * 1e6),
             levitated,
             contact_rows: self.contact_rows,
+            judged_contact_rows: self.judged_contact_rows,
             first_contact_s: self.first_contact_s,
             last_contact_s: self.last_contact_s,
             last_out_of_band_s: self.last_out_of_band_s,

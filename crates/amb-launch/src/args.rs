@@ -79,7 +79,8 @@ pub struct CommonArgs {
     pub rate_hz: Option<f64>,
     /// SCHED_FIFO priority (1-99) in real-time mode; 0 keeps the normal
     /// scheduler.
-    #[arg(long = "rt-priority", default_value_t = 80)]
+    #[arg(long = "rt-priority", default_value_t = 80,
+          value_parser = clap::value_parser!(u8).range(0..=99))]
     pub rt_priority: u8,
     /// Pin the loop thread to this CPU.
     #[arg(long)]

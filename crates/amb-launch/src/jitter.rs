@@ -21,7 +21,7 @@ use crate::{pair, setup};
 
 use serde_json::{json, Value};
 
-use crate::{LaunchError, Result};
+use crate::{ExitKind, LaunchError, Result};
 
 /// A merged latency histogram: 1 us bins keyed by their upper edge.
 #[derive(Clone, Debug, Default)]
@@ -172,7 +172,10 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
             ])
             .output()
             .map_err(|e| LaunchError::io("starting amb hil", e))?;
-        if !out.status.success() {
+        // Exit 1: the part ran, but the machine's load dropped the rotor;
+        // its timing is still what this measures (`levitated` says it).
+        let dropped = out.status.code() == Some(ExitKind::CriteriaFailed.code().into());
+        if !out.status.success() && !dropped {
             return Err(LaunchError::Peer(format!(
                 "part {r}: amb hil failed ({}): {}",
                 out.status,

@@ -10,14 +10,18 @@
 //! - [`pair`]: starting, supervising and stopping the pair (two threads
 //!   over inproc, two processes over iceoryx2 or CAN), with process faults
 //!   and signals;
+//! - [`claim`]: one rig per instance and per CAN interface;
+//! - [`parent`]: the children die with their launcher;
 //! - [`sim`]: the one-thread run of `amb sim`;
 //! - [`jitter`]: the timing-jitter test against cyclictest;
 //! - [`error`]: [`LaunchError`] and the one exit-code table ([`ExitKind`]).
 pub mod args;
 pub mod can;
+pub mod claim;
 pub mod error;
 pub mod jitter;
 pub mod pair;
+pub mod parent;
 pub mod process;
 pub mod setup;
 pub mod sim;

@@ -15,7 +15,7 @@ use amb_hil::{sim, summary, Mode};
 
 use crate::args::{CommonArgs, LinkKind, PlantArgs};
 use crate::error::ExitKind;
-use crate::{setup, LaunchError, Result};
+use crate::{refuse, setup, LaunchError, Result};
 
 /// A run of the pair: the plant's run specification, and how long past
 /// the expected end the pair may take before it is killed.
@@ -136,9 +136,29 @@ pub fn child_args(c: &CommonArgs, mode: Option<Mode>, instance: &str) -> Vec<Str
     v
 }
 
-/// Checks the configs of a two-process run in this process first: one
-/// clear error instead of one per child.
-fn precheck(a: &PlantArgs) -> Result<amb_plant::RigParams> {
+/// The longest `--grace`, s (a day).
+pub const MAX_GRACE_S: f64 = 86_400.0;
+
+/// Checks the flags and configs of a two-process run in this process
+/// first, before any child starts: one clear error instead of one per
+/// child, and no child left behind by a refusal.
+fn precheck(spec: &PairSpec) -> Result<amb_plant::RigParams> {
+    let a = &spec.run;
+    if !(spec.grace_s > 0.0 && spec.grace_s <= MAX_GRACE_S) {
+        refuse!(
+            "--grace {} is out of range (allowed > 0 ..= {MAX_GRACE_S} s)",
+            spec.grace_s
+        );
+    }
+    crate::claim::check_instance(&a.common.instance)?;
+    if !(a.handshake_timeout_s > 0.0 && a.handshake_timeout_s <= 3600.0) {
+        refuse!(
+            "--handshake-timeout {} is out of range (allowed > 0 ..= 3600 s)",
+            a.handshake_timeout_s
+        );
+    }
+    let profile = setup::board_profile(&a.common)?;
+    amb_board::emulator::miswire_mask(&a.miswire, profile.is_some())?;
     let rig = setup::load_rig(&a.common)?;
     setup::load_ctrl(&a.common, &rig)?;
     setup::build_plant(&a.common, &rig)?;
@@ -159,6 +179,110 @@ fn term(c: &Child) {
     }
 }
 
+/// The name of signal `n` (`SIGKILL`), or `signal N`.
+fn signal_name(n: i32) -> String {
+    let names = [
+        (libc::SIGHUP, "SIGHUP"),
+        (libc::SIGINT, "SIGINT"),
+        (libc::SIGQUIT, "SIGQUIT"),
+        (libc::SIGILL, "SIGILL"),
+        (libc::SIGABRT, "SIGABRT"),
+        (libc::SIGBUS, "SIGBUS"),
+        (libc::SIGFPE, "SIGFPE"),
+        (libc::SIGKILL, "SIGKILL"),
+        (libc::SIGSEGV, "SIGSEGV"),
+        (libc::SIGPIPE, "SIGPIPE"),
+        (libc::SIGTERM, "SIGTERM"),
+    ];
+    names
+        .iter()
+        .find(|(k, _)| *k == n)
+        .map_or_else(|| format!("signal {n}"), |(_, s)| s.to_string())
+}
+
+/// How a child ended, in words: `was killed by signal 9 (SIGKILL)`,
+/// `exited with code 5`.
+fn how(st: &ExitStatus) -> String {
+    match (st.signal(), st.code()) {
+        (Some(n), _) => format!("was killed by signal {n} ({})", signal_name(n)),
+        (None, Some(c)) => format!("exited with code {c}"),
+        _ => st.to_string(),
+    }
+}
+
+/// Cuts a trace written by a process that was killed to its last whole
+/// line; returns the number of data rows (lines after the header).
+fn whole_lines(path: &std::path::Path) -> Result<u64> {
+    let text = match std::fs::read(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(LaunchError::io(format!("reading {}", path.display()), e)),
+    };
+    let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    if keep < text.len() {
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .and_then(|f| f.set_len(keep as u64));
+        f.map_err(|e| LaunchError::io(format!("cutting {}", path.display()), e))?;
+    }
+    let lines = text[..keep].iter().filter(|&&b| b == b'\n').count() as u64;
+    Ok(lines.saturating_sub(1))
+}
+
+/// The process that died in a run summary, if one did: `{process, pid,
+/// how, signal, exit_code}`; the run's exit code is then
+/// [`ExitKind::PeerOrLink`].
+pub fn died(summary: &Value) -> Option<&Value> {
+    let d = &summary["died"];
+    (!d.is_null()).then_some(d)
+}
+
+/// What a finished run's summary means for its exit code, beyond "ok":
+/// a blow-up (3), a process that died (5), or a run that asked for no
+/// fault and still had its rotor on a touchdown bearing after settling
+/// (1: the machine's load is more than the loop tolerates, the rotor
+/// dropped although nobody asked for it; short watchdog trips that the
+/// rotor rides through are counted, not failed). `None`: ok.
+pub fn verdict(spec: &PairSpec, summary: &Value) -> Option<(ExitKind, String)> {
+    if let Some(b) = blow_up(summary) {
+        return Some((
+            ExitKind::BlowUp,
+            format!(
+                "the run stopped on a numerical blow-up at t = {} s (tick {}); the state before and at it is in the summary's plant.blow_up",
+                b["time_s"], b["tick"]
+            ),
+        ));
+    }
+    if let Some(d) = died(summary) {
+        return Some((
+            ExitKind::PeerOrLink,
+            format!(
+                "the {} (PID {}) {}; the other process was stopped with SIGTERM and the summary has what it recorded",
+                d["process"].as_str().unwrap_or("?"),
+                d["pid"],
+                d["how"].as_str().unwrap_or("?"),
+            ),
+        ));
+    }
+    let contact = summary["plant"]["judged_contact_rows"]
+        .as_u64()
+        .unwrap_or(0);
+    if spec.run.common.faults.is_empty() && contact > 0 {
+        return Some((
+            ExitKind::CriteriaFailed,
+            format!(
+                "the rotor touched down with no fault asked for: {contact} ticks on a touchdown bearing after settling (watchdog trips {}, longest spell off {} ticks, {} late commands, {} overruns); the controller's commands did not come in time, the machine is too loaded for this rate (docs/timing.md)",
+                summary["watchdog_trips"],
+                summary["plant"]["watchdog"]["longest_off_ticks"],
+                summary["late_commands"],
+                summary["overruns"]
+            ),
+        ));
+    }
+    None
+}
+
 /// The last JSON line of a child's stdout.
 fn last_json(s: &str, who: &str) -> Result<Value> {
     let line = s
@@ -173,7 +297,7 @@ fn last_json(s: &str, who: &str) -> Result<Value> {
 /// Two processes over iceoryx2 or SocketCAN.
 fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     let a = &spec.run;
-    let rig = precheck(a)?;
+    let rig = precheck(spec)?;
     let faults = &a.common.faults;
     // A fresh instance per run unless one was asked for: two runs never collide.
     let instance = if a.common.instance == "default" {
@@ -181,6 +305,14 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     } else {
         a.common.instance.clone()
     };
+    // One rig per instance (and per CAN interface): refused here, before
+    // anything starts, if another run holds it.
+    let key = crate::claim::key(&a.common, &instance);
+    let _claim = key
+        .as_deref()
+        .map(|k| crate::claim::Claim::take(k, crate::claim::Role::Rig, "amb hil"))
+        .transpose()?;
+    let me = std::process::id().to_string();
     let mut cargs = child_args(&a.common, Some(a.mode), &instance);
     for f in faults {
         cargs.extend(["--fault".into(), f.to_string()]);
@@ -208,6 +340,7 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     let spawn_ctrl = || -> Result<Child> {
         process_command("ctrl")?
             .args(&cargs)
+            .env(crate::parent::LAUNCHER_PID_ENV, &me)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -217,6 +350,7 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     pargs.extend(["--ctrl-pid".into(), ctrls[0].id().to_string()]);
     let mut plant = match process_command("plant")?
         .args(&pargs)
+        .env(crate::parent::LAUNCHER_PID_ENV, &me)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -259,6 +393,8 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     let killed_by_fault =
         |st: &ExitStatus, i: usize| i < kills && st.signal() == Some(libc::SIGKILL);
     let mut terminated = false;
+    let mut ctrl_termed = false;
+    let mut plant_gone: Option<Instant> = None;
     let wait = |c: &mut Child| {
         c.try_wait()
             .map_err(|e| LaunchError::io("waiting for a child", e))
@@ -297,13 +433,21 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
             .enumerate()
             .any(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, i)));
         // A child that failed leaves its peer waiting for it: stop the peer
-        // (the plant with SIGTERM, so that it still writes its trace).
+        // with SIGTERM, so that its safe state runs and it still prints its
+        // summary (and the plant writes its trace); SIGKILL only if it has
+        // not stopped 2 s later.
         if pdone.is_some_and(|st| !st.success()) {
+            let since = *plant_gone.get_or_insert_with(Instant::now);
             for (i, c) in ctrls.iter_mut().enumerate() {
                 if cdone[i].is_none() {
-                    let _ = c.kill();
+                    if !ctrl_termed {
+                        term(c);
+                    } else if since.elapsed() > Duration::from_secs(2) {
+                        let _ = c.kill();
+                    }
                 }
             }
+            ctrl_termed = true;
         }
         if ctrl_failed && pdone.is_none() && !terminated {
             term(&plant);
@@ -339,28 +483,65 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     let bad_ctrl = cdone
         .iter()
         .enumerate()
-        .find(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, *i)));
-    if (!ps.success() && !blown) || bad_ctrl.is_some() {
-        let cs = bad_ctrl
-            .and_then(|(_, s)| *s)
-            .or(cdone[0])
-            .expect("the loop ends when every controller has exited");
-        let msg =
-            format!("plant exited with {ps}, controller with {cs} (their messages are above)");
-        let refused = [ps.code(), cs.code()].contains(&Some(ExitKind::BadInput.code().into()));
-        return Err(if refused {
-            LaunchError::Refused(msg)
-        } else {
-            LaunchError::Peer(msg)
-        });
+        .find(|(i, st)| st.is_some_and(|st| !st.success() && !killed_by_fault(&st, *i)))
+        .map(|(i, st)| (i, st.expect("found among the exited")));
+    // A refusal (exit 2) of either child is the user's input: its message
+    // is above, from the child.
+    let refused_by = [Some(ps)]
+        .into_iter()
+        .chain(cdone.iter().copied())
+        .flatten()
+        .find(|st| st.code() == Some(ExitKind::BadInput.code().into()));
+    if let Some(st) = refused_by {
+        return Err(LaunchError::Refused(format!(
+            "a process of the pair refused its input ({st}); its message is above"
+        )));
     }
-    let p = last_json(&pout, "amb-plant")?;
-    // Controllers killed by a fault print no summary.
+    // Which process died, and how (a signal from outside, a crash, an
+    // exit code other than the table's "ok" and "blew up").
+    let plant_died = !ps.success() && !blown;
+    let died = if plant_died {
+        Some(("plant", plant.id(), ps))
+    } else {
+        bad_ctrl.map(|(i, st)| ("controller", ctrls[i].id(), st))
+    };
+    let died_json = died.map(|(who, pid, st)| {
+        json!({
+            "process": who,
+            "pid": pid,
+            "how": how(&st),
+            "signal": st.signal(),
+            "exit_code": st.code(),
+        })
+    });
+    if died.is_some_and(|(_, _, st)| st.signal().is_some()) {
+        // Nothing of a process killed by a signal removes its own files.
+        if let Some(k) = &key {
+            crate::claim::sweep(k);
+        }
+        if a.common.link == LinkKind::Iceoryx2 {
+            let _ = amb_link::iox::cleanup_dead_nodes();
+        }
+    }
+    let trace_rows = match (&a.trace, plant_died) {
+        (Some(t), true) => Some(whole_lines(t)?),
+        _ => None,
+    };
+    let p = if plant_died {
+        last_json(&pout, "amb-plant").unwrap_or_else(|_| json!({"trace_rows": trace_rows}))
+    } else {
+        last_json(&pout, "amb-plant")?
+    };
+    // Controllers killed by a fault, or that died, print no summary.
     let cs: Vec<Value> = couts
         .iter()
         .enumerate()
         .filter(|(i, _)| !cdone[*i].is_some_and(|st| killed_by_fault(&st, *i)))
-        .map(|(_, o)| last_json(o, "amb-ctrl"))
+        .filter_map(|(i, o)| match last_json(o, "amb-ctrl") {
+            Ok(v) => Some(Ok(v)),
+            Err(_) if bad_ctrl.is_some_and(|(j, _)| j == i) || plant_died => None,
+            Err(e) => Some(Err(e)),
+        })
         .collect::<Result<_>>()?;
     let board = setup::board_profile(&a.common)?;
     let fd = a.common.can_fd || board.as_ref().is_some_and(|p| p.layout.fd);
@@ -380,6 +561,9 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     }
     if blown {
         v["blow_up"] = p["blow_up"].clone();
+    }
+    if let Some(d) = died_json {
+        v["died"] = d;
     }
     if board.is_some() {
         v["board"] = p["board"].clone();

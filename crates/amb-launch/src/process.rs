@@ -69,11 +69,26 @@ fn handshake_diagnosis(e: &plant_loop::PlantLoopError, s: &amb_link::LinkStats) 
     )
 }
 
+/// This process's claim of its instance (or CAN interface) in `role`;
+/// released at the end with the claims of dead holders (a launcher killed
+/// by a signal cannot remove its own).
+fn claim(
+    args: &crate::CommonArgs,
+    role: crate::claim::Role,
+    what: &str,
+) -> Result<Option<crate::claim::Swept>> {
+    crate::claim::key(args, &args.instance)
+        .map(|k| crate::claim::Swept::take(k, role, what))
+        .transpose()
+}
+
 /// The body of the plant process: opens the link, waits for the controller,
 /// runs, records, returns the plant summary.
 pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let (args, mode, duration_s, trace) = (&a.common, a.mode, a.duration, a.trace.as_deref());
     amb_hil::signal::install();
+    crate::parent::follow_launcher()?;
+    crate::claim::check_instance(&args.instance)?;
     let rig = setup::load_rig(args)?;
     let mut plant = setup::build_plant(args, &rig)?;
     let mut cfg = setup::plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
@@ -109,6 +124,7 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
         agent = Some(fault_agent(q, cfg.ctrl_pid.clone(), done.clone()));
     }
     crate::can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
+    let _claim = claim(args, crate::claim::Role::Plant, "amb-plant")?;
     let mut link = setup::open_plant_link(args)?;
     link.set_tx_faults(setup::tx_faults(
         args,
@@ -152,10 +168,13 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
 pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     let (args, mode) = (&a.common, a.mode);
     amb_hil::signal::install();
+    crate::parent::follow_launcher()?;
+    crate::claim::check_instance(&args.instance)?;
     let rig = setup::load_rig(args)?;
     let mut ctrl = setup::load_ctrl(args, &rig)?;
     faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;
     crate::can::check_bus_load(args, mode, rig.exchange_rate_hz)?;
+    let _claim = claim(args, crate::claim::Role::Ctrl, "amb-ctrl")?;
     let link = setup::open_ctrl_link(args)?;
     let profile = setup::board_profile(args)?;
     let clamped = Arc::new(AtomicU64::new(0));

@@ -188,6 +188,10 @@ pub fn check_duration(duration_s: f64) -> Result<()> {
     Ok(())
 }
 
+/// How long a stopped run goes on with the amplifiers off so that the
+/// rotor lands in the record, s.
+pub const LANDING_S: f64 = 0.05;
+
 /// Plant loop settings for a run of `duration_s` at the rig's rate.
 pub fn plant_loop_config(
     mode: Mode,
@@ -207,6 +211,7 @@ pub fn plant_loop_config(
         answer_poll_ns: period_ns / 2,
         min_answer_wait_ns: (period_ns / 5).min(period_ns / 2),
         overrun: amb_rt::OverrunPolicy::CatchUp,
+        landing_ticks: (LANDING_S * rig.exchange_rate_hz).round().max(1.0) as u64,
         ..Default::default()
     }
     .with_rig_limits(rig))

@@ -213,6 +213,27 @@ fn service<P: ZeroCopySend + Debug + Copy + 'static>(
         })
 }
 
+/// Removes what dead iceoryx2 nodes on this machine left behind (a
+/// process killed by a signal cannot remove its own node and services):
+/// their node folders and the services no live node uses. Returns how
+/// many nodes were cleaned. The launcher calls it when a child died.
+pub fn cleanup_dead_nodes() -> Result<u64, LinkError> {
+    if std::env::var_os("AMB_IOX_LOG").is_none() {
+        iceoryx2::prelude::set_log_level(LogLevel::Error);
+    }
+    let name = format!("amb-sweep-{}", std::process::id());
+    let name_v: NodeName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| open_err(format!("node name {name}"), e))?;
+    let node = NodeBuilder::new()
+        .name(&name_v)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| open_err("iceoryx2 node", e))?;
+    Ok(node.try_cleanup_dead_nodes().cleanups)
+}
+
 impl<Tx: Wire, Rx: Wire> IoxEnd<Tx, Rx> {
     fn open(
         settings: &IoxSettings,

@@ -93,6 +93,9 @@ fn check_within(field: &str, z: f64, left: f64, right: f64) -> Result<(), RotorE
 
 /// Check every field against the ranges in the doc comments; returns the
 /// right end, m.
+/// The most shaft elements a rotor may have in all sections together.
+pub const MAX_TOTAL_ELEMENTS: u32 = 500;
+
 pub(crate) fn validate(r: &RotorModel) -> Result<f64, RotorError> {
     if !r.left_end_z_m.is_finite() || r.left_end_z_m.abs() > 1e3 {
         return Err(err(
@@ -117,6 +120,22 @@ pub(crate) fn validate(r: &RotorModel) -> Result<f64, RotorError> {
                 format!("is {}; allowed range 1..=1000", s.elements),
             ));
         }
+    }
+    // Bounded in total, not only per section: the dense model has 4 DOFs
+    // per node, and its matrices and eigen-solution grow with the square
+    // and the cube of that (1,044 elements took 1.15 GB and 3 min 41 s in
+    // `amb modal`; 10,000 sections of one element would need 12.9 GB).
+    let total: u64 = r.sections.iter().map(|s| s.elements as u64).sum();
+    if total > MAX_TOTAL_ELEMENTS as u64 {
+        return Err(err(
+            "sections",
+            format!(
+                "have {total} elements in all; allowed 1..={MAX_TOTAL_ELEMENTS} ({} DOFs, dense {}x{} matrices)",
+                4 * (MAX_TOTAL_ELEMENTS + 1),
+                4 * (MAX_TOTAL_ELEMENTS + 1),
+                4 * (MAX_TOTAL_ELEMENTS + 1)
+            ),
+        ));
     }
     let left = r.left_end_z_m;
     let right = left + r.sections.iter().map(|s| s.length_m).sum::<f64>();

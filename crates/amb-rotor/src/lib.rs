@@ -34,6 +34,7 @@ mod fixture;
 mod modal;
 mod number;
 
+pub use assemble::MAX_TOTAL_ELEMENTS;
 pub use fixture::{seed_like_rotor, steel};
 pub use number::{format_number, format_number_in};
 

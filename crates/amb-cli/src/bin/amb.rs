@@ -257,14 +257,13 @@ fn hil(a: HilArgs) -> ExitCode {
         Err(e) => return fail(&e),
     };
     report(&v, a.json, human);
-    if let Some(b) = amb_launch::pair::blow_up(&v) {
-        eprintln!(
-            "amb: error: the run stopped on a numerical blow-up at t = {} s (tick {}); the state before and at it is in the summary's plant.blow_up",
-            b["time_s"], b["tick"]
-        );
-        return ExitCode::from(ExitKind::BlowUp.code());
+    match amb_launch::pair::verdict(&spec, &v) {
+        Some((kind, why)) => {
+            amb_cli::say!("amb: error: {why}");
+            ExitCode::from(kind.code())
+        }
+        None => ExitCode::SUCCESS,
     }
-    ExitCode::SUCCESS
 }
 
 /// Prints a summary: one JSON line with `--json`, else the readable lines
