@@ -259,12 +259,22 @@ pub fn faults(specs: &[FaultSpec], period_s: f64, plant: &Value, ctrls: &[Value]
             };
             let rejected = sum(rx, ["link", "rejected"]);
             let crc = sum(rx, ["link", "rejected_crc"]);
+            // A corrupted frame that the receiver's full buffer dropped
+            // before any check was lost, not accepted: only what neither
+            // the CRC nor a buffer overflow accounts for could have been.
+            let overflow = sum(rx, ["link", "overflow_dropped"]);
+            let unaccounted = injected.saturating_sub(crc).saturating_sub(overflow);
             e["value"] = json!(f.value);
             e["injected"] = json!(injected);
             e["rejected"] = json!(rejected);
             e["rejected_crc"] = json!(crc);
+            if matches!(f.kind, FaultKind::CorruptFrames | FaultKind::CorruptSamples) {
+                e["lost_to_full_buffer_at_most"] =
+                    json!(injected.saturating_sub(crc).min(overflow));
+                e["unaccounted"] = json!(unaccounted);
+            }
             e["detected"] = json!(match f.kind {
-                FaultKind::CorruptFrames | FaultKind::CorruptSamples => crc >= injected,
+                FaultKind::CorruptFrames | FaultKind::CorruptSamples => unaccounted == 0,
                 FaultKind::DropFrames | FaultKind::DropSamples =>
                     injected == 0
                         || rejected
@@ -359,4 +369,27 @@ pub fn touchdown(rig: &amb_plant::RigParams, td: &amb_plant::TouchdownStats) -> 
         "race_speed_rpm": td.race_speed_rad_s.map(|w| w * 30.0 / std::f64::consts::PI),
         "contact_steps": td.fine_steps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 196 corrupted samples injected, 194 rejected by the CRC, 2 lost to
+    /// the controller's full buffer (20 overflow drops): none can have
+    /// been accepted, so the fault counts as detected; with no overflow
+    /// the 2 missing ones are unaccounted and it does not.
+    #[test]
+    fn corrupt_frames_lost_to_a_full_buffer_are_not_reported_as_undetected() {
+        let spec: FaultSpec = "corrupt-samples=0.01".parse().unwrap();
+        let plant = json!({"link": {"injected_corrupted": 196}, "faults": []});
+        let ctrl = |overflow: u64| json!({"link": {"rejected": 194, "rejected_crc": 194, "overflow_dropped": overflow}});
+        let v = faults(std::slice::from_ref(&spec), 1e-4, &plant, &[ctrl(20)]);
+        assert_eq!(v[0]["detected"], true, "{v}");
+        assert_eq!(v[0]["lost_to_full_buffer_at_most"], 2, "{v}");
+        assert_eq!(v[0]["unaccounted"], 0, "{v}");
+        let v = faults(&[spec], 1e-4, &plant, &[ctrl(0)]);
+        assert_eq!(v[0]["detected"], false, "{v}");
+        assert_eq!(v[0]["unaccounted"], 2, "{v}");
+    }
 }
