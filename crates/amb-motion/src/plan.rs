@@ -3,10 +3,20 @@
 //! # Problem
 //! One axis: position `p`, velocity `v`, acceleration `a`, jerk `j`, with
 //! `|v| <= v_max`, `|a| <= a_max`, `|j| <= j_max`; from a start state to a
-//! target state, both *admissible*: within the limits and such that the
-//! velocity limit is not inevitably crossed (`|v +- a|a|/(2 j_max)| <=
-//! v_max`, i.e. the start can be braked to `a = 0`, and the target can be
-//! reached from `a = 0`, without leaving `[-v_max, v_max]`).
+//! target state. The target must be *admissible*: within the limits and
+//! reachable from `a = 0` without leaving `[-v_max, v_max]` (`|v - a|a|/(2
+//! j_max)| <= v_max`). The start may be anything finite: a start outside
+//! the limits (beyond `v_max` or `a_max`, or one whose acceleration cannot
+//! be braked to zero before crossing `v_max`) is first brought back inside
+//! by a braking phase of at most two segments, with the conditions and
+//! times Ruckig uses (Berscheid & Kroeger 2021, "Jerk-limited real-time
+//! trajectory generation with arbitrary target states"); the limits hold
+//! from the end of that phase on.
+//!
+//! Every problem is solved in units where `a_max` and `j_max` are near 1
+//! (time and length units that are powers of two, so scaling is exact):
+//! the tolerances are relative, and tiny or huge limits (a `v_max` of
+//! 1e300) plan like ordinary ones.
 //!
 //! # Method (one axis, minimum time)
 //! By Pontryagin's principle the optimal jerk is bang-bang (`+-j_max`)
@@ -26,29 +36,45 @@
 //!   cruise whose length follows in closed form.
 //!
 //! Rest-to-rest the result equals the closed-form double-S minimum time
-//! (tested against an independent closed form).
+//! (tested against an independent closed form); on random problems with
+//! starts inside the limits it equals Ruckig's (tests/ruckig.rs). The root
+//! scans are numerical: a root missed by the scan or refined only to about
+//! 1e-9 is possible (see "Limits of this planner").
 //!
 //! # Synchronisation
-//! For a fixed duration `T` we use the profiles "second-order optimal
-//! transfer to a cruise velocity `v_c`, cruise, second-order optimal transfer
-//! to the target", `|v_c| <= v_max` (and `v_c = 0`, i.e. waiting, when the
-//! transfers alone reach the target). Their durations `T(v_c)` are sampled
-//! and refined into intervals; the complement, above the axis's own minimum
-//! time, are its *blocked intervals* (durations it cannot take, e.g. with a
-//! non-zero target velocity: just slower than the fastest pass, an axis
-//! would have to turn back and pass again). The synchronised duration is
-//! the earliest `T >= max_i T_min,i` outside every axis's blocked set.
+//! The valid profiles of those families are the axis's *time-extremal*
+//! profiles: their durations bound the intervals of durations the axis can
+//! take. Between two neighbouring ones (and above the last), the time-fixed
+//! problem is solved at the midpoint: where it has no solution, the
+//! interval is *blocked* (e.g. with a non-zero target velocity: just slower
+//! than the fastest pass, an axis would have to turn back and pass again).
+//! The synchronised duration is the smallest of the axes' minimum times and
+//! blocked-interval ends that is at least every minimum and in no blocked
+//! interval (as Ruckig synchronises).
 //!
-//! Where this is exact: rest-to-rest and any start/target with `a0 = a1 =
-//! 0` (the optimum passes `a = 0` and every slower duration is a cruise
-//! profile). With `a0 != 0` or `a1 != 0`, an axis whose minimum-time profile
-//! never passes `a = 0` is used as is at its own `T_min`; durations strictly
-//! between its `T_min` and the start of its cruise-profile intervals are
-//! treated as blocked, which can make the synchronised time later than the
-//! true earliest one (never infeasible).
+//! The time-fixed problem (a given duration) is solved with, in order:
+//! waiting at rest before or after the optimum (start or target at rest);
+//! the four-switch profiles `s, -s, s, -s` (two durations fixed by the end
+//! acceleration and the duration, the end velocity linear in a third, the
+//! fourth a root of the end-position error); and the cruise family
+//! (second-order transfers to `(v_c, 0)` and from it, every pattern, a
+//! cruise for the time left; `v_c` a root of the end-position error,
+//! scanned from the largest useful cruise velocity down to 1e-16 of it, so
+//! tiny moves beside long ones are found).
+//!
+//! # Limits of this planner
+//! - The time-fixed solver has no profile with acceleration plateaus other
+//!   than those of the second-order transfers, nor with reduced jerk: a
+//!   synchronised time can be missed (the next candidate is used, or the
+//!   synchronisation fails with an error); on random problems with starts
+//!   inside the limits about 1 in 900.
+//! - After a braking phase the optimum is sometimes found only to about
+//!   1e-9 or not at all (about 4 % of random problems with such a start);
+//!   where Ruckig's profile after braking is not the fastest, ours can be
+//!   shorter than Ruckig's.
 
 /// Segments in one plan at most.
-pub const MAX_SEGMENTS: usize = 8;
+pub const MAX_SEGMENTS: usize = 12;
 
 /// Per-axis limits (units of the axis: m or rad, per s, s^2, s^3). All > 0
 /// and finite.
@@ -329,17 +355,35 @@ fn roots<F: Fn(f64) -> Option<f64>>(
     {
         return;
     }
-    let mut xa = lo;
-    let mut fa = f(lo);
+    scan_points(
+        f,
+        n,
+        &|i| {
+            if i == n {
+                hi
+            } else {
+                lo + (hi - lo) * (i as f64) / (n as f64)
+            }
+        },
+        found,
+    );
+}
+
+/// Find the roots of `f` between the points `x(0), x(1), ..., x(n)`
+/// (monotonic), refining sign changes and domain edges; calls `found(x)`.
+fn scan_points<F: Fn(f64) -> Option<f64>>(
+    f: &F,
+    n: usize,
+    x: &impl Fn(usize) -> f64,
+    found: &mut impl FnMut(f64),
+) {
+    let mut xa = x(0);
+    let mut fa = f(xa);
     if fa == Some(0.0) {
-        found(lo);
+        found(xa);
     }
     for i in 1..=n {
-        let xb = if i == n {
-            hi
-        } else {
-            lo + (hi - lo) * (i as f64) / (n as f64)
-        };
+        let xb = x(i);
         let fb = f(xb);
         match (fa, fb) {
             (Some(a), Some(b)) => {
@@ -473,26 +517,323 @@ fn scan_pieces<F: Fn(f64) -> Option<f64>>(
     }
 }
 
-/// Time-optimal plan for one axis from `s0` to `s1`. No allocation.
+/// Powers of two that make a problem well scaled: time unit `a_max / j_max`
+/// and length unit `a_max^3 / j_max^2` (both rounded to a power of two, so
+/// scaling is exact), in which `a_max` and `j_max` are near 1. The search
+/// below runs in these units: its tolerances are then relative, and no
+/// limit is too small or too large for it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Scale {
+    /// log2 of the time unit.
+    et: i32,
+    /// log2 of the length unit.
+    el: i32,
+}
+
+/// `2^e` (0 or infinity outside the range of f64).
+fn pow2(e: i32) -> f64 {
+    if e > 1023 {
+        f64::INFINITY
+    } else if e < -1074 {
+        0.0
+    } else if e < -1022 {
+        2f64.powi(e + 60) * 2f64.powi(-60)
+    } else {
+        2f64.powi(e)
+    }
+}
+
+impl Scale {
+    fn new(l: &Limits) -> Self {
+        let t = (l.a_max.log2() - l.j_max.log2()).round();
+        let el = (3.0 * l.a_max.log2() - 2.0 * l.j_max.log2()).round();
+        Self {
+            et: t as i32,
+            el: el as i32,
+        }
+    }
+    /// A factor `time^k / length` with `k` = 0 (position), 1 (velocity),
+    /// 2 (acceleration), 3 (jerk): from physical to scaled units.
+    fn f(&self, k: i32) -> f64 {
+        pow2(k * self.et - self.el)
+    }
+    fn state(&self, s: State) -> State {
+        State {
+            p: s.p * self.f(0),
+            v: s.v * self.f(1),
+            a: s.a * self.f(2),
+        }
+    }
+    fn limits(&self, l: &Limits) -> Limits {
+        Limits {
+            v_max: l.v_max * self.f(1),
+            a_max: l.a_max * self.f(2),
+            j_max: l.j_max * self.f(3),
+        }
+    }
+    /// A scaled plan back in physical units, starting at `start`.
+    fn unscale(&self, p: &Plan1, start: State) -> Plan1 {
+        let (ft, fj) = (pow2(self.et), 1.0 / self.f(3));
+        let mut out = Plan1::empty(start);
+        for g in p.segments() {
+            out.push(g.duration_s * ft, g.jerk * fj);
+        }
+        out
+    }
+    fn time(&self, t: f64) -> f64 {
+        t * pow2(self.et)
+    }
+    fn scaled_time(&self, t: f64) -> f64 {
+        t * pow2(-self.et)
+    }
+}
+
+/// The braking phase of a start outside the limits, as Ruckig makes it
+/// (Berscheid & Kroeger 2021, sec. "Braking"; the same conditions and
+/// times): at most two segments (jerk `-+j_max`, then a constant
+/// acceleration at `-+a_max`) after which the state is inside the limits
+/// (`|a| <= a_max`, and `|v| <= v_max` once the acceleration is braked to
+/// zero). `eps` pads the times as Ruckig does (2.2e-14 s, in the units of
+/// `lim`). Empty when the start is inside.
+fn brake(v0: f64, a0: f64, lim: &Limits, eps: f64) -> [Segment; 2] {
+    let (vm, am, jm) = (lim.v_max, lim.a_max, lim.j_max);
+    let v_at_a_zero = |j: f64| v0 + a0 * a0 / (2.0 * j);
+    if a0 > am {
+        acceleration_brake(v0, a0, vm, -vm, am, -am, jm, eps)
+    } else if a0 < -am {
+        acceleration_brake(v0, a0, -vm, vm, -am, am, -jm, eps)
+    } else if (v0 > vm && v_at_a_zero(-jm) > -vm) || (a0 > 0.0 && v_at_a_zero(jm) > vm) {
+        velocity_brake(v0, a0, vm, -vm, -am, jm, eps)
+    } else if (v0 < -vm && v_at_a_zero(jm) < vm) || (a0 < 0.0 && v_at_a_zero(-jm) < -vm) {
+        velocity_brake(v0, a0, -vm, vm, am, -jm, eps)
+    } else {
+        [Segment::default(); 2]
+    }
+}
+
+/// `a < b ? b : a` and `b < a ? b : a`, NaN-propagating like C++'s
+/// `std::max` and `std::min` (the braking times follow Ruckig's).
+fn cmax(a: f64, b: f64) -> f64 {
+    if a < b {
+        b
+    } else {
+        a
+    }
+}
+fn cmin(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+fn v_at_t(v0: f64, a0: f64, j: f64, t: f64) -> f64 {
+    v0 + t * (a0 + j * t / 2.0)
+}
+
+/// Braking from `a0` beyond `a_max` (signs as given: `j_max < 0` mirrors).
+#[allow(clippy::too_many_arguments)]
+fn acceleration_brake(
+    v0: f64,
+    a0: f64,
+    v_max: f64,
+    v_min: f64,
+    a_max: f64,
+    a_min: f64,
+    j_max: f64,
+    eps: f64,
+) -> [Segment; 2] {
+    let t_to_a_max = (a0 - a_max) / j_max;
+    let t_to_a_zero = a0 / j_max;
+    let v_at_a_max = v_at_t(v0, a0, -j_max, t_to_a_max);
+    let v_at_a_zero = v_at_t(v0, a0, -j_max, t_to_a_zero);
+    let seg = |t0: f64, t1: f64| {
+        [
+            Segment {
+                duration_s: t0,
+                jerk: -j_max,
+            },
+            Segment {
+                duration_s: t1,
+                jerk: 0.0,
+            },
+        ]
+    };
+    if (v_at_a_zero > v_max && j_max > 0.0) || (v_at_a_zero < v_max && j_max < 0.0) {
+        velocity_brake(v0, a0, v_max, v_min, a_min, j_max, eps)
+    } else if (v_at_a_max < v_min && j_max > 0.0) || (v_at_a_max > v_min && j_max < 0.0) {
+        let t_to_v_min = -(v_at_a_max - v_min) / a_max;
+        let t_to_v_max = -a_max / (2.0 * j_max) - (v_at_a_max - v_max) / a_max;
+        seg(
+            t_to_a_max + eps,
+            cmax(cmin(t_to_v_min, t_to_v_max - eps), 0.0),
+        )
+    } else {
+        seg(t_to_a_max + eps, 0.0)
+    }
+}
+
+/// Braking a velocity that is (or will be) beyond `v_max`.
+fn velocity_brake(
+    v0: f64,
+    a0: f64,
+    v_max: f64,
+    v_min: f64,
+    a_min: f64,
+    j_max: f64,
+    eps: f64,
+) -> [Segment; 2] {
+    let t_to_a_min = (a0 - a_min) / j_max;
+    let t_to_v_max = a0 / j_max + (a0 * a0 + 2.0 * j_max * (v0 - v_max)).sqrt() / j_max.abs();
+    let t_to_v_min = a0 / j_max + (a0 * a0 / 2.0 + j_max * (v0 - v_min)).sqrt() / j_max.abs();
+    let t_min_to_v_max = cmin(t_to_v_max, t_to_v_min);
+    let (t0, t1) = if t_to_a_min < t_min_to_v_max {
+        let v_at_a_min = v_at_t(v0, a0, -j_max, t_to_a_min);
+        let with_constant_max = -(v_at_a_min - v_max) / a_min;
+        let with_constant_min = a_min / (2.0 * j_max) - (v_at_a_min - v_min) / a_min;
+        (
+            cmax(t_to_a_min - eps, 0.0),
+            cmax(cmin(with_constant_max, with_constant_min), 0.0),
+        )
+    } else {
+        (cmax(t_min_to_v_max - eps, 0.0), 0.0)
+    };
+    [
+        Segment {
+            duration_s: t0,
+            jerk: -j_max,
+        },
+        Segment {
+            duration_s: t1,
+            jerk: 0.0,
+        },
+    ]
+}
+
+/// Ruckig's padding of braking times, s.
+const BRAKE_EPS_S: f64 = 2.2e-14;
+
+/// One axis made ready for planning: limits checked, the target checked,
+/// everything scaled (see [`Scale`]) and the start braked into the limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Prepared {
+    scale: Scale,
+    /// The physical start.
+    start: State,
+    /// The braking phase (scaled; empty if the start is inside).
+    brake: Plan1,
+    /// The scaled state after braking.
+    s0: State,
+    /// The scaled target.
+    s1: State,
+    /// The scaled limits.
+    lim: Limits,
+}
+
+impl Prepared {
+    fn new(s0: State, s1: State, lim: &Limits) -> Result<Self, PlanError> {
+        check_limits(lim).map_err(PlanError)?;
+        if !(s0.p.is_finite() && s0.v.is_finite() && s0.a.is_finite()) {
+            return Err(PlanError("start: state is not finite".into()));
+        }
+        admissible(s1, lim, true).map_err(|e| PlanError(format!("target: {e}")))?;
+        let scale = Scale::new(lim);
+        let sl = scale.limits(lim);
+        let (a, b) = (scale.state(s0), scale.state(s1));
+        let finite = |s: State| s.p.is_finite() && s.v.is_finite() && s.a.is_finite();
+        if !(finite(a)
+            && finite(b)
+            && sl.v_max.is_finite()
+            && sl.v_max > 0.0
+            && pow2(scale.et).is_finite()
+            && pow2(scale.et) > 0.0)
+        {
+            return Err(PlanError(format!(
+                "the limits {lim:?} with these states give times or lengths beyond the range of f64"
+            )));
+        }
+        let segs = brake(a.v, a.a, &sl, scale.scaled_time(BRAKE_EPS_S));
+        let mut brake_plan = Plan1::empty(a);
+        brake_plan.extend(&segs);
+        let sb = brake_plan.end();
+        if !finite(sb) {
+            return Err(PlanError(format!(
+                "start {s0:?}: its braking phase leaves the range of f64"
+            )));
+        }
+        Ok(Self {
+            scale,
+            start: s0,
+            brake: brake_plan,
+            s0: sb,
+            s1: b,
+            lim: sl,
+        })
+    }
+    /// Duration of the braking phase, scaled.
+    fn brake_time(&self) -> f64 {
+        self.brake.duration_s()
+    }
+    /// A scaled plan from the braked state, in physical units with the
+    /// braking phase first.
+    fn finish(&self, p: &Plan1) -> Plan1 {
+        let mut all = self.brake;
+        all.extend(p.segments());
+        self.scale.unscale(&all, self.start)
+    }
+    /// Is a scaled plan from the braked state valid: within the limits and
+    /// ending on the target?
+    fn accepts(&self, plan: &Plan1) -> bool {
+        // Relative to one physical unit plus the values (as if unscaled).
+        let sc = &self.scale;
+        let ptol = 1e-9 * (sc.f(0) + self.s1.p.abs().max(self.s0.p.abs()));
+        let vtol = 1e-9 * (sc.f(1) + self.lim.v_max.min(1e10 * (sc.f(1) + self.s1.v.abs())));
+        let atol = 1e-9 * (sc.f(2) + self.lim.a_max);
+        validate(plan, &self.lim).is_some_and(|e| {
+            (e.p - self.s1.p).abs() <= ptol
+                && (e.v - self.s1.v).abs() <= vtol
+                && (e.a - self.s1.a).abs() <= atol
+        })
+    }
+}
+
+/// Time-optimal plan for one axis from `s0` to `s1`. A start outside the
+/// limits (beyond `v_max` or `a_max`, or unable to brake its acceleration
+/// before crossing `v_max`) is first brought back inside them by a braking
+/// phase, as Ruckig does; the target must be admissible (see
+/// [`admissible`]). No allocation.
 pub fn plan_axis(s0: State, s1: State, lim: &Limits) -> Result<Plan1, PlanError> {
-    check_limits(lim).map_err(PlanError)?;
-    admissible(s0, lim, false).map_err(|e| PlanError(format!("start: {e}")))?;
-    admissible(s1, lim, true).map_err(|e| PlanError(format!("target: {e}")))?;
+    let pr = Prepared::new(s0, s1, lim)?;
     let mut best: Option<(f64, Plan1)> = None;
-    let ptol = 1e-10 * (1.0 + s1.p.abs().max(s0.p.abs()));
+    extremals(&pr, &mut |plan| {
+        let t = plan.duration_s();
+        if best.is_none_or(|(bt, _)| t < bt) {
+            best = Some((t, plan));
+        }
+    });
+    best.map(|(_, p)| pr.finish(&p)).ok_or_else(|| {
+        PlanError(format!(
+            "no profile found from {s0:?} to {s1:?} with {lim:?} (please report: this is a planner bug)"
+        ))
+    })
+}
+
+/// Every valid profile of the families that hold the time-extremal
+/// profiles (see the module doc), from the braked state of `pr` (scaled
+/// units): the fastest of them is the optimum, and their durations bound
+/// the intervals of durations the axis can take.
+fn extremals(pr: &Prepared, out: &mut impl FnMut(Plan1)) {
+    let (s0, s1, lim) = (pr.s0, pr.s1, &pr.lim);
     let mut consider = |plan: Plan1| {
-        if let Some(e) = validate(&plan, lim) {
-            if (e.p - s1.p).abs() <= ptol && (e.v - s1.v).abs() <= 1e-9 * (1.0 + lim.v_max) {
-                let t = plan.duration_s();
-                if best.is_none_or(|(bt, _)| t < bt) {
-                    best = Some((t, plan));
-                }
-            }
+        if pr.accepts(&plan) {
+            out(plan)
         }
     };
     // Already there.
     if s0 == s1 && s0.v == 0.0 && s0.a == 0.0 {
-        return Ok(Plan1::empty(s0));
+        consider(Plan1::empty(s0));
+        return;
     }
     let (j, am, vm) = (lim.j_max, lim.a_max, lim.v_max);
     for (sg, inner) in VARIANTS {
@@ -563,12 +904,21 @@ pub fn plan_axis(s0: State, s1: State, lim: &Limits) -> Result<Plan1, PlanError>
             sg * j * (vb - s0.v) + 0.5 * (s0.a * s0.a + am * am)
         };
         let mm = (sg * s0.a).max(-am);
-        let mut br = [0.0, tmax, -q0 / (j * am), (mm * mm - q0) / (j * am)];
-        scan_pieces(&f2, &mut br, 0.0, tmax, &mut |x| {
-            if let Some(p) = build_n2(x) {
-                consider(p)
-            }
-        });
+        // In scaled units (a_max, j_max near 1) plateaus beyond a few
+        // units are long; a huge v_max allows plateaus up to 2 v_max /
+        // a_max: scan [0, 4], [4, 16], ... so the scan stays fine where the
+        // roots of ordinary moves are.
+        let mut lo = 0.0;
+        while lo < tmax {
+            let hi = if lo == 0.0 { 4.0 } else { 4.0 * lo }.min(tmax);
+            let mut br = [lo, hi, -q0 / (j * am), (mm * mm - q0) / (j * am)];
+            scan_pieces(&f2, &mut br, lo, hi, &mut |x| {
+                if let Some(p) = build_n2(x) {
+                    consider(p)
+                }
+            });
+            lo = hi;
+        }
         // Family C: cruise at +-v_max (once per direction).
         if inner {
             continue;
@@ -596,31 +946,24 @@ pub fn plan_axis(s0: State, s1: State, lim: &Limits) -> Result<Plan1, PlanError>
             }
         }
     }
-    best.map(|(_, p)| p).ok_or_else(|| {
-        PlanError(format!(
-            "no profile found from {s0:?} to {s1:?} with {lim:?} (please report: this is a planner bug)"
-        ))
-    })
 }
 
-/// Cruise-family profile for a cruise velocity `vc` (see the module doc):
-/// `(duration, plan)` if it exists.
-fn cruise_profile(s0: State, s1: State, lim: &Limits, vc: f64) -> Option<(f64, Plan1)> {
-    let pa = transfer2_best(s0.v, s0.a, vc, 0.0, lim)?;
-    let pb = transfer2_best(vc, 0.0, s1.v, s1.a, lim)?;
-    let mut p = Plan1::empty(s0);
-    p.extend(&pa);
-    p.extend(&pb);
-    let gap = s1.p - p.end().p;
-    let tc = if vc == 0.0 {
-        if gap.abs() <= 1e-12 * (1.0 + s1.p.abs()) {
-            0.0
+/// The cruise-family profile of duration `t` (scaled, from the braked
+/// state): the fastest second-order transfer to `(vc, 0)`, a cruise at `vc`
+/// for whatever time is left, the fastest transfer to the target. Returns
+/// the end-position error and the plan, if the transfers fit into `t`.
+fn cruise_for(pr: &Prepared, vc: f64, t: f64, variants: (usize, usize)) -> Option<(f64, Plan1)> {
+    let (s0, s1, lim) = (pr.s0, pr.s1, &pr.lim);
+    let pick = |k: usize, v0: f64, a0: f64, v1: f64, a1: f64| {
+        if k == VARIANTS.len() {
+            transfer2_best(v0, a0, v1, a1, lim)
         } else {
-            return None;
+            transfer2(v0, a0, v1, a1, lim, VARIANTS[k].0, VARIANTS[k].1)
         }
-    } else {
-        gap / vc
     };
+    let pa = pick(variants.0, s0.v, s0.a, vc, 0.0)?;
+    let pb = pick(variants.1, vc, 0.0, s1.v, s1.a)?;
+    let tc = t - seg_time(&pa) - seg_time(&pb);
     if tc < 0.0 {
         return None;
     }
@@ -628,284 +971,243 @@ fn cruise_profile(s0: State, s1: State, lim: &Limits, vc: f64) -> Option<(f64, P
     q.extend(&pa);
     q.push(tc, 0.0);
     q.extend(&pb);
-    validate(&q, lim)?;
-    Some((q.duration_s(), q))
+    Some((q.end().p - s1.p, q))
 }
 
-/// One interval of durations an axis can take with cruise-family profiles.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DurationInterval {
-    /// Shortest duration, s.
-    pub from_s: f64,
-    /// Longest duration, s (`f64::INFINITY` if unbounded).
-    pub to_s: f64,
-    vc_from: f64,
-    vc_to: f64,
+/// Cruise velocities tried per sign and decade between the largest useful
+/// one and 1e-16 of it (a bracketing scan; each sign change is refined).
+const CRUISE_PER_DECADE: usize = 6;
+/// Decades of cruise velocity below the largest useful one.
+const CRUISE_DECADES: usize = 16;
+/// Linear points per sign (the upper decade is scanned finer).
+const CRUISE_LINEAR: usize = 24;
+
+/// A profile of exactly `t` (scaled, from the braked state, braking not
+/// included), or `None`. The time-fixed problem: waiting at rest before or
+/// after the optimum when the start or the target is at rest; otherwise a
+/// cruise-family profile whose cruise velocity is a root of its end-position
+/// error, found over the whole range of useful cruise velocities (down to
+/// 1e-16 of the largest, so tiny moves beside long ones are found). No
+/// allocation.
+fn time_fixed(pr: &Prepared, optimal: &Plan1, t: f64) -> Option<Plan1> {
+    let t_opt = optimal.duration_s();
+    if t < t_opt {
+        return None;
+    }
+    let rest = |s: State| s.v == 0.0 && s.a == 0.0;
+    if rest(pr.s1) {
+        let mut p = *optimal;
+        p.push(t - t_opt, 0.0);
+        if pr.accepts(&p) {
+            return Some(p);
+        }
+    }
+    if rest(pr.s0) {
+        let mut p = Plan1::empty(pr.s0);
+        p.push(t - t_opt, 0.0);
+        p.extend(optimal.segments());
+        if pr.accepts(&p) {
+            return Some(p);
+        }
+    }
+    let ok = |p: &Plan1| pr.accepts(p) && (p.duration_s() - t).abs() <= 1e-12 * (1.0 + t);
+    const BEST: usize = VARIANTS.len();
+    if let Some((_, p)) = cruise_for(pr, 0.0, t, (BEST, BEST)) {
+        if ok(&p) {
+            return Some(p);
+        }
+    }
+    if let Some(p) = four_switch(pr, t) {
+        return Some(p);
+    }
+    // No velocity beyond |v0| + a_max t is reachable in t.
+    let vtop = pr.lim.v_max.min(pr.s0.v.abs() + pr.lim.a_max * t);
+    if vtop.is_nan() || vtop <= 0.0 {
+        return None;
+    }
+
+    let n_geo = CRUISE_DECADES * CRUISE_PER_DECADE;
+    let x_at = |i: usize| -> f64 {
+        // 0, then geometric up to 10^-(1/6) of vtop... then linear to vtop
+        if i == 0 {
+            0.0
+        } else if i <= n_geo {
+            vtop * 10f64.powf(-((n_geo - i + CRUISE_PER_DECADE) as f64) / CRUISE_PER_DECADE as f64)
+        } else {
+            let k = i - n_geo;
+            let lo = vtop * 0.1;
+            lo + (vtop - lo) * k as f64 / CRUISE_LINEAR as f64
+        }
+    };
+    let n = n_geo + CRUISE_LINEAR;
+    // The fastest transfers first, then every pattern of each transfer
+    // (a slower one is what stretches a profile whose acceleration passes
+    // zero between two jerk switches).
+    let mut combos = [(BEST, BEST); 1 + BEST * BEST];
+    for a in 0..BEST {
+        for b in 0..BEST {
+            combos[1 + a * BEST + b] = (a, b);
+        }
+    }
+    for variants in combos {
+        let g = |vc: f64| cruise_for(pr, vc, t, variants).map(|x| x.0);
+        for sg in [1.0, -1.0] {
+            let mut found: Option<Plan1> = None;
+            scan_points(&g, n, &|i| sg * x_at(i), &mut |vc| {
+                if found.is_none() {
+                    if let Some((_, p)) = cruise_for(pr, vc, t, variants) {
+                        if ok(&p) {
+                            found = Some(p);
+                        }
+                    }
+                }
+            });
+            if found.is_some() {
+                return found;
+            }
+        }
+    }
+    None
 }
 
-/// Durations one axis can take, beyond its minimum time.
+/// Scan points of the four-switch family.
+const FOUR_SWITCH_SCAN: usize = 64;
+
+/// The time-fixed profiles with jerk `s, -s, s, -s` (`s = +-1`, full jerk,
+/// no plateau; segments may be empty) and durations `(x, y, P - x, Q -
+/// y)`: the end acceleration and the duration fix `P` and `Q`, the end
+/// velocity is linear in `y` (so `y` follows from `x`), and `x` is a root
+/// of the end-position error. These stretch an optimum whose acceleration
+/// does not pass zero where a cruise could be put. No allocation.
+fn four_switch(pr: &Prepared, t: f64) -> Option<Plan1> {
+    let (s0, s1, lim) = (pr.s0, pr.s1, &pr.lim);
+    for sg in [1.0, -1.0] {
+        let jj = sg * lim.j_max;
+        let a_d = (s1.a - s0.a) / jj;
+        let (pp, qq) = (0.5 * (t + a_d), 0.5 * (t - a_d));
+        if pp < 0.0 || qq < 0.0 {
+            continue;
+        }
+        let build = |x: f64, y: f64| {
+            let mut p = Plan1::empty(s0);
+            p.push(x, jj);
+            p.push(y, -jj);
+            p.push((pp - x).max(0.0), jj);
+            p.push((qq - y).max(0.0), -jj);
+            p
+        };
+        let solve_y = |x: f64| -> Option<Plan1> {
+            let v_at = |y: f64| build(x, y).end().v;
+            let (c0, c1) = (v_at(0.0), v_at(qq) - v_at(0.0));
+            if c1 == 0.0 {
+                return None;
+            }
+            let y = (s1.v - c0) / c1 * qq;
+            if !(y >= 0.0 && y <= qq) {
+                return None;
+            }
+            Some(build(x, y))
+        };
+        let f = |x: f64| solve_y(x).map(|p| p.end().p - s1.p);
+        let mut found: Option<Plan1> = None;
+        roots(&f, 0.0, pp, FOUR_SWITCH_SCAN, &mut |x| {
+            if found.is_none() {
+                if let Some(p) = solve_y(x) {
+                    if pr.accepts(&p) && (p.duration_s() - t).abs() <= 1e-12 * (1.0 + t) {
+                        found = Some(p);
+                    }
+                }
+            }
+        });
+        if found.is_some() {
+            return found;
+        }
+    }
+    None
+}
+
+/// The durations one axis can take: its minimum time, and the blocked
+/// intervals above it (Berscheid & Kroeger 2021: durations between two
+/// time-extremal profiles that no profile takes, e.g. with a non-zero
+/// target velocity an axis just slower than its fastest pass would have to
+/// turn back and pass again).
+///
+/// The time-extremal profiles (the valid profiles of the families of
+/// [`plan_axis`]) bound the intervals of reachable durations; between two
+/// neighbouring ones, reachability is the same everywhere and is decided
+/// by solving the time-fixed problem at the midpoint.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AxisDurations {
     /// The time-optimal plan.
     pub optimal: Plan1,
     /// Its duration, s.
     pub t_min_s: f64,
-    /// Intervals of achievable durations (cruise family), sorted by start.
-    pub intervals: Vec<DurationInterval>,
-    s0: State,
-    s1: State,
-    lim: Limits,
+    /// Open intervals of durations above `t_min_s` the axis cannot take, s
+    /// (`to` may be infinite).
+    pub blocked_s: Vec<(f64, f64)>,
+    pr: Prepared,
+    /// Time-extremal profiles: total scaled duration (braking included)
+    /// and the scaled plan from the braked state, by duration.
+    extremal: Vec<(f64, Plan1)>,
 }
-
-/// Grid points per sign of the cruise velocity.
-const GRID: usize = 48;
 
 impl AxisDurations {
     /// Analyse one axis.
     pub fn new(s0: State, s1: State, lim: &Limits) -> Result<Self, PlanError> {
-        let optimal = plan_axis(s0, s1, lim)?;
-        let t_min_s = optimal.duration_s();
-        let mut intervals = Vec::new();
-        let tf = |vc: f64| cruise_profile(s0, s1, lim, vc).map(|x| x.0);
-        if let Some((t0, _)) = cruise_profile(s0, s1, lim, 0.0) {
-            intervals.push(DurationInterval {
-                from_s: t0,
-                to_s: f64::INFINITY,
-                vc_from: 0.0,
-                vc_to: 0.0,
-            });
-        }
-        for sg in [1.0f64, -1.0] {
-            let xs: Vec<f64> = (1..=GRID)
-                .map(|k| sg * lim.v_max * ((k as f64) / (GRID as f64)).powi(2))
-                .collect();
-            let ts: Vec<Option<f64>> = xs.iter().map(|&x| tf(x)).collect();
-            let mut k = 0;
-            while k < GRID {
-                if ts[k].is_none() {
-                    k += 1;
-                    continue;
-                }
-                let k0 = k;
-                while k < GRID && ts[k].is_some() {
-                    k += 1;
-                }
-                let k1 = k - 1;
-                // Points of the piece, with refined edges.
-                let mut pts: Vec<(f64, f64)> = (k0..=k1).map(|i| (xs[i], ts[i].unwrap())).collect();
-                let inner_edge = if k0 > 0 {
-                    Some(edge(&tf, xs[k0], xs[k0 - 1]))
-                } else {
-                    // towards vc = 0
-                    let tiny = sg * lim.v_max * 1e-12;
-                    match tf(tiny) {
-                        Some(t) => Some((tiny, t)),
-                        None => Some(edge(&tf, xs[0], tiny)),
-                    }
-                };
-                if let Some(e) = inner_edge {
-                    pts.insert(0, e);
-                }
-                if k1 + 1 < GRID {
-                    pts.push(edge(&tf, xs[k1], xs[k1 + 1]));
-                }
-                let unbounded = k0 == 0 && tf(sg * lim.v_max * 1e-12).is_some();
-                let (mut imin, mut imax) = (0, 0);
-                for (i, p) in pts.iter().enumerate() {
-                    if p.1 < pts[imin].1 {
-                        imin = i;
-                    }
-                    if p.1 > pts[imax].1 {
-                        imax = i;
-                    }
-                }
-                let (vmin, tmin) = golden(&tf, &pts, imin, true);
-                let (vmax, tmax) = if unbounded {
-                    (pts[0].0, f64::INFINITY)
-                } else {
-                    golden(&tf, &pts, imax, false)
-                };
-                intervals.push(DurationInterval {
-                    from_s: tmin,
-                    to_s: tmax,
-                    vc_from: vmin,
-                    vc_to: vmax,
-                });
+        let pr = Prepared::new(s0, s1, lim)?;
+        let tb = pr.brake_time();
+        let mut extremal = Vec::new();
+        extremals(&pr, &mut |p| extremal.push((tb + p.duration_s(), p)));
+        extremal.sort_by(|a, b| a.0.total_cmp(&b.0));
+        extremal.dedup_by(|b, a| b.0 - a.0 <= 1e-10 * (1.0 + a.0));
+        let Some(&(t0, opt)) = extremal.first() else {
+            return Err(PlanError(format!(
+                "no profile found from {s0:?} to {s1:?} with {lim:?} (please report: this is a planner bug)"
+            )));
+        };
+        let mut blocked = Vec::new();
+        for k in 0..extremal.len() {
+            let lo = extremal[k].0;
+            let (hi, probe) = match extremal.get(k + 1) {
+                Some(e) => (e.0, 0.5 * (lo + e.0)),
+                None => (f64::INFINITY, 2.0 * lo + 1.0),
+            };
+            if time_fixed(&pr, &opt, probe - tb).is_none() {
+                blocked.push((pr.scale.time(lo), pr.scale.time(hi)));
             }
         }
-        intervals.sort_by(|a, b| a.from_s.total_cmp(&b.from_s));
         Ok(Self {
-            optimal,
-            t_min_s,
-            intervals,
-            s0,
-            s1,
-            lim: *lim,
+            optimal: pr.finish(&opt),
+            t_min_s: pr.scale.time(t0),
+            blocked_s: blocked,
+            pr,
+            extremal,
         })
     }
 
-    /// Can the axis take exactly `t_s`? (cruise family or its optimum)
-    pub fn can_take(&self, t_s: f64) -> bool {
-        self.is_optimal_time(t_s)
-            || self
-                .intervals
-                .iter()
-                .any(|i| t_s >= i.from_s && t_s <= i.to_s)
+    /// Is `t_s` below the minimum or inside a blocked interval?
+    pub fn is_blocked(&self, t_s: f64) -> bool {
+        t_s < self.t_min_s || self.blocked_s.iter().any(|&(a, b)| a < t_s && t_s < b)
     }
 
-    fn is_optimal_time(&self, t_s: f64) -> bool {
-        (t_s - self.t_min_s).abs() <= 1e-12 * (1.0 + self.t_min_s)
+    /// Durations worth trying for synchronisation: the minimum and the
+    /// upper ends of the blocked intervals, s.
+    fn candidates(&self) -> impl Iterator<Item = f64> + '_ {
+        std::iter::once(self.t_min_s)
+            .chain(self.blocked_s.iter().map(|b| b.1).filter(|t| t.is_finite()))
     }
 
-    /// Earliest achievable duration `>= t_s`.
-    pub fn next_from(&self, t_s: f64) -> Option<f64> {
-        if self.can_take(t_s) {
-            return Some(t_s);
-        }
-        let mut best = if self.t_min_s > t_s {
-            Some(self.t_min_s)
-        } else {
-            None
-        };
-        for i in &self.intervals {
-            if i.from_s > t_s && best.is_none_or(|b| i.from_s < b) {
-                best = Some(i.from_s);
-            }
-        }
-        best
-    }
-
-    /// Blocked intervals above the minimum time, s: durations in `(from,
-    /// to)` the axis cannot take.
-    pub fn blocked(&self) -> Vec<(f64, f64)> {
-        let mut out = Vec::new();
-        let mut reach = self.t_min_s;
-        for i in &self.intervals {
-            if i.to_s <= reach {
-                continue;
-            }
-            if i.from_s > reach * (1.0 + 1e-12) + 1e-15 {
-                out.push((reach, i.from_s));
-            }
-            reach = reach.max(i.to_s);
-        }
-        if reach.is_finite() {
-            out.push((reach, f64::INFINITY));
-        }
-        out
-    }
-
-    /// A plan of exactly `t_s` (within 1e-9 s), if the axis can take it.
+    /// A plan of exactly `t_s` (to rounding), if the axis can take it.
     pub fn plan_for(&self, t_s: f64) -> Option<Plan1> {
-        if self.is_optimal_time(t_s) {
-            return Some(self.optimal);
-        }
-        let tf = |vc: f64| cruise_profile(self.s0, self.s1, &self.lim, vc).map(|x| x.0 - t_s);
-        for i in &self.intervals {
-            if !(t_s >= i.from_s && t_s <= i.to_s) {
-                continue;
-            }
-            if i.vc_from == 0.0 && i.vc_to == 0.0 {
-                // wait at vc = 0: put the extra time into the cruise
-                let (t0, p) = cruise_profile(self.s0, self.s1, &self.lim, 0.0)?;
-                return Some(stretch_zero_cruise(p, t_s - t0));
-            }
-            let fa = tf(i.vc_from)?;
-            if fa.abs() <= 1e-12 * (1.0 + t_s) {
-                return cruise_profile(self.s0, self.s1, &self.lim, i.vc_from).map(|x| x.1);
-            }
-            let (xb, fb) = if i.to_s.is_infinite() {
-                // walk towards vc = 0 until the duration exceeds t_s
-                let mut x = i.vc_from;
-                let mut fx = fa;
-                for _ in 0..200 {
-                    if fx > 0.0 {
-                        break;
-                    }
-                    x *= 0.5;
-                    fx = tf(x)?;
-                }
-                (x, fx)
-            } else {
-                (i.vc_to, tf(i.vc_to)?)
-            };
-            if fb.abs() <= 1e-12 * (1.0 + t_s) {
-                return cruise_profile(self.s0, self.s1, &self.lim, xb).map(|x| x.1);
-            }
-            if fa * fb > 0.0 {
-                continue;
-            }
-            let x = refine(&tf, i.vc_from, fa, xb, fb);
-            if let Some((t, p)) = cruise_profile(self.s0, self.s1, &self.lim, x) {
-                if (t - t_s).abs() <= 1e-9 {
-                    return Some(p);
-                }
+        let ts = self.pr.scale.scaled_time(t_s);
+        for (d, p) in &self.extremal {
+            if (ts - d).abs() <= 1e-12 * (1.0 + d) {
+                return Some(self.pr.finish(p));
             }
         }
-        None
+        let opt = self.extremal[0].1;
+        time_fixed(&self.pr, &opt, ts - self.pr.brake_time()).map(|p| self.pr.finish(&p))
     }
-}
-
-/// Insert `extra` seconds of zero-velocity waiting into a `vc = 0` profile.
-fn stretch_zero_cruise(p: Plan1, extra: f64) -> Plan1 {
-    // The cruise-family profile is [pa (3), cruise, pb (3)] with empty
-    // segments dropped; the wait goes where the velocity and acceleration
-    // are both zero: after the first part.
-    let mut out = Plan1::empty(p.start);
-    let mut s = p.start;
-    let mut done = false;
-    for g in p.segments() {
-        if !done && s.v.abs() <= 1e-12 && s.a.abs() <= 1e-12 && g.jerk != 0.0 && out.len > 0 {
-            out.push(extra, 0.0);
-            done = true;
-        }
-        out.push(g.duration_s, g.jerk);
-        s = step(s, g.duration_s, g.jerk);
-    }
-    if !done {
-        if p.start.v == 0.0 && p.start.a == 0.0 {
-            let mut o2 = Plan1::empty(p.start);
-            o2.push(extra, 0.0);
-            o2.extend(p.segments());
-            return o2;
-        }
-        out.push(extra, 0.0);
-    }
-    out
-}
-
-/// Golden-section refinement of a sampled extreme at `pts[i]`.
-fn golden<F: Fn(f64) -> Option<f64>>(f: &F, pts: &[(f64, f64)], i: usize, min: bool) -> (f64, f64) {
-    let sgn = if min { 1.0 } else { -1.0 };
-    let (mut a, mut b) = (
-        pts[i.saturating_sub(1)].0,
-        pts[(i + 1).min(pts.len() - 1)].0,
-    );
-    let mut best = pts[i];
-    let g = 0.618_033_988_749_894_9;
-    for _ in 0..60 {
-        let x1 = b - g * (b - a);
-        let x2 = a + g * (b - a);
-        let (f1, f2) = (f(x1), f(x2));
-        for (x, fx) in [(x1, f1), (x2, f2)] {
-            if let Some(v) = fx {
-                if sgn * v < sgn * best.1 {
-                    best = (x, v);
-                }
-            }
-        }
-        match (f1, f2) {
-            (Some(u), Some(w)) if sgn * u < sgn * w => b = x2,
-            (Some(_), Some(_)) => a = x1,
-            (Some(_), None) => b = x2,
-            (None, Some(_)) => a = x1,
-            (None, None) => break,
-        }
-        if (b - a).abs() <= 1e-15 * (a.abs() + b.abs()) {
-            break;
-        }
-    }
-    best
 }
 
 /// A synchronised multi-axis plan.
@@ -917,7 +1219,8 @@ pub struct SyncPlan {
     pub axis_min_s: Vec<f64>,
     /// Per-axis plans, each lasting `duration_s`.
     pub plans: Vec<Plan1>,
-    /// Per-axis blocked duration intervals above its minimum, s.
+    /// Per-axis blocked duration intervals above its minimum, s (open
+    /// intervals; the upper end may be infinite).
     pub blocked_s: Vec<Vec<(f64, f64)>>,
 }
 
@@ -932,7 +1235,10 @@ pub struct AxisTask {
     pub limits: Limits,
 }
 
-/// Plan several axes to arrive together at the earliest common duration.
+/// Plan several axes to arrive together at the earliest common duration:
+/// the smallest of the axes' minimum times and blocked-interval ends that
+/// is at least every axis's minimum and inside no axis's blocked interval
+/// (as Ruckig synchronises).
 pub fn plan_sync(tasks: &[AxisTask]) -> Result<SyncPlan, PlanError> {
     let mut axes = Vec::with_capacity(tasks.len());
     for (i, t) in tasks.iter().enumerate() {
@@ -941,45 +1247,36 @@ pub fn plan_sync(tasks: &[AxisTask]) -> Result<SyncPlan, PlanError> {
                 .map_err(|e| PlanError(format!("dof {i}: {e}")))?,
         );
     }
-    let mut t = axes.iter().map(|a| a.t_min_s).fold(0.0, f64::max);
-    'outer: for _ in 0..1000 {
-        for (i, a) in axes.iter().enumerate() {
-            match a.next_from(t) {
-                Some(n) if n == t => {}
-                Some(n) => {
-                    t = n;
-                    continue 'outer;
-                }
-                None => {
-                    return Err(PlanError(format!(
-                        "dof {i}: no duration >= {t} s is reachable"
-                    )))
-                }
-            }
+    let t_max = axes.iter().map(|a| a.t_min_s).fold(0.0, f64::max);
+    let mut cands: Vec<f64> = axes
+        .iter()
+        .flat_map(|a| a.candidates())
+        .filter(|&t| t >= t_max)
+        .collect();
+    cands.sort_by(f64::total_cmp);
+    'next: for &t in &cands {
+        if axes.iter().any(|a| a.is_blocked(t)) {
+            continue;
         }
-        // every axis can take t
         let mut plans = Vec::with_capacity(axes.len());
-        for a in axes.iter() {
+        for a in &axes {
             match a.plan_for(t) {
                 Some(p) => plans.push(p),
-                None => {
-                    t = t * (1.0 + 1e-12) + 1e-12;
-                    continue 'outer;
-                }
+                None => continue 'next,
             }
         }
         return Ok(SyncPlan {
             duration_s: t,
             axis_min_s: axes.iter().map(|a| a.t_min_s).collect(),
             plans,
-            blocked_s: axes.iter().map(|a| a.blocked()).collect(),
+            blocked_s: axes.iter().map(|a| a.blocked_s.clone()).collect(),
         });
     }
-    Err(PlanError(
-        "synchronisation did not converge (please report)".into(),
-    ))
+    Err(PlanError(format!(
+        "no common duration >= {t_max} s found for the {} dofs (please report: this is a planner bug)",
+        axes.len()
+    )))
 }
-
 /// A piecewise-constant-jerk trajectory of any length (concatenated plans),
 /// starting at its own t = 0: used by motion files (moves, trapezoidal
 /// pulses).

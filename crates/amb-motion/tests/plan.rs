@@ -412,24 +412,45 @@ fn blocked_interval_defers_synchronisation_past_the_slowest_axis() {
     }
 }
 
+/// Issue 19: a start that cannot be braked within v_max (or beyond v_max
+/// or a_max) is braked first, as Ruckig does, then planned; a target
+/// outside the limits is still refused, with a reason.
 #[test]
-fn inadmissible_states_are_refused_with_a_reason() {
+fn a_start_outside_the_limits_is_braked_first_and_a_bad_target_refused() {
     let l = Limits {
         v_max: 1.0,
         a_max: 2.0,
         j_max: 10.0,
     };
-    let e = plan_axis(
+    for s0 in [
         State {
             p: 0.0,
             v: 0.95,
             a: 2.0,
         },
-        State::default(),
-        &l,
-    )
-    .unwrap_err();
-    assert!(e.0.contains("cannot be braked"), "{e}");
+        State {
+            p: 0.0,
+            v: 3.0,
+            a: 0.0,
+        },
+        State {
+            p: 0.0,
+            v: -0.5,
+            a: -5.0,
+        },
+    ] {
+        let p = plan_axis(s0, State::default(), &l).unwrap_or_else(|e| panic!("{s0:?}: {e}"));
+        let e = p.end();
+        assert!(
+            e.p.abs() < 1e-9 && e.v.abs() < 1e-9 && e.a.abs() < 1e-9,
+            "{s0:?}: {e:?}"
+        );
+        // jerk always within its limit
+        assert!(p
+            .segments()
+            .iter()
+            .all(|g| g.jerk.abs() <= l.j_max * (1.0 + 1e-12)));
+    }
     let e = plan_axis(
         State::default(),
         State {
@@ -441,6 +462,63 @@ fn inadmissible_states_are_refused_with_a_reason() {
     )
     .unwrap_err();
     assert!(e.0.contains("exceeds v_max"), "{e}");
+}
+
+/// Issue 19: a tiny rest-to-rest move beside a long one synchronises at
+/// the long one's time (Ruckig: 1.7 s; the grid of cruise velocities
+/// found no duration for it).
+#[test]
+fn a_tiny_move_beside_a_long_one_synchronises_at_the_long_ones_time() {
+    let out = amb_motion::plan_command(
+        r#"{"dofs":[{"p0":0,"v0":0,"a0":0,"p1":1,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10},
+                    {"p0":0,"v0":0,"a0":0,"p1":5e-6,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10}]}"#,
+        None,
+    )
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        (v["duration_s"].as_f64().unwrap() - 1.7).abs() < 1e-12,
+        "{out}"
+    );
+}
+
+/// Issue 19: a huge v_max (above about 6.6e55 it gave "no profile found")
+/// and tiny limits plan like ordinary ones.
+#[test]
+fn huge_and_tiny_limits_still_plan() {
+    let rest = State::default();
+    let target = State {
+        p: 1.0,
+        v: 0.0,
+        a: 0.0,
+    };
+    let base = Limits {
+        v_max: 1e3,
+        a_max: 2.0,
+        j_max: 10.0,
+    };
+    let t_base = plan_axis(rest, target, &base).unwrap().duration_s();
+    for v_max in [1e56, 1e100, 1e300] {
+        let l = Limits { v_max, ..base };
+        let t = plan_axis(rest, target, &l)
+            .unwrap_or_else(|e| panic!("v_max {v_max}: {e}"))
+            .duration_s();
+        assert!(
+            (t - t_base).abs() <= 1e-12 * t_base,
+            "v_max {v_max}: {t} vs {t_base}"
+        );
+    }
+    // everything 1e-150 of a normal problem: a time of 1 s stays 1 s when
+    // lengths shrink by the same factor
+    let k = 1e-150;
+    let l = Limits {
+        v_max: base.v_max * k,
+        a_max: base.a_max * k,
+        j_max: base.j_max * k,
+    };
+    let tiny = State { p: k, ..rest };
+    let t = plan_axis(rest, tiny, &l).unwrap().duration_s();
+    assert!((t - t_base).abs() <= 1e-12 * t_base, "{t} vs {t_base}");
 }
 
 #[test]
