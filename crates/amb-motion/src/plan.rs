@@ -1396,6 +1396,13 @@ pub fn plan_command(
             },
         });
     }
+    // What the input can be refused for (bad limits, a target outside
+    // them) is told apart from what the planner cannot solve.
+    for (i, t) in tasks.iter().enumerate() {
+        check_limits(&t.limits).map_err(|e| bad(&format!("dofs[{i}]: {e}")))?;
+        admissible(t.target, &t.limits, true)
+            .map_err(|e| bad(&format!("dofs[{i}]: target: {e}")))?;
+    }
     let sp = plan_sync(&tasks).map_err(|e| PlanCommandError::new(NoPlan, e.0))?;
     let mut out_dofs: Vec<Value> = sp
         .axis_min_s
@@ -1441,10 +1448,12 @@ pub enum PlanCommandErrorKind {
     /// The input is not JSON.
     NotJson,
     /// JSON, but not the documented problem (a key missing or unknown, a
-    /// value not a finite number).
+    /// value not a finite number, a limit not positive, a target outside
+    /// the limits).
     BadProblem,
-    /// A well-formed problem the planner cannot solve (limits not
-    /// positive, a target it cannot reach).
+    /// A valid problem the planner found no plan for (times or lengths
+    /// beyond the range of f64, or a gap of the planner: see the module
+    /// doc's "Limits of this planner").
     NoPlan,
     /// The `--sample` step is not positive or gives too many samples.
     BadSample,

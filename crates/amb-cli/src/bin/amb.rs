@@ -166,12 +166,27 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => return amb_cli::dynamics::sweep_main(*a),
         Cmd::CanLoad(a) => return can_load(a),
         Cmd::Motion(MotionCmd::Plan { sample }) => {
+            use amb_motion::PlanCommandErrorKind as K;
             let mut input = String::new();
-            let r = std::io::stdin()
-                .read_to_string(&mut input)
-                .map_err(anyhow::Error::from)
-                .and_then(|_| amb_motion::plan_command(&input, sample).map_err(anyhow::Error::msg));
-            r.map(|j| println!("{j}"))
+            if let Err(e) = std::io::stdin().read_to_string(&mut input) {
+                // not UTF-8 (or unreadable): bad input like malformed JSON
+                eprintln!("amb: error: input is not readable text: {e}");
+                return ExitCode::from(ExitKind::BadInput.code());
+            }
+            match amb_motion::plan_command(&input, sample) {
+                Ok(j) => {
+                    println!("{j}");
+                    Ok(())
+                }
+                Err(e) => {
+                    eprintln!("amb: error: {e}");
+                    let kind = match e.kind() {
+                        K::NoPlan => ExitKind::Infeasible,
+                        _ => ExitKind::BadInput,
+                    };
+                    return ExitCode::from(kind.code());
+                }
+            }
         }
         Cmd::Motion(MotionCmd::Check { motion, platform }) => {
             match amb_config::platform::check_files(
