@@ -648,3 +648,38 @@ fn fifos_devices_and_oversized_models_are_refused_before_anything_is_read_or_bui
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("0..=99"));
 }
+
+/// A plant stopped (SIGSTOP) for 7 s: the controller gives up on it after
+/// 5 s of silence, the launcher stops the plant and still prints the
+/// summary, naming the controller's exit; exit 5.
+#[test]
+fn a_plant_stopped_for_7_s_ends_the_run_with_a_summary_and_exit_5() {
+    let _serial = serial();
+    let dir = claims("sigstop");
+    let launcher = start(
+        &[
+            "--link",
+            "iceoryx2",
+            "--mode",
+            "realtime",
+            "--duration",
+            "20",
+            "--instance",
+            "frozen",
+        ],
+        &dir,
+    );
+    let plant = child_pid(launcher.id(), "plant").unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(plant, "STOP");
+    std::thread::sleep(Duration::from_secs(7));
+    signal(plant, "CONT");
+    let (code, v, err) = finish(launcher);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("the plant went silent"), "{err}");
+    assert_eq!(v["died"]["process"], "controller", "{v}");
+    assert_eq!(v["died"]["exit_code"], 5, "{v}");
+    assert!(v["steps"].as_u64().unwrap() > 10_000, "{v}");
+    assert_eq!(v["plant"]["interrupted"], true, "{v}");
+    assert_eq!(files_in(&dir), Vec::<String>::new());
+}

@@ -31,14 +31,15 @@ pub fn check_dbc(p: &Profile, dbc: &str) -> Result<(), DbcMismatch> {
 
 /// Checks the codec's own DBC (`configs/can/amb.dbc`: the sample and
 /// command frames of both presets, [`CanLayout::CLASSIC`] and
-/// [`CanLayout::FD`], sent by `AMB_PLANT` and `AMB_CTRL`, no status frames)
-/// at `scaling`, as [`check_dbc`] checks a profile's.
+/// [`CanLayout::FD`], sent by `AMB_PLANT` and `AMB_CTRL`, with the board
+/// status and controller heartbeat frames) at `scaling`, as [`check_dbc`]
+/// checks a profile's.
 pub fn check_codec_dbc(scaling: Scaling, dbc: &str) -> Result<(), DbcMismatch> {
     let e = Expect {
         layouts: &[CanLayout::CLASSIC, CanLayout::FD],
         scaling,
         board_node: "AMB_PLANT",
-        status: false,
+        status: true,
     };
     check(&e, dbc).map_err(DbcMismatch)
 }

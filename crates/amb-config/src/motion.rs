@@ -750,6 +750,20 @@ fn replay(mut t: Tab<'_>, rest: V3, origin: &str) -> R<Motion> {
                         format!("value \"{x}\" is not a finite number"),
                     )
                 })?;
+            // Poses of a real base: positions within +-1 km, angles within
+            // +-360 deg (a log is unwrapped by the tool that wrote it).
+            let (lim, unit) = match i {
+                0 => (1e7, "s"),
+                1..=3 => (1e3, "m"),
+                _ => (360.0, "deg"),
+            };
+            if v.abs() > lim {
+                return Err(err(
+                    &cf,
+                    &format!("line {}.{}", n + 1, CSV_HEADER[i]),
+                    format!("value {x} is out of range (allowed -{lim} ..= {lim} {unit})"),
+                ));
+            }
             data[i].push(if i >= 4 { v.to_radians() } else { v });
         }
         let k = data[0].len();

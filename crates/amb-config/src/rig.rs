@@ -253,8 +253,16 @@ impl RawTouchdown {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawEnvironment {
-    #[serde(default = "default_gravity")]
+    #[serde(default = "default_gravity", deserialize_with = "exactly_three")]
     gravity_b_m_s2: [f64; 3],
+}
+
+/// Three numbers, no more: serde's arrays take the first three of a longer
+/// list and ignore the rest.
+fn exactly_three<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let v: Vec<f64> = Deserialize::deserialize(d)?;
+    <[f64; 3]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::invalid_length(v.len(), &"3 values (x, y, z in m/s^2)"))
 }
 
 impl Default for RawEnvironment {

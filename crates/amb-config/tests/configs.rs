@@ -317,3 +317,21 @@ fn cog_example_maps_to_the_parameters() {
     assert_eq!(c.schedule.points[2].axial.kd, 1.0);
     assert_eq!(c.schedule.points[0].radial.kp, 1.0);
 }
+
+/// A gravity vector of 4 values was taken as its first 3: now refused,
+/// naming the key and how many values it needs.
+#[test]
+fn a_gravity_vector_of_four_values_is_refused() {
+    let t = seed_rig_text().replace(
+        "gravity_b_m_s2 = [-9.81, 0.0, 0.0]",
+        "gravity_b_m_s2 = [-9.81, 0.0, 0.0, 1.0]",
+    );
+    assert!(t.contains("1.0]"), "the seed rig's gravity line changed");
+    let e = parse_rig(&t, "r.toml").unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("gravity_b_m_s2"), "{msg}");
+    assert!(
+        msg.contains("invalid length 4") && msg.contains("3 values"),
+        "{msg}"
+    );
+}

@@ -13,7 +13,8 @@ pub enum ExitKind {
     /// 0: the run or check finished and met its criteria.
     Ok = 0,
     /// 1: the run finished but its criteria failed (a board check, pulse
-    /// or levitation step that did not pass).
+    /// or levitation step that did not pass; a run with no fault asked
+    /// for whose rotor ended up on its touchdown bearings).
     CriteriaFailed = 1,
     /// 2: bad input: arguments, files, a configuration refused before
     /// anything started (file, key, value and what is allowed on stderr).
@@ -52,11 +53,11 @@ impl ExitKind {
     pub fn meaning(self) -> &'static str {
         match self {
             ExitKind::Ok => "ok",
-            ExitKind::CriteriaFailed => "the run's criteria failed (a board check, pulse or levitation step)",
-            ExitKind::BadInput => "bad input: arguments or files (the message names file, key, value and what is allowed)",
+            ExitKind::CriteriaFailed => "the run's criteria failed (a board check, pulse or levitation step; a rotor on its TDBs with no fault asked for)",
+            ExitKind::BadInput => "bad input: arguments or files (the message names file, key, value and what is allowed); an instance or CAN bus another rig holds",
             ExitKind::BlowUp => "the plant blew up (NaN, infinity, past the air gap); the summary is still printed",
-            ExitKind::Infeasible => "infeasible request (a motion beyond the platform's limits)",
-            ExitKind::PeerOrLink => "the other process died or did not answer, or a link failed",
+            ExitKind::Infeasible => "infeasible request (a motion beyond the platform's limits, a plan the planner cannot find)",
+            ExitKind::PeerOrLink => "the other process died (the summary says which and how) or did not answer, or a link failed",
             ExitKind::System => "the machine refused (a file not written, a process not started)",
         }
     }

@@ -431,3 +431,30 @@ fn move_reaches_its_poses_and_returns_to_rest() {
     }
     assert!((peak - 10.0).abs() < 1e-6, "peak roll {peak}");
 }
+
+/// A replayed rotation of 1e30 degrees was accepted: angles beyond +-360
+/// deg and positions beyond +-1 km are refused, naming the CSV line and
+/// column.
+#[test]
+fn a_replay_with_an_absurd_rotation_is_refused() {
+    let dir = std::env::temp_dir().join(format!("amb-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("m.toml"),
+        "name = \"m\"\n[replay]\ncsv = \"m.csv\"\ncentre_i_m = [0.0, 0.0, 0.0]\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("m.csv"),
+        "t_s,x_m,y_m,z_m,rx_deg,ry_deg,rz_deg\n0,0,0,0,0,0,0\n1,0,0,0,1e30,0,0\n",
+    )
+    .unwrap();
+    let e = amb_config::load_motion(&dir.join("m.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("line 3.rx_deg") && e.contains("allowed -360 ..= 360 deg"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
