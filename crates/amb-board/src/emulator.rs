@@ -127,6 +127,7 @@ pub fn emulate(
     plant.rest_on_touchdown_bearings()?;
     cfg.max_coil_counts = cfg.max_coil_counts.min(p.max_coil_counts());
     cfg.status_interval = p.board_status_interval();
+    cfg.heartbeat_timeout_ticks = p.heartbeat_timeout_periods();
     Ok(())
 }
 

@@ -203,6 +203,12 @@ impl Profile {
         periods(self.controller_heartbeat_period_ms, self.loop_rate_hz)
     }
 
+    /// The board's controller-heartbeat timeout in loop periods (at
+    /// least 1).
+    pub fn heartbeat_timeout_periods(&self) -> u64 {
+        periods(self.controller_heartbeat_timeout_ms, self.loop_rate_hz)
+    }
+
     /// The rig as this board runs it: the loop rate (with the plant's
     /// sub-steps scaled to keep its integration step), the board's scaling
     /// and command watchdog. Checked again as a rig (errors name the

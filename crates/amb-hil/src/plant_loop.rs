@@ -77,6 +77,13 @@ pub struct PlantLoopConfig {
     /// bearings in the record (a free fall through a 0.25 mm clearance
     /// takes 7 ms). 0: end at once.
     pub landing_ticks: u64,
+    /// The board's controller-heartbeat timeout, ticks (a board profile's
+    /// `heartbeat.controller_heartbeat_timeout_ms`): once a heartbeat has
+    /// been seen, this many ticks without a new one switch the amplifiers
+    /// off, as the command watchdog does; they come on again with the next
+    /// valid command once heartbeats come again. 0: not watched (links
+    /// without status frames have none).
+    pub heartbeat_timeout_ticks: u64,
 }
 
 impl PlantLoopConfig {
@@ -125,6 +132,7 @@ impl Default for PlantLoopConfig {
             events: None,
             status_interval: 100,
             landing_ticks: 0,
+            heartbeat_timeout_ticks: 0,
         }
     }
 }
@@ -156,6 +164,9 @@ pub struct WatchdogReport {
     pub longest_off_ticks: u64,
     /// Amplifiers off at the end of the run.
     pub off_at_end: bool,
+    /// Of the trips, those of the controller-heartbeat timeout
+    /// ([`PlantLoopConfig::heartbeat_timeout_ticks`]).
+    pub heartbeat_trips: u64,
 }
 
 /// What the plant loop measured.
@@ -302,6 +313,9 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut end_sample: Option<SensorSample> = None;
     // Set at a stop request: the last tick of the landing that follows.
     let mut landing_until: Option<u64> = None;
+    // Controller heartbeats: how many so far, and the tick the last came.
+    let mut heartbeats = 0u64;
+    let mut heartbeat_tick: Option<u64> = None;
     let mut k: u64 = 0;
     while k < steps {
         let mut row = TraceRow::default();
@@ -460,12 +474,23 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                 fresh = true;
             }
         }
+        // The controller's heartbeat, where the link carries one.
+        let mut heartbeat_lost = false;
+        if cfg.heartbeat_timeout_ticks > 0 {
+            if let Some(p) = link.peer_status() {
+                if p.received > heartbeats {
+                    heartbeats = p.received;
+                    heartbeat_tick = Some(k);
+                }
+            }
+            heartbeat_lost = heartbeat_tick.is_some_and(|t| k - t > cfg.heartbeat_timeout_ticks);
+        }
         // Command watchdog (real-time: counted in on-time ticks; lockstep:
         // tripped above when the controller stopped answering).
         if fresh {
             armed = true;
             silent_ticks = 0;
-            if amps_off && applied.flags & command_flags::ENABLE != 0 {
+            if amps_off && !heartbeat_lost && applied.flags & command_flags::ENABLE != 0 {
                 amps_off = false;
                 plant.set_amplifiers_off(false);
                 let spell = k - off_since;
@@ -479,11 +504,12 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         } else if armed && k > 0 && (on_time || silent_ticks == u64::MAX) {
             silent_ticks = silent_ticks.saturating_add(1);
         }
-        if armed
-            && !amps_off
-            && cfg.watchdog_periods > 0
-            && silent_ticks >= cfg.watchdog_periods as u64
-        {
+        let command_lost =
+            armed && cfg.watchdog_periods > 0 && silent_ticks >= cfg.watchdog_periods as u64;
+        if !amps_off && (command_lost || heartbeat_lost) {
+            if heartbeat_lost && !command_lost {
+                rep.watchdog.heartbeat_trips += 1;
+            }
             amps_off = true;
             off_since = k;
             plant.set_amplifiers_off(true);

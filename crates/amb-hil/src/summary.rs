@@ -134,6 +134,7 @@ pub fn plant(rep: &PlantLoopReport, trace: &TraceSummary, rt: &str) -> Value {
             "off_ticks": rep.watchdog.off_ticks,
             "longest_off_ticks": rep.watchdog.longest_off_ticks,
             "off_at_end": rep.watchdog.off_at_end,
+            "heartbeat_trips": rep.watchdog.heartbeat_trips,
         },
         "faults": rep.faults.iter().map(|f| json!({
             "kind": f.kind.name(),
