@@ -40,6 +40,21 @@ fn tmp(name: &str) -> std::path::PathBuf {
     d.join(name)
 }
 
+/// A 4 s run over iceoryx2 in `mode` whose controller is killed at 1 s and
+/// restarted at 2 s: its summary and trace file.
+fn kill_and_restart(mode: &str) -> (Value, std::path::PathBuf) {
+    let trace = tmp(&format!("kill-restart-{mode}.csv"));
+    let t = trace.to_str().unwrap();
+    let faults = ["--fault", "kill-ctrl@1", "--fault", "restart-ctrl@2"];
+    let v = hil(
+        "iceoryx2",
+        mode,
+        "4",
+        &[&faults[..], &["--trace", t]].concat(),
+    );
+    (v, trace)
+}
+
 /// Real time: the plant's command watchdog counts plant ticks, so the
 /// kill is detected within 3 of them whatever the machine's load; when the
 /// restarted controller's first command comes depends on how fast the
@@ -49,20 +64,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 #[test]
 fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitates_again() {
     let _serial = serial();
-    let trace = tmp("kill-restart.csv");
-    let v = hil(
-        "iceoryx2",
-        "realtime",
-        "4",
-        &[
-            "--fault",
-            "kill-ctrl@1",
-            "--fault",
-            "restart-ctrl@2",
-            "--trace",
-            trace.to_str().unwrap(),
-        ],
-    );
+    let (v, trace) = kill_and_restart("realtime");
     let kill = fault(&v, "kill-ctrl");
     assert_eq!(kill["at_s"], 1.0, "{v}");
     assert_eq!(kill["detected"], true, "{v}");
@@ -102,20 +104,7 @@ fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitate
 #[test]
 fn a_killed_controller_in_lockstep_drops_the_rotor_within_the_penetration_bound() {
     let _serial = serial();
-    let trace = tmp("kill-lockstep.csv");
-    let v = hil(
-        "iceoryx2",
-        "lockstep",
-        "4",
-        &[
-            "--fault",
-            "kill-ctrl@1",
-            "--fault",
-            "restart-ctrl@2",
-            "--trace",
-            trace.to_str().unwrap(),
-        ],
-    );
+    let (v, trace) = kill_and_restart("lockstep");
     let kill = fault(&v, "kill-ctrl");
     assert_eq!(kill["detected_after_periods"], 1, "{v}");
     assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");

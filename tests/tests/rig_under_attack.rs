@@ -59,6 +59,22 @@ fn start(args: &[&str], claim_dir: &Path) -> Child {
         .unwrap()
 }
 
+/// `amb hil --link iceoryx2 --mode MODE --duration S --instance NAME
+/// EXTRA... --json` in the background ([`start`]).
+fn iox(mode: &str, duration_s: &str, instance: &str, extra: &[&str], claim_dir: &Path) -> Child {
+    let mut a = vec![
+        "--link",
+        "iceoryx2",
+        "--mode",
+        mode,
+        "--duration",
+        duration_s,
+    ];
+    a.extend(["--instance", instance]);
+    a.extend_from_slice(extra);
+    start(&a, claim_dir)
+}
+
 /// Waits for `child` and returns (exit code, last JSON line, stderr).
 fn finish(child: Child) -> (Option<i32>, Value, String) {
     let out = child.wait_with_output().unwrap();
@@ -145,35 +161,11 @@ fn lone_digest(duration: &str) -> Value {
 fn a_second_rig_on_a_taken_instance_is_refused_at_once_and_the_first_is_undisturbed() {
     let _serial = serial();
     let dir = claims("taken");
-    let first = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "30",
-            "--instance",
-            "taken",
-        ],
-        &dir,
-    );
+    let first = iox("lockstep", "30", "taken", &[], &dir);
     let plant = child_pid(first.id(), "plant").expect("the first plant started");
     // The launcher, a plant and a controller started by hand: each refused.
     let t0 = Instant::now();
-    let second = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "1",
-            "--instance",
-            "taken",
-        ],
-        &dir,
-    );
+    let second = iox("lockstep", "1", "taken", &[], &dir);
     let (code, _, err) = finish(second);
     assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
     assert_eq!(code, Some(2), "{err}");
@@ -255,19 +247,11 @@ fn a_launcher_killed_with_sigkill_takes_its_children_with_it_and_they_land_the_r
     let trace = dir
         .join("..")
         .join(format!("amb-attack-{}-sigkill.csv", std::process::id()));
-    let launcher = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "realtime",
-            "--duration",
-            "30",
-            "--instance",
-            "orphan",
-            "--trace",
-            trace.to_str().unwrap(),
-        ],
+    let launcher = iox(
+        "realtime",
+        "30",
+        "orphan",
+        &["--trace", trace.to_str().unwrap()],
         &dir,
     );
     let plant = child_pid(launcher.id(), "plant").unwrap();
@@ -308,19 +292,11 @@ fn kill_from_outside(role: &str, n: usize) {
     let instance = format!("victim-{role}");
     for round in 0..n {
         let iox_before = iox_files();
-        let launcher = start(
-            &[
-                "--link",
-                "iceoryx2",
-                "--mode",
-                "realtime",
-                "--duration",
-                "30",
-                "--instance",
-                &instance,
-                "--trace",
-                trace.to_str().unwrap(),
-            ],
+        let launcher = iox(
+            "realtime",
+            "30",
+            &instance,
+            &["--trace", trace.to_str().unwrap()],
             &dir,
         );
         let pid = child_pid(launcher.id(), role).unwrap();
@@ -375,19 +351,7 @@ fn kill_from_outside(role: &str, n: usize) {
             iox_files()
         );
         // The same instance starts again at once.
-        let again = start(
-            &[
-                "--link",
-                "iceoryx2",
-                "--mode",
-                "lockstep",
-                "--duration",
-                "0.5",
-                "--instance",
-                &instance,
-            ],
-            &dir,
-        );
+        let again = iox("lockstep", "0.5", &instance, &[], &dir);
         let (code, v, err) = finish(again);
         assert_eq!(code, Some(0), "{err}");
         assert_eq!(v["levitated"], true, "{v}");
@@ -413,19 +377,11 @@ fn sigterm_and_sigint_to_the_launcher_land_the_rotor_and_leave_nothing_behind() 
     let dir = claims("term");
     let trace = std::env::temp_dir().join(format!("amb-attack-{}-term.csv", std::process::id()));
     for sig in ["TERM", "INT"] {
-        let launcher = start(
-            &[
-                "--link",
-                "iceoryx2",
-                "--mode",
-                "realtime",
-                "--duration",
-                "30",
-                "--instance",
-                "polite",
-                "--trace",
-                trace.to_str().unwrap(),
-            ],
+        let launcher = iox(
+            "realtime",
+            "30",
+            "polite",
+            &["--trace", trace.to_str().unwrap()],
             &dir,
         );
         child_pid(launcher.id(), "plant").unwrap();
@@ -456,47 +412,11 @@ fn two_pairs_on_their_own_instances_match_lone_runs_and_a_third_on_a_taken_one_i
     let _serial = serial();
     let dir = claims("three");
     let lone = lone_digest("20");
-    let a = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "20",
-            "--instance",
-            "pair-a",
-        ],
-        &dir,
-    );
-    let b = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "20",
-            "--instance",
-            "pair-b",
-        ],
-        &dir,
-    );
+    let a = iox("lockstep", "20", "pair-a", &[], &dir);
+    let b = iox("lockstep", "20", "pair-b", &[], &dir);
     child_pid(a.id(), "plant").unwrap();
     child_pid(b.id(), "plant").unwrap();
-    let (code, _, err) = finish(start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "1",
-            "--instance",
-            "pair-a",
-        ],
-        &dir,
-    ));
+    let (code, _, err) = finish(iox("lockstep", "1", "pair-a", &[], &dir));
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("instance \"pair-a\" is taken"), "{err}");
     for (name, c) in [("pair-a", a), ("pair-b", b)] {
@@ -656,19 +576,7 @@ fn fifos_devices_and_oversized_models_are_refused_before_anything_is_read_or_bui
 fn a_plant_stopped_for_7_s_ends_the_run_with_a_summary_and_exit_5() {
     let _serial = serial();
     let dir = claims("sigstop");
-    let launcher = start(
-        &[
-            "--link",
-            "iceoryx2",
-            "--mode",
-            "realtime",
-            "--duration",
-            "20",
-            "--instance",
-            "frozen",
-        ],
-        &dir,
-    );
+    let launcher = iox("realtime", "20", "frozen", &[], &dir);
     let plant = child_pid(launcher.id(), "plant").unwrap();
     std::thread::sleep(Duration::from_millis(1500));
     signal(plant, "STOP");

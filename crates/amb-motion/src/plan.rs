@@ -648,18 +648,7 @@ fn acceleration_brake(
     let t_to_a_zero = a0 / j_max;
     let v_at_a_max = v_at_t(v0, a0, -j_max, t_to_a_max);
     let v_at_a_zero = v_at_t(v0, a0, -j_max, t_to_a_zero);
-    let seg = |t0: f64, t1: f64| {
-        [
-            Segment {
-                duration_s: t0,
-                jerk: -j_max,
-            },
-            Segment {
-                duration_s: t1,
-                jerk: 0.0,
-            },
-        ]
-    };
+    let seg = |t0: f64, t1: f64| brake_segments(t0, t1, j_max);
     if (v_at_a_zero > v_max && j_max > 0.0) || (v_at_a_zero < v_max && j_max < 0.0) {
         velocity_brake(v0, a0, v_max, v_min, a_min, j_max, eps)
     } else if (v_at_a_max < v_min && j_max > 0.0) || (v_at_a_max > v_min && j_max < 0.0) {
@@ -699,6 +688,12 @@ fn velocity_brake(
     } else {
         (cmax(t_min_to_v_max - eps, 0.0), 0.0)
     };
+    brake_segments(t0, t1, j_max)
+}
+
+/// A braking phase: `t0` s at jerk `-j_max`, then `t1` s at constant
+/// acceleration.
+fn brake_segments(t0: f64, t1: f64, j_max: f64) -> [Segment; 2] {
     [
         Segment {
             duration_s: t0,
