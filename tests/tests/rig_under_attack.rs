@@ -219,6 +219,11 @@ fn bad_instance_names_and_out_of_range_launcher_flags_are_refused_before_any_chi
             "--handshake-timeout 0 is out of range",
         ),
         (vec!["--miswire=x1"], "--miswire"),
+        (vec!["--cpu=4096"], "--cpu 4096 is out of range"),
+        (
+            vec!["--busy-tail-us=100000000"],
+            "--busy-tail-us 100000000 is out of range",
+        ),
     ] {
         let mut a = vec!["--link", "iceoryx2", "--duration", "1"];
         a.extend(args.iter().copied());

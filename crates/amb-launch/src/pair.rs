@@ -48,6 +48,7 @@ pub fn blow_up(summary: &Value) -> Option<&Value> {
 /// Two threads of this process over the in-process link.
 fn run_inproc(a: &PlantArgs) -> Result<Value> {
     amb_hil::signal::install();
+    setup::check_cpu(&a.common)?;
     let rig = setup::load_rig(&a.common)?;
     let ctrl = setup::load_ctrl(&a.common, &rig)?;
     let mut plant = setup::build_plant(&a.common, &rig)?;
@@ -151,6 +152,7 @@ fn precheck(spec: &PairSpec) -> Result<amb_plant::RigParams> {
         );
     }
     crate::claim::check_instance(&a.common.instance)?;
+    setup::check_cpu(&a.common)?;
     if !(a.handshake_timeout_s > 0.0 && a.handshake_timeout_s <= 3600.0) {
         refuse!(
             "--handshake-timeout {} is out of range (allowed > 0 ..= 3600 s)",

@@ -89,6 +89,7 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     amb_hil::signal::install();
     crate::parent::follow_launcher()?;
     crate::claim::check_instance(&args.instance)?;
+    setup::check_cpu(args)?;
     let rig = setup::load_rig(args)?;
     let mut plant = setup::build_plant(args, &rig)?;
     let mut cfg = setup::plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
@@ -170,6 +171,7 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     amb_hil::signal::install();
     crate::parent::follow_launcher()?;
     crate::claim::check_instance(&args.instance)?;
+    setup::check_cpu(args)?;
     let rig = setup::load_rig(args)?;
     let mut ctrl = setup::load_ctrl(args, &rig)?;
     faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;

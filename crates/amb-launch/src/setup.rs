@@ -180,6 +180,21 @@ pub fn pair_cpus(args: &CommonArgs) -> (Option<usize>, Option<usize>) {
     }
 }
 
+/// Checks `--cpu`: one of the CPUs this process may run on
+/// (`0 ..= N-1`).
+pub fn check_cpu(args: &CommonArgs) -> Result<()> {
+    let n = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    if let Some(c) = args.cpu.filter(|&c| c >= n) {
+        refuse!(
+            "--cpu {c} is out of range (allowed 0 ..= {}: this machine's {n} CPUs)",
+            n - 1
+        );
+    }
+    Ok(())
+}
+
 /// Checks a run's duration, s: `> 0 ..= 86400`.
 pub fn check_duration(duration_s: f64) -> Result<()> {
     if !(duration_s > 0.0 && duration_s <= 86_400.0) {
@@ -201,6 +216,12 @@ pub fn plant_loop_config(
 ) -> Result<PlantLoopConfig> {
     check_duration(duration_s)?;
     let period_ns = (rig.period_s() * 1e9).round() as u64;
+    if busy_tail_us > period_ns / 1000 {
+        refuse!(
+            "--busy-tail-us {busy_tail_us} is out of range (allowed 0 ..= {} us, the loop period)",
+            period_ns / 1000
+        );
+    }
     Ok(PlantLoopConfig {
         mode,
         steps: (duration_s * rig.exchange_rate_hz).round().max(1.0) as u64,
