@@ -54,6 +54,10 @@ fn link_socket_tests_and_the_link_conformance_suite_pass_on_a_real_vcan_in_the_g
     assert!(
         text.contains("vcan_injected_faults_classic ... ok")
             && text.contains("vcan_injected_faults_fd ... ok")
+            && text.contains(
+                "vcan_a_controller_joining_after_tick_32767_is_read_right_classic ... ok"
+            )
+            && text.contains("vcan_a_controller_joining_after_tick_32767_is_read_right_fd ... ok")
             && text.contains("conformance::can_classic ... ok")
             && text.contains("conformance::can_fd ... ok")
             && text.contains("conformance::iceoryx2 ... ok"),

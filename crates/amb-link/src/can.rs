@@ -367,6 +367,11 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
     type Rx = Rx;
 
     fn send(&mut self, msg: &Tx) -> Result<(), LinkError> {
+        // What comes back answers what this end sends (a command answers a
+        // sample a tick or two old): widen received 16-bit ticks around
+        // the tick sent last, so a peer that joins at any tick (a
+        // restarted controller after tick 32767) is decoded right.
+        self.dec.set_tick_reference(msg.tick());
         let counter = self.enc.counter();
         let mut group = self.enc.encode(msg);
         for (k, f) in group.as_mut_slice().iter_mut().enumerate() {
@@ -731,6 +736,63 @@ mod tests {
             assert_eq!(st.overflow_dropped, 0, "{who}");
         }
         assert_eq!(ctrl.decoder_stats().groups_discarded, 0);
+    }
+
+    /// A controller that joins after tick 32767 (restarted into a long
+    /// run): the plant widens the 16-bit tick of its answers around the
+    /// tick it sent last, so it reads them right whatever the gap since
+    /// the last command it had.
+    fn late_joiner(fd: bool) {
+        let Some(i) = vcan(fd) else { return };
+        let _bus = lock();
+        let layout = CanLayout::preset(fd);
+        let mut plant = open_plant(&i, &layout).unwrap();
+        let mut s = 0x5EED_0002;
+        {
+            let mut first = open_ctrl(&i, &layout).unwrap();
+            drain(&mut plant);
+            drain(&mut first);
+            for k in 0..3 {
+                plant.send(&sample(&mut s, k)).unwrap();
+                let got = first.recv_until(soon()).unwrap().unwrap();
+                first.send(&command(&mut s, got.tick)).unwrap();
+                assert_eq!(plant.recv_until(soon()).unwrap().unwrap().answers_tick, k);
+            }
+        }
+        // The first controller is gone; 50,000 ticks later a new one joins.
+        let mut late = open_ctrl(&i, &layout).unwrap();
+        let mut answered = Vec::new();
+        for k in 50_000..50_004u32 {
+            plant.send(&sample(&mut s, k)).unwrap();
+            if let Some(got) = late.recv_until(soon()).unwrap() {
+                late.send(&command(&mut s, got.tick)).unwrap();
+            }
+            if let Some(c) = plant
+                .recv_until(Instant::now() + Duration::from_millis(200))
+                .unwrap()
+            {
+                answered.push(c.answers_tick);
+            }
+        }
+        // The first answer may be lost to the counter's resynchronisation;
+        // every one that is read is read as the tick it answers.
+        assert!(answered.len() >= 2, "{answered:?}: {:?}", plant.stats());
+        for (j, t) in answered.iter().enumerate() {
+            assert!(
+                (50_000..50_004).contains(t),
+                "answer {j}: tick {t} ({answered:?})"
+            );
+        }
+    }
+
+    #[test]
+    fn vcan_a_controller_joining_after_tick_32767_is_read_right_classic() {
+        late_joiner(false);
+    }
+
+    #[test]
+    fn vcan_a_controller_joining_after_tick_32767_is_read_right_fd() {
+        late_joiner(true);
     }
 
     #[test]
