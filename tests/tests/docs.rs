@@ -685,6 +685,10 @@ const NOT_IN_THE_CHECKOUT: &[(&str, &str)] = &[
         "the reader's own board's DBC (board-bringup.md, step 3)",
     ),
     ("hil/.cache", "made by hil/install-deps, gitignored"),
+    (
+        "hil/.cache/py",
+        "the checkers' Python venv, made by hil/install-deps",
+    ),
     ("hil/.cache/last-console.log", "written by hil/vcan-guest"),
 ];
 
