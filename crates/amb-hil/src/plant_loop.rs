@@ -313,6 +313,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
     let mut end_sample: Option<SensorSample> = None;
     // Set at a stop request: the last tick of the landing that follows.
     let mut landing_until: Option<u64> = None;
+    let mut landing_from = 0u64;
     // Controller heartbeats: how many so far, and the tick the last came.
     let mut heartbeats = 0u64;
     let mut heartbeat_tick: Option<u64> = None;
@@ -367,6 +368,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         let stop = crate::signal::stop_requested();
         if stop && landing_until.is_none() && cfg.landing_ticks > 0 && k + 1 < steps {
             landing_until = Some((k + cfg.landing_ticks - 1).min(steps - 1));
+            landing_from = k;
             if !amps_off {
                 amps_off = true;
                 off_since = k;
@@ -374,9 +376,6 @@ pub fn run<P: PlantModel, L: PlantEnd>(
             }
         }
         let landing = landing_until.is_some();
-        if landing {
-            rep.landing_ticks += 1;
-        }
         let last = k + 1 == steps || landing_until == Some(k) || (stop && cfg.landing_ticks == 0);
         if last && k + 1 != steps {
             rep.interrupted = true;
@@ -598,6 +597,9 @@ pub fn run<P: PlantModel, L: PlantEnd>(
         }
     }
     rep.steps = k;
+    if landing_until.is_some() {
+        rep.landing_ticks = k - landing_from;
+    }
     rep.overruns = clock.overruns;
     rep.skipped = clock.skipped;
     rep.watchdog.off_at_end = amps_off;

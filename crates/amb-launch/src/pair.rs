@@ -395,7 +395,7 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     let killed_by_fault =
         |st: &ExitStatus, i: usize| i < kills && st.signal() == Some(libc::SIGKILL);
     let mut terminated = false;
-    let mut ctrl_termed = false;
+    // When the plant was seen to have failed (its controllers got SIGTERM then).
     let mut plant_gone: Option<Instant> = None;
     let wait = |c: &mut Child| {
         c.try_wait()
@@ -439,17 +439,17 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
         // summary (and the plant writes its trace); SIGKILL only if it has
         // not stopped 2 s later.
         if pdone.is_some_and(|st| !st.success()) {
+            let first = plant_gone.is_none();
             let since = *plant_gone.get_or_insert_with(Instant::now);
             for (i, c) in ctrls.iter_mut().enumerate() {
                 if cdone[i].is_none() {
-                    if !ctrl_termed {
+                    if first {
                         term(c);
                     } else if since.elapsed() > Duration::from_secs(2) {
                         let _ = c.kill();
                     }
                 }
             }
-            ctrl_termed = true;
         }
         if ctrl_failed && pdone.is_none() && !terminated {
             term(&plant);
