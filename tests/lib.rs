@@ -1,7 +1,8 @@
 //! Helpers for the cross-process integration tests in this folder: locate the
 //! release binaries, run them, parse their JSON.
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 use serde_json::Value;
 
@@ -46,6 +47,25 @@ pub fn run(bin: &str, args: &[&str]) -> (Output, String) {
         .expect("spawn");
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     (out, stderr)
+}
+
+/// Runs `cmd` from the workspace root with `input` on its stdin (stdout and
+/// stderr captured), whatever its exit status.
+pub fn run_with_stdin(cmd: &mut Command, input: &[u8]) -> Output {
+    let mut child = cmd
+        .current_dir(root())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawn {cmd:?}: {e}"));
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input)
+        .unwrap_or_else(|e| panic!("write stdin of {cmd:?}: {e}"));
+    child.wait_with_output().unwrap()
 }
 
 /// Runs `amb ARGS...` from the workspace root and parses the last JSON line.

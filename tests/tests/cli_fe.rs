@@ -1,9 +1,8 @@
 //! The FE rig's and the motion crate's commands, end to end: `amb modal`,
 //! `amb motion plan`, `amb motion check`.
-use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use amb_integration_tests::{amb_json, bin_dir, f64s, root};
+use amb_integration_tests::{amb_json, bin_dir, f64s, root, run_with_stdin};
 
 #[test]
 fn amb_modal_reports_the_seed_rigs_mass_length_and_bending_frequencies() {
@@ -49,22 +48,11 @@ fn amb_modal_refuses_a_rigid_rig() {
 
 #[test]
 fn amb_motion_plan_prints_the_synchronised_and_per_axis_durations() {
-    let mut child = Command::new(bin_dir().join("amb"))
-        .args(["motion", "plan"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(
-            br#"{"dofs":[{"p0":0,"v0":0,"a0":0,"p1":1,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10},
-                         {"p0":0,"v0":0,"a0":0,"p1":0.5,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10}]}"#,
-        )
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = run_with_stdin(
+        Command::new(bin_dir().join("amb")).args(["motion", "plan"]),
+        br#"{"dofs":[{"p0":0,"v0":0,"a0":0,"p1":1,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10},
+                     {"p0":0,"v0":0,"a0":0,"p1":0.5,"v1":0,"a1":0,"vmax":1,"amax":2,"jmax":10}]}"#,
+    );
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     // Rest to rest, 1 m with vmax 1, amax 2, jmax 10: the double-S reaches

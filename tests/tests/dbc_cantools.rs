@@ -6,10 +6,9 @@
 //! in: ADC counts times 1e-7 m, coil counts times 1e-3 A, the flags, the
 //! tick, the counter and the CRC byte.
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use amb_integration_tests::root;
+use amb_integration_tests::{root, run_with_stdin};
 use amb_signals::can::{encode_status, CanLayout, Encoder, MessageKind, Status, WireFrame};
 use amb_signals::e2e::E2eTx;
 use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample};
@@ -36,8 +35,62 @@ struct Truth {
     values: BTreeMap<String, f64>,
 }
 
-fn bit(flags: u16, f: u16) -> f64 {
-    f64::from(u8::from(flags & f != 0))
+/// The sensor sample's flag signals, in the order of the status frame's
+/// bits.
+const SAMPLE_FLAGS: [(&str, u16); 3] = [
+    ("END", sample_flags::END),
+    ("FAULT", sample_flags::FAULT),
+    ("AMP_OFF", sample_flags::AMP_OFF),
+];
+
+/// The current command's flag signals, in the order of the status frame's
+/// bits.
+const COMMAND_FLAGS: [(&str, u16); 3] = [
+    ("READY", command_flags::READY),
+    ("ENABLE", command_flags::ENABLE),
+    ("FAULT", command_flags::FAULT),
+];
+
+/// The first frame's signals: the 16-bit tick and each flag as 0 or 1.
+fn flag_head(
+    tick16: u16,
+    flags: u16,
+    names: &[(&'static str, u16); 3],
+) -> Vec<(&'static str, f64)> {
+    let mut head = vec![("Tick16", f64::from(tick16))];
+    head.extend(
+        names
+            .iter()
+            .map(|(n, f)| (*n, f64::from(u8::from(flags & f != 0)))),
+    );
+    head
+}
+
+/// Pushes the frames of one message as message `group` (then counts it):
+/// every frame carries its CRC byte, the counter and `every`; the first
+/// frame also `head`.
+fn push_message(
+    out: &mut Vec<Truth>,
+    group: &mut usize,
+    frames: &[WireFrame],
+    counter: u8,
+    head: &[(&str, f64)],
+    every: &[(String, f64)],
+) {
+    for (slot, f) in frames.iter().enumerate() {
+        let mut v: BTreeMap<String, f64> = every.iter().cloned().collect();
+        v.insert("CRC".into(), f64::from(f.payload()[0]));
+        v.insert("Counter".into(), f64::from(counter));
+        if slot == 0 {
+            v.extend(head.iter().map(|(k, x)| ((*k).to_string(), *x)));
+        }
+        out.push(Truth {
+            frame: *f,
+            group: *group,
+            values: v,
+        });
+    }
+    *group += 1;
 }
 
 fn frames() -> Vec<Truth> {
@@ -65,50 +118,27 @@ fn frames() -> Vec<Truth> {
             let g = Encoder::<SensorSample>::new(layout)
                 .unwrap()
                 .encode_with_counter(&s, counter);
-            for (slot, f) in g.as_slice().iter().enumerate() {
-                let mut v = BTreeMap::new();
-                v.insert("CRC".into(), f64::from(f.payload()[0]));
-                v.insert("Counter".into(), f64::from(counter));
-                if slot == 0 {
-                    v.insert("Tick16".into(), f64::from(s.tick as u16));
-                    v.insert("END".into(), bit(s.flags, sample_flags::END));
-                    v.insert("FAULT".into(), bit(s.flags, sample_flags::FAULT));
-                    v.insert("AMP_OFF".into(), bit(s.flags, sample_flags::AMP_OFF));
-                }
-                for (a, n) in AXES.iter().zip(s.adc_counts) {
-                    v.insert((*a).into(), f64::from(n) * 1e-7);
-                }
-                out.push(Truth {
-                    frame: *f,
-                    group,
-                    values: v,
-                });
-            }
-            group += 1;
+            let head = flag_head(s.tick as u16, s.flags, &SAMPLE_FLAGS);
+            let adc: Vec<_> = AXES
+                .iter()
+                .zip(s.adc_counts)
+                .map(|(a, n)| ((*a).to_string(), f64::from(n) * 1e-7))
+                .collect();
+            push_message(&mut out, &mut group, g.as_slice(), counter, &head, &adc);
             let g = Encoder::<CurrentCommand>::new(layout)
                 .unwrap()
                 .encode_with_counter(&c, counter);
-            for (slot, f) in g.as_slice().iter().enumerate() {
-                let mut v = BTreeMap::new();
-                v.insert("CRC".into(), f64::from(f.payload()[0]));
-                v.insert("Counter".into(), f64::from(counter));
-                if slot == 0 {
-                    v.insert("Tick16".into(), f64::from(c.answers_tick as u16));
-                    v.insert("READY".into(), bit(c.flags, command_flags::READY));
-                    v.insert("ENABLE".into(), bit(c.flags, command_flags::ENABLE));
-                    v.insert("FAULT".into(), bit(c.flags, command_flags::FAULT));
-                }
-                for (i, n) in c.coil_counts.iter().enumerate() {
-                    let name = format!("I_{}{}", AXES[i / 2], if i % 2 == 0 { "p" } else { "n" });
-                    v.insert(name, f64::from(*n) * 1e-3);
-                }
-                out.push(Truth {
-                    frame: *f,
-                    group,
-                    values: v,
-                });
-            }
-            group += 1;
+            let head = flag_head(c.answers_tick as u16, c.flags, &COMMAND_FLAGS);
+            let coils: Vec<_> = c
+                .coil_counts
+                .iter()
+                .enumerate()
+                .map(|(i, n)| {
+                    let side = if i % 2 == 0 { "p" } else { "n" };
+                    (format!("I_{}{side}", AXES[i / 2]), f64::from(*n) * 1e-3)
+                })
+                .collect();
+            push_message(&mut out, &mut group, g.as_slice(), counter, &head, &coils);
             for kind in [MessageKind::Sensor, MessageKind::Command] {
                 let st = Status {
                     state: 1 + k as u8,
@@ -121,25 +151,20 @@ fn frames() -> Vec<Truth> {
                     encode_status(layout, kind, &mut tx, &st);
                 }
                 let f = encode_status(layout, kind, &mut tx, &st);
-                let names: [&str; 3] = match kind {
-                    MessageKind::Sensor => ["END", "FAULT", "AMP_OFF"],
-                    MessageKind::Command => ["READY", "ENABLE", "FAULT"],
+                // The status frame carries the message's flags as bits 0-2.
+                let names = match kind {
+                    MessageKind::Sensor => SAMPLE_FLAGS,
+                    MessageKind::Command => COMMAND_FLAGS,
                 };
-                let mut v = BTreeMap::new();
-                v.insert("CRC".into(), f64::from(f.payload()[0]));
-                v.insert("Counter".into(), f64::from(counter));
-                for (b, n) in names.iter().enumerate() {
-                    v.insert((*n).into(), f64::from((st.flags >> b) & 1));
-                }
-                v.insert("State".into(), f64::from(st.state));
-                v.insert("Rejected".into(), f64::from(st.rejected));
-                v.insert("Tick16".into(), f64::from(st.tick16));
-                out.push(Truth {
-                    frame: f,
-                    group,
-                    values: v,
-                });
-                group += 1;
+                let mut head: Vec<_> = names
+                    .iter()
+                    .enumerate()
+                    .map(|(b, (n, _))| (*n, f64::from((st.flags >> b) & 1)))
+                    .collect();
+                head.push(("State", f64::from(st.state)));
+                head.push(("Rejected", f64::from(st.rejected)));
+                head.push(("Tick16", f64::from(st.tick16)));
+                push_message(&mut out, &mut group, &[f], counter, &head, &[]);
             }
         }
     }
@@ -156,20 +181,10 @@ fn cantools_reads_every_frame_of_the_codec_as_the_codec_wrote_it() {
             json!({"id": t.frame.id.raw(), "data": hex})
         }).collect::<Vec<_>>(),
     });
-    let mut child = Command::new(python())
-        .arg(root().join("tests/checkers/cantools_decode.py"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(req.to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = run_with_stdin(
+        Command::new(python()).arg(root().join("tests/checkers/cantools_decode.py")),
+        req.to_string().as_bytes(),
+    );
     assert!(
         out.status.success(),
         "cantools: {}",

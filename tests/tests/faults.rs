@@ -2,7 +2,7 @@
 //! lost and corrupted frames on iceoryx2 and on CAN (in the vcan guest), a
 //! silent plant, a numerical blow-up, signals, stale iceoryx2 resources.
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use amb_integration_tests::{amb_json, bin_dir, guest_can_lockstep, hil, root, serial};
 use serde_json::Value;
@@ -41,8 +41,10 @@ fn tmp(name: &str) -> std::path::PathBuf {
 }
 
 /// A 4 s run over iceoryx2 in `mode` whose controller is killed at 1 s and
-/// restarted at 2 s: its summary and trace file.
-fn kill_and_restart(mode: &str) -> (Value, std::path::PathBuf) {
+/// restarted at 2 s, checked for what either mode guarantees (the restart
+/// seen, the rotor on the TDBs in between and levitated again, a complete
+/// trace of 40,000 whole, finite rows): its summary.
+fn kill_and_restart(mode: &str) -> Value {
     let trace = tmp(&format!("kill-restart-{mode}.csv"));
     let t = trace.to_str().unwrap();
     let faults = ["--fault", "kill-ctrl@1", "--fault", "restart-ctrl@2"];
@@ -52,7 +54,14 @@ fn kill_and_restart(mode: &str) -> (Value, std::path::PathBuf) {
         "4",
         &[&faults[..], &["--trace", t]].concat(),
     );
-    (v, trace)
+    assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");
+    assert_eq!(v["touchdown"], true, "the rotor never landed: {v}");
+    assert_eq!(v["relevitated"], true, "not levitated again: {v}");
+    let contacts = &v["plant"]["touchdown_stats"]["contacts"];
+    assert!(contacts.as_u64().unwrap() > 0, "{v}");
+    assert_eq!(check_trace(&trace), 40_000);
+    assert_eq!(v["plant"]["trace_rows"], 40_000);
+    v
 }
 
 /// Real time: the plant's command watchdog counts plant ticks, so the
@@ -64,25 +73,17 @@ fn kill_and_restart(mode: &str) -> (Value, std::path::PathBuf) {
 #[test]
 fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitates_again() {
     let _serial = serial();
-    let (v, trace) = kill_and_restart("realtime");
+    let v = kill_and_restart("realtime");
     let kill = fault(&v, "kill-ctrl");
     assert_eq!(kill["at_s"], 1.0, "{v}");
     assert_eq!(kill["detected"], true, "{v}");
     let after = kill["detected_after_periods"].as_u64().unwrap();
     assert!(after <= 3, "kill detected after {after} periods: {v}");
-    let restart = fault(&v, "restart-ctrl");
-    assert_eq!(restart["detected"], true, "{v}");
-    assert_eq!(v["touchdown"], true, "the rotor never landed: {v}");
-    assert_eq!(v["relevitated"], true, "not levitated again: {v}");
     assert_eq!(v["non_finite"], false, "{v}");
     assert_eq!(v["ctrl_processes"], 2, "{v}");
     // The restarted controller levitated by itself (it saw the amplifiers
-    // off) and the rotor landed on the TDBs in between.
+    // off).
     assert!(v["ctrl"]["recoveries"].as_u64().unwrap() >= 1, "{v}");
-    assert!(
-        v["plant"]["touchdown_stats"]["contacts"].as_u64().unwrap() > 0,
-        "{v}"
-    );
     // The amplifiers were off from the kill (+ at most 3 ticks) to the
     // restart's first command, which cannot come before 2 s.
     let off = v["plant"]["watchdog"]["longest_off_ticks"]
@@ -92,9 +93,6 @@ fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitate
         (9_997..20_000).contains(&off),
         "longest spell off {off} ticks: {v}"
     );
-    // A complete trace: every tick, every line whole, nothing non-finite.
-    assert_eq!(check_trace(&trace), 40_000);
-    assert_eq!(v["plant"]["trace_rows"], 40_000);
 }
 
 /// Lockstep: the plant ticks only on the controller's answers, so a killed
@@ -104,14 +102,9 @@ fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitate
 #[test]
 fn a_killed_controller_in_lockstep_drops_the_rotor_within_the_penetration_bound() {
     let _serial = serial();
-    let (v, trace) = kill_and_restart("lockstep");
-    let kill = fault(&v, "kill-ctrl");
-    assert_eq!(kill["detected_after_periods"], 1, "{v}");
-    assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");
-    assert_eq!(v["touchdown"], true, "{v}");
-    assert_eq!(v["relevitated"], true, "{v}");
+    let v = kill_and_restart("lockstep");
+    assert_eq!(fault(&v, "kill-ctrl")["detected_after_periods"], 1, "{v}");
     let td = &v["plant"]["touchdown_stats"];
-    assert!(td["contacts"].as_u64().unwrap() > 0, "{v}");
     let pen = td["max_penetration_um"].as_f64().unwrap();
     let bound = td["penetration_bound_um"].as_f64().unwrap();
     assert!(pen > 0.0 && pen < bound, "{pen} um against {bound} um: {v}");
@@ -119,7 +112,6 @@ fn a_killed_controller_in_lockstep_drops_the_rotor_within_the_penetration_bound(
         .as_u64()
         .unwrap();
     assert!((9_999..20_000).contains(&off), "{off}: {v}");
-    assert_eq!(check_trace(&trace), 40_000);
 }
 
 #[test]
@@ -293,57 +285,8 @@ fn bad_fault_specs_are_refused_with_exit_code_2_before_anything_starts() {
     }
 }
 
-/// SIGTERM (and SIGINT) end a run cleanly: the trace is flushed whole, the
-/// summary is printed and says the run was interrupted.
-#[test]
-fn sigterm_and_sigint_flush_the_trace_and_still_write_the_summary() {
-    let _serial = serial();
-    for sig in [libc_sigterm(), libc_sigint()] {
-        let trace = tmp(&format!("sig{sig}.csv"));
-        let child = Command::new(bin_dir().join("amb"))
-            .args([
-                "hil",
-                "--link",
-                "iceoryx2",
-                "--mode",
-                "realtime",
-                "--duration",
-                "30",
-                "--json",
-                "--trace",
-                trace.to_str().unwrap(),
-            ])
-            .current_dir(root())
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(Duration::from_millis(1500));
-        // To `amb hil`, which passes it on to the plant process.
-        let pid = child.id() as i32;
-        let status = Command::new("kill")
-            .args([&format!("-{sig}"), &format!("{pid}")])
-            .status()
-            .unwrap();
-        assert!(status.success());
-        let t0 = Instant::now();
-        let out = child.wait_with_output().unwrap();
-        assert!(t0.elapsed() < Duration::from_secs(20));
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let line = stdout.lines().rev().find(|l| l.starts_with('{'));
-        let v: Value = serde_json::from_str(line.unwrap_or("null")).unwrap();
-        assert_eq!(v["plant"]["interrupted"], true, "signal {sig}: {v}");
-        let rows = check_trace(&trace);
-        assert_eq!(rows as u64, v["plant"]["trace_rows"].as_u64().unwrap());
-        assert!(rows > 1000 && rows < 300_000, "{rows}");
-    }
-}
-
-fn libc_sigterm() -> i32 {
-    15
-}
-fn libc_sigint() -> i32 {
-    2
-}
+// SIGTERM and SIGINT to the launcher: `rig_under_attack.rs`
+// (`sigterm_and_sigint_to_the_launcher_land_the_rotor_and_leave_nothing_behind`).
 
 /// A killed pair leaves its iceoryx2 resources behind; the next start on
 /// the same instance removes them (three SIGKILLed pairs would otherwise

@@ -2,29 +2,18 @@
 //! malformed JSON, a bad `--sample` and a rejected problem, and with 0 for
 //! what the planner solves now and refused before (a start that cannot be
 //! braked within v_max, a tiny move beside a long one, a huge v_max).
-use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use amb_integration_tests::{bin_dir, root};
+use amb_integration_tests::{bin_dir, run_with_stdin};
 
 /// `amb motion plan ARGS` with `stdin`: exit code and stderr.
 fn plan(args: &[&str], stdin: &str) -> (Option<i32>, String, String) {
-    let mut child = Command::new(bin_dir().join("amb"))
-        .args(["motion", "plan"])
-        .args(args)
-        .current_dir(root())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn amb");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(stdin.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = run_with_stdin(
+        Command::new(bin_dir().join("amb"))
+            .args(["motion", "plan"])
+            .args(args),
+        stdin.as_bytes(),
+    );
     (
         out.status.code(),
         String::from_utf8_lossy(&out.stdout).into_owned(),

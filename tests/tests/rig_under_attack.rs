@@ -252,13 +252,8 @@ fn a_launcher_killed_with_sigkill_takes_its_children_with_it_and_they_land_the_r
     let trace = dir
         .join("..")
         .join(format!("amb-attack-{}-sigkill.csv", std::process::id()));
-    let launcher = iox(
-        "realtime",
-        "30",
-        "orphan",
-        &["--trace", trace.to_str().unwrap()],
-        &dir,
-    );
+    let t = trace.to_str().unwrap();
+    let launcher = iox("realtime", "30", "orphan", &["--trace", t], &dir);
     let plant = child_pid(launcher.id(), "plant").unwrap();
     let ctrl = child_pid(launcher.id(), "ctrl").unwrap();
     std::thread::sleep(Duration::from_millis(1500));
@@ -382,13 +377,8 @@ fn sigterm_and_sigint_to_the_launcher_land_the_rotor_and_leave_nothing_behind() 
     let dir = claims("term");
     let trace = std::env::temp_dir().join(format!("amb-attack-{}-term.csv", std::process::id()));
     for sig in ["TERM", "INT"] {
-        let launcher = iox(
-            "realtime",
-            "30",
-            "polite",
-            &["--trace", trace.to_str().unwrap()],
-            &dir,
-        );
+        let t = trace.to_str().unwrap();
+        let launcher = iox("realtime", "30", "polite", &["--trace", t], &dir);
         child_pid(launcher.id(), "plant").unwrap();
         std::thread::sleep(Duration::from_millis(1500));
         signal(launcher.id() as i32, sig);

@@ -21,17 +21,48 @@ fn spanned<'a>(text: &'a str, e: &ConfigError) -> &'a str {
     &text[span.clone()]
 }
 
+/// A value out of range in each file kind: the error's kind, key, value
+/// and range, and its span on the edited line.
+#[test]
+fn out_of_range_values_name_key_value_range_and_line() {
+    type Parse = fn(&str) -> Option<ConfigError>;
+    let cases: [(&str, &str, &str, Parse, [&str; 3]); 3] = [
+        (
+            "rigs/zhang2023-rigid.toml",
+            "mass_kg = 5.25",
+            "mass_kg = -5.25",
+            |t| parse_rig(t, "x.toml").err(),
+            ["rotor.mass_kg", "-5.25", "0.01 ..= 10000"],
+        ),
+        (
+            "motion/ship-roll-22.5deg-10s.toml",
+            "period_s = 10.0",
+            "period_s = -10.0",
+            |t| parse_motion(t, "m.toml").err(),
+            ["component[0].period_s", "-10", "(0, 1000000] s"],
+        ),
+        (
+            "platform/zhang2023-6ups.toml",
+            "leg_min_m = 0.535",
+            "leg_min_m = -0.5",
+            |t| parse_platform(t, "p.toml").err(),
+            ["leg_min_m", "-0.5", "(0, 100)"],
+        ),
+    ];
+    for (file, from, to, parse, [key, value, allowed]) in cases {
+        let t = edit(&shipped(file), from, to);
+        let e = parse(&t).unwrap_or_else(|| panic!("{file}: {to:?} accepted"));
+        assert!(spanned(&t, &e).starts_with(to), "{e}");
+        assert_eq!(e.kind(), ConfigErrorKind::OutOfRange, "{e}");
+        assert_eq!(e.key, key, "{e}");
+        assert_eq!(e.value.as_deref(), Some(value), "{e}");
+        assert_eq!(e.allowed.as_deref(), Some(allowed), "{e}");
+    }
+}
+
 #[test]
 fn rig_and_controller_errors() {
     let rig_text = shipped("rigs/zhang2023-rigid.toml");
-    let t = edit(&rig_text, "mass_kg = 5.25", "mass_kg = -5.25");
-    let e = parse_rig(&t, "x.toml").unwrap_err();
-    assert_eq!(e.kind(), ConfigErrorKind::OutOfRange);
-    assert_eq!(e.key, "rotor.mass_kg");
-    assert_eq!(e.value.as_deref(), Some("-5.25"));
-    assert_eq!(e.allowed.as_deref(), Some("0.01 ..= 10000"));
-    assert!(spanned(&t, &e).starts_with("mass_kg = -5.25"), "{e}");
-
     let t = edit(&rig_text, "mass_kg = 5.25", "mass_kg = \"heavy\"");
     let e = parse_rig(&t, "x.toml").unwrap_err();
     assert_eq!(e.kind(), ConfigErrorKind::WrongType);
@@ -68,14 +99,6 @@ fn rig_and_controller_errors() {
 #[test]
 fn motion_errors() {
     let text = shipped("motion/ship-roll-22.5deg-10s.toml");
-    let t = edit(&text, "period_s = 10.0", "period_s = -10.0");
-    let e = parse_motion(&t, "m.toml").unwrap_err();
-    assert_eq!(e.kind(), ConfigErrorKind::OutOfRange);
-    assert_eq!(e.key, "component[0].period_s");
-    assert_eq!(e.value.as_deref(), Some("-10"));
-    assert_eq!(e.allowed.as_deref(), Some("(0, 1000000] s"));
-    assert_eq!(spanned(&t, &e), "period_s = -10.0");
-
     let t = edit(&text, "period_s = 10.0", "period_s = 10.0\nperiod_ms = 1");
     let e = parse_motion(&t, "m.toml").unwrap_err();
     assert_eq!(e.kind(), ConfigErrorKind::UnknownKey);
@@ -98,9 +121,6 @@ fn platform_errors() {
         e.to_string(),
         "p.toml: leg_min_m: value -0.5 is outside the allowed range (0, 100)"
     );
-    assert_eq!(e.kind(), ConfigErrorKind::OutOfRange);
-    assert_eq!(e.key, "leg_min_m");
-    assert!(spanned(&t, &e).starts_with("leg_min_m = -0.5"), "{e}");
 
     let t = format!("{text}\n[extra]\nx = 1\n");
     let e = parse_platform(&t, "p.toml").unwrap_err();

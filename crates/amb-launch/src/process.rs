@@ -12,7 +12,7 @@ use amb_hil::faults::{self, FaultKind};
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{ctrl_loop, plant_loop, summary};
 
-use crate::args::{CtrlArgs, PlantArgs};
+use crate::args::{CommonArgs, CtrlArgs, PlantArgs};
 use crate::setup::{self, CtrlLink, PlantLink};
 use crate::{refuse, LaunchError, Result};
 
@@ -82,15 +82,22 @@ fn claim(
         .transpose()
 }
 
-/// The body of the plant process: opens the link, waits for the controller,
-/// runs, records, returns the plant summary.
-pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
-    let (args, mode, duration_s, trace) = (&a.common, a.mode, a.duration, a.trace.as_deref());
+/// What the plant and the controller process do first: take the stop
+/// signals, follow the launcher (a process started by `amb hil` ends with
+/// it), check the instance name and the CPU, load the rig.
+fn start_process(args: &CommonArgs) -> Result<amb_plant::RigParams> {
     amb_hil::signal::install();
     crate::parent::follow_launcher()?;
     crate::claim::check_instance(&args.instance)?;
     setup::check_cpu(args)?;
-    let rig = setup::load_rig(args)?;
+    setup::load_rig(args)
+}
+
+/// The body of the plant process: opens the link, waits for the controller,
+/// runs, records, returns the plant summary.
+pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
+    let (args, mode, duration_s, trace) = (&a.common, a.mode, a.duration, a.trace.as_deref());
+    let rig = start_process(args)?;
     let mut plant = setup::build_plant(args, &rig)?;
     let mut cfg = setup::plant_loop_config(mode, &rig, duration_s, args.busy_tail_us)?;
     let profile = setup::board_profile(args)?;
@@ -168,11 +175,7 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
 /// The body of the controller process.
 pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     let (args, mode) = (&a.common, a.mode);
-    amb_hil::signal::install();
-    crate::parent::follow_launcher()?;
-    crate::claim::check_instance(&args.instance)?;
-    setup::check_cpu(args)?;
-    let rig = setup::load_rig(args)?;
+    let rig = start_process(args)?;
     let mut ctrl = setup::load_ctrl(args, &rig)?;
     faults::check(&args.faults, f64::INFINITY, args.link.as_str())?;
     crate::can::check_bus_load(args, mode, rig.exchange_rate_hz)?;

@@ -597,17 +597,49 @@ impl Scale {
 /// `lim`). Empty when the start is inside.
 fn brake(v0: f64, a0: f64, lim: &Limits, eps: f64) -> [Segment; 2] {
     let (vm, am, jm) = (lim.v_max, lim.a_max, lim.j_max);
+    let up = BrakeLimits {
+        v_max: vm,
+        v_min: -vm,
+        a_max: am,
+        a_min: -am,
+        j_max: jm,
+    };
+    let down = up.mirrored();
     let v_at_a_zero = |j: f64| v0 + a0 * a0 / (2.0 * j);
     if a0 > am {
-        acceleration_brake(v0, a0, vm, -vm, am, -am, jm, eps)
+        acceleration_brake(v0, a0, &up, eps)
     } else if a0 < -am {
-        acceleration_brake(v0, a0, -vm, vm, -am, am, -jm, eps)
+        acceleration_brake(v0, a0, &down, eps)
     } else if (v0 > vm && v_at_a_zero(-jm) > -vm) || (a0 > 0.0 && v_at_a_zero(jm) > vm) {
-        velocity_brake(v0, a0, vm, -vm, -am, jm, eps)
+        velocity_brake(v0, a0, &up, eps)
     } else if (v0 < -vm && v_at_a_zero(jm) < vm) || (a0 < 0.0 && v_at_a_zero(-jm) < -vm) {
-        velocity_brake(v0, a0, -vm, vm, am, -jm, eps)
+        velocity_brake(v0, a0, &down, eps)
     } else {
         [Segment::default(); 2]
+    }
+}
+
+/// The limits as a brake in one direction sees them: braking a state above
+/// the limits (`v_max > 0`, `j_max > 0`), or, [`BrakeLimits::mirrored`],
+/// below them (every sign flipped). Units of the axis' [`Limits`].
+#[derive(Clone, Copy, Debug)]
+struct BrakeLimits {
+    v_max: f64,
+    v_min: f64,
+    a_max: f64,
+    a_min: f64,
+    j_max: f64,
+}
+
+impl BrakeLimits {
+    fn mirrored(&self) -> Self {
+        Self {
+            v_max: -self.v_max,
+            v_min: -self.v_min,
+            a_max: -self.a_max,
+            a_min: -self.a_min,
+            j_max: -self.j_max,
+        }
     }
 }
 
@@ -633,24 +665,15 @@ fn v_at_t(v0: f64, a0: f64, j: f64, t: f64) -> f64 {
 }
 
 /// Braking from `a0` beyond `a_max` (signs as given: `j_max < 0` mirrors).
-#[allow(clippy::too_many_arguments)]
-fn acceleration_brake(
-    v0: f64,
-    a0: f64,
-    v_max: f64,
-    v_min: f64,
-    a_max: f64,
-    a_min: f64,
-    j_max: f64,
-    eps: f64,
-) -> [Segment; 2] {
+fn acceleration_brake(v0: f64, a0: f64, lim: &BrakeLimits, eps: f64) -> [Segment; 2] {
+    let (v_max, v_min, a_max, j_max) = (lim.v_max, lim.v_min, lim.a_max, lim.j_max);
     let t_to_a_max = (a0 - a_max) / j_max;
     let t_to_a_zero = a0 / j_max;
     let v_at_a_max = v_at_t(v0, a0, -j_max, t_to_a_max);
     let v_at_a_zero = v_at_t(v0, a0, -j_max, t_to_a_zero);
     let seg = |t0: f64, t1: f64| brake_segments(t0, t1, j_max);
     if (v_at_a_zero > v_max && j_max > 0.0) || (v_at_a_zero < v_max && j_max < 0.0) {
-        velocity_brake(v0, a0, v_max, v_min, a_min, j_max, eps)
+        velocity_brake(v0, a0, lim, eps)
     } else if (v_at_a_max < v_min && j_max > 0.0) || (v_at_a_max > v_min && j_max < 0.0) {
         let t_to_v_min = -(v_at_a_max - v_min) / a_max;
         let t_to_v_max = -a_max / (2.0 * j_max) - (v_at_a_max - v_max) / a_max;
@@ -664,15 +687,8 @@ fn acceleration_brake(
 }
 
 /// Braking a velocity that is (or will be) beyond `v_max`.
-fn velocity_brake(
-    v0: f64,
-    a0: f64,
-    v_max: f64,
-    v_min: f64,
-    a_min: f64,
-    j_max: f64,
-    eps: f64,
-) -> [Segment; 2] {
+fn velocity_brake(v0: f64, a0: f64, lim: &BrakeLimits, eps: f64) -> [Segment; 2] {
+    let (v_max, v_min, a_min, j_max) = (lim.v_max, lim.v_min, lim.a_min, lim.j_max);
     let t_to_a_min = (a0 - a_min) / j_max;
     let t_to_v_max = a0 / j_max + (a0 * a0 + 2.0 * j_max * (v0 - v_max)).sqrt() / j_max.abs();
     let t_to_v_min = a0 / j_max + (a0 * a0 / 2.0 + j_max * (v0 - v_min)).sqrt() / j_max.abs();

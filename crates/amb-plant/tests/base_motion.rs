@@ -197,20 +197,18 @@ fn base(case: usize, t: f64) -> BaseState {
     }
 }
 
-macro_rules! case_fns {
-    ($($name:ident = $k:expr),*) => { $(fn $name(t: f64) -> BaseState { base($k, t) })* };
-}
-case_fns!(
-    c0 = 0,
-    c1 = 1,
-    c2 = 2,
-    c3 = 3,
-    c4 = 4,
-    c5 = 5,
-    c6 = 6,
-    c7 = 7
-);
-const CASE_FNS: [fn(f64) -> BaseState; 8] = [c0, c1, c2, c3, c4, c5, c6, c7];
+/// `base(case, _)` for each case, as the plant's base function (a plain
+/// `fn`: the plant takes no closure).
+const CASE_FNS: [fn(f64) -> BaseState; 8] = [
+    |t| base(0, t),
+    |t| base(1, t),
+    |t| base(2, t),
+    |t| base(3, t),
+    |t| base(4, t),
+    |t| base(5, t),
+    |t| base(6, t),
+    |t| base(7, t),
+];
 const NAMES: [&str; 8] = [
     "translation x",
     "translation y",
@@ -528,7 +526,7 @@ fn a_wrong_base_term_is_caught() {
     let rig = stiff_rig(0.0);
     let mut a = FlexPlant::new_with_linear_springs(&rig, K_R, C_R, K_Z, C_Z).unwrap();
     let mut b = a.clone();
-    a.set_base_fn(Some(c6));
+    a.set_base_fn(Some(CASE_FNS[6]));
     b.set_base_fn(Some(no_rotation));
     let cmd = CurrentCommand::default();
     let mut diff = 0.0f64;
