@@ -56,22 +56,34 @@
 //! waiting at rest before or after the optimum (start or target at rest);
 //! the four-switch profiles `s, -s, s, -s` (two durations fixed by the end
 //! acceleration and the duration, the end velocity linear in a third, the
-//! fourth a root of the end-position error); and the cruise family
+//! fourth a root of the end-position error); the cruise family
 //! (second-order transfers to `(v_c, 0)` and from it, every pattern, a
 //! cruise for the time left; `v_c` a root of the end-position error,
 //! scanned from the largest useful cruise velocity down to 1e-16 of it, so
-//! tiny moves beside long ones are found).
+//! tiny moves beside long ones are found); and the coast family (a plateau
+//! at a reduced acceleration `a_c` between a transfer and a single ramp, at
+//! the tail or the head; `a_c` a root of the end-position error, the
+//! plateau's length a root of the duration error).
+//!
+//! Root scans see sign changes between samples, domain edges, and humps
+//! (two roots between samples where the function comes near zero without
+//! crossing it: a golden-section search for its extremum).
+//!
+//! A start still beyond `v_max` after braking comes back during the first
+//! ramp and plateau (Ruckig's rule), on its own side and never beyond the
+//! braked velocity. An end is accepted within 1e-9 (relative to one unit
+//! plus the value) plus the rounding floor of a plan that long
+//! ([`rounding_floor`]).
 //!
 //! # Limits of this planner
-//! - The time-fixed solver has no profile with acceleration plateaus other
-//!   than those of the second-order transfers, nor with reduced jerk: a
-//!   synchronised time can be missed (the next candidate is used, or the
-//!   synchronisation fails with an error); on random problems with starts
-//!   inside the limits about 1 in 900.
-//! - After a braking phase the optimum is sometimes found only to about
-//!   1e-9 or not at all (about 4 % of random problems with such a start);
-//!   where Ruckig's profile after braking is not the fastest, ours can be
-//!   shorter than Ruckig's.
+//! The root scans are numerical, so a profile can in principle be missed.
+//! Measured by `tests/ruckig.rs` against Ruckig on 5 seeds of 4,000 random
+//! problems of 1-6 axes (16,100 that Ruckig solves): no failure, every
+//! duration equal to Ruckig's within 1e-9 except 2 where Ruckig's is valid
+//! but slower (a start that must pass the opposite velocity limit before it
+//! can turn; ours cruises back at `v_max` where Ruckig coasts), no plan
+//! outside its limits or off its target. Of the problems Ruckig refuses,
+//! about 96 % are planned.
 
 /// Segments in one plan at most.
 pub const MAX_SEGMENTS: usize = 12;
@@ -316,28 +328,139 @@ fn transfer2_best(v0: f64, a0: f64, vt: f64, at: f64, lim: &Limits) -> Option<[S
 }
 
 /// Check every limit along a plan (analytically: velocity extremes where
-/// `a = 0` inside a segment). Returns the end state.
-fn validate(plan: &Plan1, lim: &Limits) -> Option<State> {
-    let vt = lim.v_max * (1.0 + REL_TOL) + 1e-12;
-    let at = lim.a_max * (1.0 + REL_TOL) + 1e-12;
+/// `a = 0` inside a segment). Returns the end state. In the first
+/// `free_head` segments the velocity may still be beyond the limit, on the
+/// start's side and never beyond the start's velocity, until it is back
+/// within: a start whose velocity is still beyond the limit after braking
+/// (the braking phase ends at `-+a_max`) comes back during them, as in
+/// Ruckig (its `Profile::check` skips the velocity after the first ramp and
+/// the first plateau). Once back, the velocity stays within; a segment
+/// that dips within and leaves again is refused.
+fn validate(plan: &Plan1, lim: &Limits, free_head: usize) -> Option<State> {
+    let vt = lim.v_max * (1.0 + REL_TOL);
+    let at = lim.a_max * (1.0 + REL_TOL);
+    let v0 = plan.start.v;
+    let head = (v0.min(-vt), v0.max(vt));
+    let within = |v: f64| (-vt..=vt).contains(&v);
+    let mut back = free_head == 0 || within(v0);
     let mut s = plan.start;
-    for g in plan.segments() {
+    for (i, g) in plan.segments().iter().enumerate() {
         if g.jerk.abs() > lim.j_max * (1.0 + REL_TOL) {
             return None;
         }
+        let (lo, hi) = if !back && i < free_head {
+            head
+        } else {
+            (-vt, vt)
+        };
         let e = step(s, g.duration_s, g.jerk);
-        if e.a.abs() > at || e.v.abs() > vt {
+        if e.a.abs() > at || e.v < lo || e.v > hi {
             return None;
         }
         if g.jerk != 0.0 && s.a * e.a < 0.0 {
             let vx = s.v - s.a * s.a / (2.0 * g.jerk);
-            if vx.abs() > vt {
+            if vx < lo || vx > hi || (!back && within(vx) && !within(e.v)) {
                 return None;
             }
         }
+        back = back || within(e.v);
         s = e;
     }
     Some(s)
+}
+
+/// The last two defined samples of a root scan, carried from one scanned
+/// piece to the next so that a pair of roots close together (a hump of
+/// `f` that does not cross zero at any sample) is found across pieces too.
+#[derive(Clone, Copy, Debug, Default)]
+struct Trail {
+    prev: Option<(f64, f64)>,
+    last: Option<(f64, f64)>,
+}
+
+impl Trail {
+    /// Takes the sample `(x, f(x))` (`None`: undefined, which breaks the
+    /// trail); calls `found` for both roots of a hump between the sample
+    /// before last and this one.
+    fn push<F: Fn(f64) -> Option<f64>>(
+        &mut self,
+        f: &F,
+        x: f64,
+        fx: Option<f64>,
+        found: &mut impl FnMut(f64),
+    ) {
+        let Some(fx) = fx else {
+            *self = Self::default();
+            return;
+        };
+        if let Some((xl, _)) = self.last {
+            if xl == x {
+                return;
+            }
+        }
+        if let (Some((x1, f1)), Some((x2, f2))) = (self.prev, self.last) {
+            if (x2 - x1) * (x - x2) > 0.0
+                && f1 * f2 > 0.0
+                && f2 * fx > 0.0
+                && f2.abs() < f1.abs()
+                && f2.abs() < fx.abs()
+            {
+                hump(f, (x1, f1), (x2, f2), (x, fx), found);
+            }
+        }
+        self.prev = self.last;
+        self.last = Some((x, fx));
+    }
+}
+
+/// The two roots of a hump: `f` has the same sign at three points and is
+/// nearest zero at the middle one. A golden-section search for the extremum
+/// of `f` towards zero; where it crosses zero, both roots are refined.
+fn hump<F: Fn(f64) -> Option<f64>>(
+    f: &F,
+    (x1, f1): (f64, f64),
+    (x2, f2): (f64, f64),
+    (x3, f3): (f64, f64),
+    found: &mut impl FnMut(f64),
+) {
+    const G: f64 = 0.381_966_011_250_105_1;
+    let sg = f2.signum();
+    let (mut a, mut b, mut c, mut fb) = (x1, x2, x3, f2);
+    for _ in 0..80 {
+        // Probe the larger of the two sub-intervals.
+        let x = if (c - b).abs() > (b - a).abs() {
+            b + G * (c - b)
+        } else {
+            b - G * (b - a)
+        };
+        if x == b || x == a || x == c {
+            return;
+        }
+        let Some(fx) = f(x) else { return };
+        if sg * fx <= 0.0 {
+            if fx == 0.0 {
+                found(x);
+            } else {
+                found(refine(f, x1, f1, x, fx));
+                found(refine(f, x, fx, x3, f3));
+            }
+            return;
+        }
+        if sg * fx < sg * fb {
+            // x is the new middle.
+            if (x - b) * (c - b) > 0.0 {
+                a = b;
+            } else {
+                c = b;
+            }
+            b = x;
+            fb = fx;
+        } else if (x - b) * (c - b) > 0.0 {
+            c = x;
+        } else {
+            a = x;
+        }
+    }
 }
 
 /// Find the roots of `f` on `[lo, hi]` (f may be undefined: `None`) by
@@ -347,6 +470,7 @@ fn roots<F: Fn(f64) -> Option<f64>>(
     lo: f64,
     hi: f64,
     n: usize,
+    trail: &mut Trail,
     found: &mut impl FnMut(f64),
 ) {
     if hi
@@ -365,16 +489,20 @@ fn roots<F: Fn(f64) -> Option<f64>>(
                 lo + (hi - lo) * (i as f64) / (n as f64)
             }
         },
+        trail,
         found,
     );
 }
 
 /// Find the roots of `f` between the points `x(0), x(1), ..., x(n)`
-/// (monotonic), refining sign changes and domain edges; calls `found(x)`.
+/// (monotonic), refining sign changes, domain edges and humps (two roots
+/// between samples where `f` comes near zero without crossing; see
+/// [`Trail`]); calls `found(x)`.
 fn scan_points<F: Fn(f64) -> Option<f64>>(
     f: &F,
     n: usize,
     x: &impl Fn(usize) -> f64,
+    trail: &mut Trail,
     found: &mut impl FnMut(f64),
 ) {
     let mut xa = x(0);
@@ -382,6 +510,7 @@ fn scan_points<F: Fn(f64) -> Option<f64>>(
     if fa == Some(0.0) {
         found(xa);
     }
+    trail.push(f, xa, fa, found);
     for i in 1..=n {
         let xb = x(i);
         let fb = f(xb);
@@ -415,6 +544,7 @@ fn scan_points<F: Fn(f64) -> Option<f64>>(
             }
             (None, None) => {}
         }
+        trail.push(f, xb, fb, found);
         xa = xb;
         fa = fb;
     }
@@ -504,6 +634,7 @@ fn scan_pieces<F: Fn(f64) -> Option<f64>>(
     br: &mut [f64],
     lo: f64,
     hi: f64,
+    trail: &mut Trail,
     found: &mut impl FnMut(f64),
 ) {
     for x in br.iter_mut() {
@@ -512,7 +643,7 @@ fn scan_pieces<F: Fn(f64) -> Option<f64>>(
     br.sort_unstable_by(f64::total_cmp);
     for w in br.windows(2) {
         if w[1] > w[0] {
-            roots(f, w[0], w[1], SCAN, found);
+            roots(f, w[0], w[1], SCAN, trail, found);
         }
     }
 }
@@ -782,6 +913,20 @@ impl Prepared {
             lim: sl,
         })
     }
+    /// Segments at the head of a plan from the braked state whose velocity
+    /// may still be beyond the limit: 2 (a ramp and a plateau) when the
+    /// braked state is outside the velocity limit or cannot bring its
+    /// acceleration to zero within it, else 0.
+    fn free_head(&self) -> usize {
+        let (s, l) = (self.s0, &self.lim);
+        let vt = l.v_max * (1.0 + REL_TOL);
+        let v_braked = s.v + s.a * s.a.abs() / (2.0 * l.j_max);
+        if s.v.abs() > vt || v_braked.abs() > vt {
+            2
+        } else {
+            0
+        }
+    }
     /// Duration of the braking phase, scaled.
     fn brake_time(&self) -> f64 {
         self.brake.duration_s()
@@ -793,20 +938,40 @@ impl Prepared {
         all.extend(p.segments());
         self.scale.unscale(&all, self.start)
     }
+    /// Is a scaled plan from the braked state valid and `t` long (to
+    /// rounding)?
+    fn fits(&self, plan: &Plan1, t: f64) -> bool {
+        self.accepts(plan) && (plan.duration_s() - t).abs() <= 1e-12 * (1.0 + t)
+    }
     /// Is a scaled plan from the braked state valid: within the limits and
     /// ending on the target?
     fn accepts(&self, plan: &Plan1) -> bool {
         // Relative to one physical unit plus the values (as if unscaled).
+        // Plus the rounding floor of a plan of duration T: an acceleration
+        // that should be 0 is left with one ulp, which moves the end by
+        // ulp(a) T^2 / 2 (1e-10 after a cruise of 2,000 scaled units).
         let sc = &self.scale;
-        let ptol = 1e-9 * (sc.f(0) + self.s1.p.abs().max(self.s0.p.abs()));
-        let vtol = 1e-9 * (sc.f(1) + self.lim.v_max.min(1e10 * (sc.f(1) + self.s1.v.abs())));
+        let (floor_p, floor_v) = rounding_floor(&self.lim, plan.duration_s());
+        let ptol = 1e-9 * (sc.f(0) + self.s1.p.abs().max(self.s0.p.abs())) + floor_p;
+        let vtol =
+            1e-9 * (sc.f(1) + self.lim.v_max.min(1e10 * (sc.f(1) + self.s1.v.abs()))) + floor_v;
         let atol = 1e-9 * (sc.f(2) + self.lim.a_max);
-        validate(plan, &self.lim).is_some_and(|e| {
+        validate(plan, &self.lim, self.free_head()).is_some_and(|e| {
             (e.p - self.s1.p).abs() <= ptol
                 && (e.v - self.s1.v).abs() <= vtol
                 && (e.a - self.s1.a).abs() <= atol
         })
     }
+}
+
+/// The rounding floor of a plan of duration `t` within `lim` (any
+/// consistent units): the end-position and end-velocity errors that f64
+/// arithmetic alone leaves, `4 eps (a_max t^2 + v_max t)` and `4 eps a_max
+/// t`. The planner accepts a plan ending this far (plus 1e-9 relative)
+/// from its target.
+pub fn rounding_floor(lim: &Limits, t: f64) -> (f64, f64) {
+    let e = 4.0 * f64::EPSILON;
+    (e * (lim.a_max * t * t + lim.v_max * t), e * lim.a_max * t)
 }
 
 /// Time-optimal plan for one axis from `s0` to `s1`. A start outside the
@@ -888,11 +1053,18 @@ fn extremals(pr: &Prepared, out: &mut impl FnMut(Plan1)) {
                 nb += 2;
             }
         }
-        scan_pieces(&f1, &mut br[..nb], lo, hi, &mut |x| {
-            if let Some(p) = build_n1(x) {
-                consider(p)
-            }
-        });
+        scan_pieces(
+            &f1,
+            &mut br[..nb],
+            lo,
+            hi,
+            &mut Trail::default(),
+            &mut |x| {
+                if let Some(p) = build_n1(x) {
+                    consider(p)
+                }
+            },
+        );
         // Family N2: s, -s, s with a plateau at a_q = -s a_max.
         let build_n2 = |tp: f64| -> Option<Plan1> {
             let aq = -sg * am;
@@ -920,10 +1092,11 @@ fn extremals(pr: &Prepared, out: &mut impl FnMut(Plan1)) {
         // a_max: scan [0, 4], [4, 16], ... so the scan stays fine where the
         // roots of ordinary moves are.
         let mut lo = 0.0;
+        let mut trail = Trail::default();
         while lo < tmax {
             let hi = if lo == 0.0 { 4.0 } else { 4.0 * lo }.min(tmax);
             let mut br = [lo, hi, -q0 / (j * am), (mm * mm - q0) / (j * am)];
-            scan_pieces(&f2, &mut br, lo, hi, &mut |x| {
+            scan_pieces(&f2, &mut br, lo, hi, &mut trail, &mut |x| {
                 if let Some(p) = build_n2(x) {
                     consider(p)
                 }
@@ -1021,7 +1194,7 @@ fn time_fixed(pr: &Prepared, optimal: &Plan1, t: f64) -> Option<Plan1> {
             return Some(p);
         }
     }
-    let ok = |p: &Plan1| pr.accepts(p) && (p.duration_s() - t).abs() <= 1e-12 * (1.0 + t);
+    let ok = |p: &Plan1| pr.fits(p, t);
     const BEST: usize = VARIANTS.len();
     if let Some((_, p)) = cruise_for(pr, 0.0, t, (BEST, BEST)) {
         if ok(&p) {
@@ -1064,7 +1237,7 @@ fn time_fixed(pr: &Prepared, optimal: &Plan1, t: f64) -> Option<Plan1> {
         let g = |vc: f64| cruise_for(pr, vc, t, variants).map(|x| x.0);
         for sg in [1.0, -1.0] {
             let mut found: Option<Plan1> = None;
-            scan_points(&g, n, &|i| sg * x_at(i), &mut |vc| {
+            scan_points(&g, n, &|i| sg * x_at(i), &mut Trail::default(), &mut |vc| {
                 if found.is_none() {
                     if let Some((_, p)) = cruise_for(pr, vc, t, variants) {
                         if ok(&p) {
@@ -1075,6 +1248,89 @@ fn time_fixed(pr: &Prepared, optimal: &Plan1, t: f64) -> Option<Plan1> {
             });
             if found.is_some() {
                 return found;
+            }
+        }
+    }
+    coast(pr, t)
+}
+
+/// Keeps in `found` the first plan (`plan()`, built only while none is
+/// kept) that fits `t` ([`Prepared::fits`]).
+fn keep_first_fit(
+    pr: &Prepared,
+    t: f64,
+    found: &mut Option<Plan1>,
+    plan: impl FnOnce() -> Option<Plan1>,
+) {
+    if found.is_none() {
+        *found = plan().filter(|p| pr.fits(p, t));
+    }
+}
+
+/// Scan points per piece of the coast family's acceleration, and of the
+/// coast's length for each acceleration.
+const COAST_SCAN: usize = 6;
+
+/// The coast family of `t` (scaled, from the braked state): a constant
+/// acceleration `a_c` strictly inside the limits, held for `t_c`, between
+/// a second-order transfer and a single ramp. At the tail (`tail`): the
+/// transfer `(v0, a0) -> (v_m, a_c)`, the coast, one ramp to `(v1, a1)`;
+/// at the head: one ramp from `(v0, a0)` to `a_c`, the coast, the transfer
+/// to `(v1, a1)`. Ruckig's time-fixed profiles with a plateau at a reduced
+/// acceleration (segment 5 or 1 of its seven). For each `a_c` the length
+/// `t_c` is a root of the duration error (both the first and the last
+/// root are followed); `a_c` is a root of the end-position error. No
+/// allocation.
+fn coast(pr: &Prepared, t: f64) -> Option<Plan1> {
+    let (s0, s1, lim) = (pr.s0, pr.s1, &pr.lim);
+    let (j, am) = (lim.j_max, lim.a_max);
+    let ramp = |from: f64, to: f64| ((to - from).abs() / j, (to - from).signum() * j);
+    for tail in [true, false] {
+        for (sg, inner) in VARIANTS {
+            // The plan for (a_c, t_c), if the transfer exists.
+            let build = |ac: f64, tc: f64| -> Option<Plan1> {
+                let mut p = Plan1::empty(s0);
+                if tail {
+                    let (t3, j3) = ramp(ac, s1.a);
+                    let vb = s1.v - (ac * t3 + 0.5 * j3 * t3 * t3);
+                    let tr = transfer2(s0.v, s0.a, vb - ac * tc, ac, lim, sg, inner)?;
+                    p.extend(&tr);
+                    p.push(tc, 0.0);
+                    p.push(t3, j3);
+                } else {
+                    let (t1, j1) = ramp(s0.a, ac);
+                    let va = s0.v + s0.a * t1 + 0.5 * j1 * t1 * t1 + ac * tc;
+                    let tr = transfer2(va, ac, s1.v, s1.a, lim, sg, inner)?;
+                    p.push(t1, j1);
+                    p.push(tc, 0.0);
+                    p.extend(&tr);
+                }
+                Some(p)
+            };
+            // The coast length for a_c: the first or the last root of the
+            // duration error on [0, t].
+            let coast_len = |ac: f64, last: bool| -> Option<f64> {
+                let d = |tc: f64| build(ac, tc).map(|p| p.duration_s() - t);
+                let mut pick: Option<f64> = None;
+                roots(&d, 0.0, t, COAST_SCAN, &mut Trail::default(), &mut |tc| {
+                    if last || pick.is_none() {
+                        pick = Some(tc);
+                    }
+                });
+                pick
+            };
+            for last in [false, true] {
+                let plan = |ac: f64| coast_len(ac, last).and_then(|tc| build(ac, tc));
+                let e = |ac: f64| plan(ac).map(|p| p.end().p - s1.p);
+                let mut br = [-am, am, 0.0, s0.a, s1.a];
+                let mut found: Option<Plan1> = None;
+                let mut trail = Trail::default();
+                scan_pieces(&e, &mut br, -am, am, &mut trail, &mut |ac| {
+                    keep_first_fit(pr, t, &mut found, || plan(ac))
+                });
+                if found.is_some() {
+                    return found;
+                }
             }
         }
     }
@@ -1121,15 +1377,14 @@ fn four_switch(pr: &Prepared, t: f64) -> Option<Plan1> {
         };
         let f = |x: f64| solve_y(x).map(|p| p.end().p - s1.p);
         let mut found: Option<Plan1> = None;
-        roots(&f, 0.0, pp, FOUR_SWITCH_SCAN, &mut |x| {
-            if found.is_none() {
-                if let Some(p) = solve_y(x) {
-                    if pr.accepts(&p) && (p.duration_s() - t).abs() <= 1e-12 * (1.0 + t) {
-                        found = Some(p);
-                    }
-                }
-            }
-        });
+        roots(
+            &f,
+            0.0,
+            pp,
+            FOUR_SWITCH_SCAN,
+            &mut Trail::default(),
+            &mut |x| keep_first_fit(pr, t, &mut found, || solve_y(x)),
+        );
         if found.is_some() {
             return found;
         }

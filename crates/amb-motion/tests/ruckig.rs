@@ -13,7 +13,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
-use amb_motion::plan::{admissible, plan_sync, AxisTask, Limits, Plan1, State};
+use amb_motion::plan::{admissible, plan_sync, rounding_floor, AxisTask, Limits, Plan1, State};
 use amb_testkit::XorShift as Rng;
 
 /// Problems compared (the issue asks for at least 3,000).
@@ -40,8 +40,10 @@ fn python() -> PathBuf {
     py
 }
 
-/// Ruckig's duration per problem (`None`: Ruckig refused or failed).
-fn ruckig_durations(problems: &[Vec<AxisTask>]) -> Vec<Result<f64, String>> {
+/// Ruckig's duration per problem (`Err`: Ruckig refused or failed), and
+/// with `check` the worst excess of Ruckig's own trajectory over its limits
+/// (relative; by the rule of [`limit_excess`]).
+fn ruckig_durations(problems: &[Vec<AxisTask>], check: bool) -> Vec<Result<(f64, f64), String>> {
     let json: Vec<serde_json::Value> = problems
         .iter()
         .map(|p| serde_json::Value::Array(p.iter().map(dof_json).collect()))
@@ -54,7 +56,7 @@ fn ruckig_durations(problems: &[Vec<AxisTask>]) -> Vec<Result<f64, String>> {
         .stderr(Stdio::inherit())
         .spawn()
         .expect("start python");
-    let input = serde_json::to_vec(&json).unwrap();
+    let input = serde_json::to_vec(&serde_json::json!({"problems": json, "check": check})).unwrap();
     let mut stdin = child.stdin.take().unwrap();
     let writer = std::thread::spawn(move || stdin.write_all(&input));
     let out = child.wait_with_output().expect("python ran");
@@ -64,7 +66,7 @@ fn ruckig_durations(problems: &[Vec<AxisTask>]) -> Vec<Result<f64, String>> {
     assert_eq!(v.len(), problems.len());
     v.iter()
         .map(|r| match r["duration_s"].as_f64() {
-            Some(t) => Ok(t),
+            Some(t) => Ok((t, r["limit_excess"].as_f64().unwrap_or(0.0))),
             None => Err(r["error"].to_string()),
         })
         .collect()
@@ -189,9 +191,13 @@ fn random_problems(seed: u64, n: usize) -> Vec<Vec<AxisTask>> {
         .collect()
 }
 
-/// Worst limit excess of a plan, relative to the limit, after the start is
-/// back inside the limits (a start outside them brakes first); and the end
-/// state's error. Samples 2,000 points plus every segment boundary.
+/// Worst limit excess of a plan, relative to the limit: the jerk always;
+/// the velocity and acceleration once the state is back inside the limits
+/// (a start outside them brakes first; a start whose acceleration cannot
+/// be brought to zero before its velocity passes the other limit, as
+/// `v0 = -5.8 v_max, a0 = 0.4 a_max` with a small `j_max`, passes it
+/// whatever the plan). Samples 2,000 points plus every
+/// segment boundary.
 fn limit_excess(p: &Plan1, t: &AxisTask) -> f64 {
     let l = &t.limits;
     let tol = 1e-9;
@@ -230,87 +236,68 @@ fn limit_excess(p: &Plan1, t: &AxisTask) -> f64 {
 #[test]
 fn the_planner_equals_ruckig_on_random_problems() {
     let problems = random_problems(0x5eed_0019_ca1c_0001, PROBLEMS);
-    let reference = ruckig_durations(&problems);
+    let reference = ruckig_durations(&problems, false);
     let mut failures = Vec::new();
     let mut worse = Vec::new();
     let mut violations = Vec::new();
     let (mut compared, mut refused_by_ruckig, mut max_diff) = (0, 0, 0.0f64);
-    // problems with a start outside the limits (braked first)
     let mut compared_outside = 0;
-    let mut bad_outside = std::collections::BTreeSet::new();
+    // Problems Ruckig refuses, and how many of them we plan (each plan is
+    // checked like the others).
+    let mut planned_where_ruckig_refused = 0;
     for (i, (prob, rt)) in problems.iter().zip(&reference).enumerate() {
         let ours = plan_sync(prob);
-        let tr = match rt {
-            Ok(t) => *t,
-            Err(e) => {
+        let sp = match (rt, ours) {
+            (Err(e), ours) => {
                 if refused_by_ruckig < 3 {
                     eprintln!("Ruckig refused problem {i}: {e}");
                 }
                 refused_by_ruckig += 1;
-                continue;
-            }
-        };
-        compared += 1;
-        let outside = prob
-            .iter()
-            .any(|t| admissible(t.start, &t.limits, false).is_err());
-        if outside {
-            compared_outside += 1;
-        }
-        let sp = match ours {
-            Ok(sp) => sp,
-            Err(e) => {
-                if std::env::var_os("RUCKIG_DEBUG").is_some() {
-                    let ax: Vec<_> = prob
-                        .iter()
-                        .map(|t| amb_motion::plan::AxisDurations::new(t.start, t.target, &t.limits))
-                        .collect();
-                    let tm = ax.iter().flatten().map(|a| a.t_min_s).fold(0.0, f64::max);
-                    for (k, a) in ax.iter().enumerate() {
-                        if let Ok(a) = a {
-                            eprintln!(
-                                "problem {i} dof {k}: {:?} plan_for({tm}) {}; {:?}",
-                                a.blocked_s,
-                                a.plan_for(tm).is_some(),
-                                prob[k]
-                            );
-                        }
+                match ours {
+                    Ok(sp) => {
+                        planned_where_ruckig_refused += 1;
+                        sp
                     }
+                    Err(_) => continue,
                 }
-                if outside {
-                    bad_outside.insert(i);
+            }
+            (Ok((tr, _)), ours) => {
+                compared += 1;
+                if prob
+                    .iter()
+                    .any(|t| admissible(t.start, &t.limits, false).is_err())
+                {
+                    compared_outside += 1;
                 }
-                failures.push(format!(
-                    "problem {i}: {e}; Ruckig: {tr} s; {}",
-                    dofs_json(prob)
-                ));
-                continue;
+                let Ok(sp) = ours.map_err(|e| {
+                    failures.push(format!(
+                        "problem {i}: {e}; Ruckig: {tr} s; {}",
+                        dofs_json(prob)
+                    ))
+                }) else {
+                    continue;
+                };
+                let diff = (sp.duration_s - tr).abs() / tr.max(1.0);
+                max_diff = max_diff.max(diff);
+                if diff > 1e-9 {
+                    worse.push((i, sp.duration_s, *tr));
+                }
+                sp
             }
         };
-        let diff = (sp.duration_s - tr).abs() / tr.max(1.0);
-        max_diff = max_diff.max(diff);
-        if diff > 1e-9 {
-            if outside {
-                bad_outside.insert(i);
-            }
-            worse.push(format!(
-                "problem {i}: {} s, Ruckig {tr} s; {}",
-                sp.duration_s,
-                dofs_json(prob)
-            ));
-        }
         for (k, (p, t)) in sp.plans.iter().zip(prob).enumerate() {
             let ex = limit_excess(p, t);
             let e = p.end();
+            // Relative to 1 + the value, beyond the rounding floor of a
+            // plan this long (`rounding_floor`: an acceleration left one ulp
+            // from 0 moves the end of a long cruise).
+            let (floor_p, floor_v) = rounding_floor(&t.limits, p.duration_s());
             let scale = 1.0 + t.target.p.abs();
-            let end_err = ((e.p - t.target.p).abs() / scale)
-                .max((e.v - t.target.v).abs() / (1.0 + t.limits.v_max))
+            let end_err = (((e.p - t.target.p).abs() - floor_p).max(0.0) / scale)
+                .max(((e.v - t.target.v).abs() - floor_v).max(0.0) / (1.0 + t.limits.v_max))
                 .max((e.a - t.target.a).abs() / (1.0 + t.limits.a_max));
             let dur_err = (p.duration_s() - sp.duration_s).abs() / sp.duration_s.max(1.0);
             if ex > 1e-9 || end_err > 2e-9 || dur_err > 1e-9 {
-                if outside {
-                    bad_outside.insert(i);
-                }
                 violations.push(format!(
                     "problem {i} dof {k}: limit excess {ex:e}, end error {end_err:e}, \
                      duration error {dur_err:e}; {t:?}"
@@ -318,58 +305,53 @@ fn the_planner_equals_ruckig_on_random_problems() {
             }
         }
     }
+    // Where the durations differ, ours must be the shorter (and within its
+    // limits, checked above); Ruckig's own trajectory is checked by the same
+    // rule, to say whether it is valid but slower.
+    let differing: Vec<Vec<AxisTask>> = worse.iter().map(|w| problems[w.0].clone()).collect();
+    let checked = ruckig_durations(&differing, true);
+    let mut ruckig_slower = Vec::new();
+    let mut wrong = Vec::new();
+    for (&(i, ours, tr), c) in worse.iter().zip(&checked) {
+        let excess = c.as_ref().map_or(f64::NAN, |r| r.1);
+        if ours < tr {
+            ruckig_slower.push(format!(
+                "problem {i}: {ours} s, Ruckig {tr} s (its limit excess {excess:e})"
+            ));
+        } else {
+            wrong.push(format!(
+                "problem {i}: {ours} s, Ruckig {tr} s; {}",
+                dofs_json(&problems[i])
+            ));
+        }
+    }
     eprintln!(
-        "{} problems, {compared} compared ({refused_by_ruckig} refused by Ruckig), \
-         {} failures where Ruckig succeeds, {} durations off by > 1e-9, \
-         max relative difference {max_diff:e}, {} plans outside their limits; \
-         {compared_outside} compared with a start outside the limits, {} of them wrong",
+        "{} problems, {compared} compared ({refused_by_ruckig} refused by Ruckig, \
+         {planned_where_ruckig_refused} of them planned by ours; {compared_outside} \
+         with a start outside the limits): {} failures where Ruckig \
+         succeeds, {} durations off by > 1e-9 (max relative difference {max_diff:e}; \
+         {} where Ruckig's is slower than ours: {:?}), {} plans outside their limits \
+         or off their targets",
         problems.len(),
         failures.len(),
-        worse.len(),
+        wrong.len(),
+        ruckig_slower.len(),
+        ruckig_slower,
         violations.len(),
-        bad_outside.len()
     );
     let show = |v: &[String]| v.iter().take(5).cloned().collect::<Vec<_>>().join("\n");
-    let inside = |v: &[String]| -> Vec<String> {
-        v.iter()
-            .filter(|m| {
-                let k: usize = m["problem ".len()..]
-                    .split(|c: char| !c.is_ascii_digit())
-                    .next()
-                    .and_then(|x| x.parse().ok())
-                    .unwrap();
-                !bad_outside.contains(&k)
-            })
-            .cloned()
-            .collect()
-    };
-    let (fi, wi, vi) = (inside(&failures), inside(&worse), inside(&violations));
-    // Starts inside the limits: no plan worse than Ruckig's or outside its
-    // limits. KNOWN GAP (issue 19, item 4, left open): the time-fixed
-    // solver misses about 1 in 900 synchronised times (problem 425 of this
-    // seed: a 0.29 s move with a moving target stretched to 5284 s);
-    // bounded at 1 in 500 so it cannot grow.
-    let compared_inside = compared - compared_outside;
     assert!(
-        wi.is_empty() && vi.is_empty() && fi.len() * 500 <= compared_inside,
-        "starts inside the limits:\nfailures:\n{}\ndurations:\n{}\nlimits:\n{}",
-        show(&fi),
-        show(&wi),
-        show(&vi)
-    );
-    // KNOWN GAP (issue 19, item 4, left open): with a start outside the
-    // limits, the braked state sometimes has no accepted profile (end
-    // errors of a few 1e-9 at near-tangent roots, or no time-fixed profile
-    // for the synchronised time), and Ruckig is slower than the optimum in
-    // a few cases. Bounded here so it cannot grow; the goal is zero.
-    assert!(
-        bad_outside.len() * 20 <= compared_outside,
-        "starts outside the limits: {} of {compared_out} wrong (budget 5 %)\nfailures:\n{}\ndurations:\n{}\nlimits:\n{}",
-        bad_outside.len(),
+        failures.is_empty() && wrong.is_empty() && violations.is_empty(),
+        "failures:\n{}\ndurations:\n{}\nlimits:\n{}",
         show(&failures),
-        show(&worse),
-        show(&violations),
-        compared_out = compared_outside
+        show(&wrong),
+        show(&violations)
     );
+    // Ruckig slower than the optimum is rare (problem 284 of this seed: a
+    // start at 17.6 v_max that must pass -11 v_max before it can turn; after
+    // that Ruckig coasts back at a reduced acceleration where the optimum
+    // cruises at v_max, 3,909 s against 3,055 s); more would make this
+    // comparison weak.
+    assert!(ruckig_slower.len() * 1000 <= compared, "{ruckig_slower:?}");
     assert!(compared >= 3000, "only {compared} problems compared");
 }
