@@ -77,13 +77,13 @@
 //!
 //! # Limits of this planner
 //! The root scans are numerical, so a profile can in principle be missed.
-//! Measured by `tests/ruckig.rs` against Ruckig on 5 seeds of 4,000 random
-//! problems of 1-6 axes (16,100 that Ruckig solves): no failure, every
-//! duration equal to Ruckig's within 1e-9 except 2 where Ruckig's is valid
+//! Measured by `tests/ruckig.rs` against Ruckig on 6 seeds of 4,000 random
+//! problems of 1-6 axes (19,337 that Ruckig solves): no failure, every
+//! duration equal to Ruckig's within 1e-9 except 3 where Ruckig's is valid
 //! but slower (a start that must pass the opposite velocity limit before it
 //! can turn; ours cruises back at `v_max` where Ruckig coasts), no plan
 //! outside its limits or off its target. Of the problems Ruckig refuses,
-//! about 96 % are planned.
+//! about 95 % (4,449 of 4,663) are planned.
 
 /// Segments in one plan at most.
 pub const MAX_SEGMENTS: usize = 12;

@@ -16,8 +16,19 @@ use std::process::{Command, Stdio};
 use amb_motion::plan::{admissible, plan_sync, rounding_floor, AxisTask, Limits, Plan1, State};
 use amb_testkit::XorShift as Rng;
 
-/// Problems compared (the issue asks for at least 3,000).
+/// Problems per seed (the issue asks for at least 3,000).
 const PROBLEMS: usize = 4000;
+
+/// The seeds: the test runs the first; `AMB_RUCKIG_SEEDS=N` runs the first
+/// N (the figures in `crates/amb-motion/README.md` are from all six).
+const SEEDS: [u64; 6] = [
+    0x5eed_0019_ca1c_0001,
+    0x0bad_cafe_0000_0042,
+    0x7777_1111_2222_3333,
+    0x0000_0000_dead_beef,
+    0x1357_9bdf_2468_ace0,
+    0x2468_1357_0000_1111,
+];
 
 fn python() -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -235,7 +246,15 @@ fn limit_excess(p: &Plan1, t: &AxisTask) -> f64 {
 
 #[test]
 fn the_planner_equals_ruckig_on_random_problems() {
-    let problems = random_problems(0x5eed_0019_ca1c_0001, PROBLEMS);
+    let seeds = std::env::var("AMB_RUCKIG_SEEDS")
+        .ok()
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or(1)
+        .clamp(1, SEEDS.len());
+    let problems: Vec<_> = SEEDS[..seeds]
+        .iter()
+        .flat_map(|&seed| random_problems(seed, PROBLEMS))
+        .collect();
     let reference = ruckig_durations(&problems, false);
     let mut failures = Vec::new();
     let mut worse = Vec::new();
@@ -347,11 +366,14 @@ fn the_planner_equals_ruckig_on_random_problems() {
         show(&wrong),
         show(&violations)
     );
-    // Ruckig slower than the optimum is rare (problem 284 of this seed: a
+    // Ruckig slower than the optimum is rare (problem 284 of the first seed: a
     // start at 17.6 v_max that must pass -11 v_max before it can turn; after
     // that Ruckig coasts back at a reduced acceleration where the optimum
     // cruises at v_max, 3,909 s against 3,055 s); more would make this
     // comparison weak.
     assert!(ruckig_slower.len() * 1000 <= compared, "{ruckig_slower:?}");
-    assert!(compared >= 3000, "only {compared} problems compared");
+    assert!(
+        compared >= 3000 * seeds,
+        "only {compared} problems compared"
+    );
 }
