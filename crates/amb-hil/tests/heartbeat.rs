@@ -14,10 +14,11 @@ use amb_link::{Endpoint, LinkError, PeerStatus};
 use amb_plant::{seed_rig, RigidPlant};
 use amb_signals::{CurrentCommand, SensorSample};
 
-/// An in-process plant end whose peer "sent" a heartbeat every 10 samples
-/// up to sample `until`.
+/// An in-process plant end whose peer "sent" a heartbeat every 10 ticks
+/// sent, up to tick `until`.
 struct Heartbeats {
     inner: InprocPlantEnd,
+    /// Ticks sent so far (the highest tick + 1).
     sent: u64,
     until: u64,
 }
@@ -26,7 +27,10 @@ impl Endpoint for Heartbeats {
     type Tx = SensorSample;
     type Rx = CurrentCommand;
     fn send(&mut self, msg: &SensorSample) -> Result<(), LinkError> {
-        self.sent += 1;
+        // Ticks sent, not sends: a lockstep plant resends a sample when the
+        // controller is slow to answer (a loaded machine), and a resend is
+        // no new heartbeat.
+        self.sent = self.sent.max(u64::from(msg.tick) + 1);
         self.inner.send(msg)
     }
     fn try_recv(&mut self) -> Result<Option<CurrentCommand>, LinkError> {
