@@ -410,7 +410,7 @@ const ROWS: &[Row] = &[
         edits: &[Edit::Set { after: "[timing]", key: "loop_rate_hz", line: "loop_rate_hz = 10000.0" }],
         bin: "amb-plant",
         args: &["--link", "can", "--board", "{FILE}", "--ctrl", "configs/boards/controllers/zhang2023-rigid-1khz.toml", "--duration", "0.1"],
-        expected: "amb-plant: error: {FILE}: timing.loop_rate_hz = 10000 is out of range (allowed 10 ..= 1049 Hz: the worst-case bus load there is 810.0 %, over bus.max_bus_load_percent = 85 with 6 frames of 810 us per period)",
+        expected: "amb-plant: error: {FILE}: timing.loop_rate_hz = 10000 is out of range (allowed 10 ..= 1015 Hz: the worst-case bus load there is 812.7 %, over bus.max_bus_load_percent = 85: 6 frames per period and the status frames, 812.7 us on the wire per period)",
     },
     Row {
         what: "board profile: byte order not little or big",

@@ -35,14 +35,15 @@ fn classic_can_realtime_at_10_khz_is_refused_with_its_load() {
     assert_eq!(out.status.code(), Some(2), "stderr: {err}");
     assert!(out.stdout.is_empty(), "nothing ran: {:?}", out.stdout);
     for part in [
-        "amb: error: CAN bus load 810.0 % is over the limit of 80.0 %",
+        "amb: error: CAN bus load 812.7 % is over the limit of 80.0 %",
         "max_bus_load_percent",
         "classic CAN at 1 Mbit/s",
         "6 frames per period",
         "135 bits per frame worst case (111 without stuffing)",
-        "810.0 us on the wire per period",
+        "a status frame of 135 bits from each side every 100 / 100 periods",
+        "812.7 us on the wire per period",
         "period of 100.0 us at 10000 Hz",
-        "at most 987 Hz",
+        "at most 984 Hz",
         "CAN FD (--can-fd)",
     ] {
         assert!(err.contains(part), "{part:?} missing in: {err}");
@@ -56,10 +57,10 @@ fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
     let (out, err) = hil_realtime(true, "10000");
     assert_eq!(out.status.code(), Some(2), "stderr: {err}");
     assert!(
-        err.contains("CAN bus load 126.9 %") && err.contains("at most 6305 Hz"),
+        err.contains("CAN bus load 127.8 %") && err.contains("at most 6257 Hz"),
         "{err}"
     );
-    // 5 kHz on CAN FD at 1/8 Mbit/s is 63.4 %: the processes start and fail
+    // 5 kHz on CAN FD at 1/8 Mbit/s is 63.9 %: the processes start and fail
     // on the missing interface instead.
     let (out, err) = hil_realtime(true, "5000");
     assert_eq!(out.status.code(), Some(5), "a link that fails: {err}");
@@ -73,7 +74,7 @@ fn plant_and_controller_processes_refuse_on_their_own() {
         let (out, err) = process_at_10_khz(bin, "realtime");
         assert_eq!(out.status.code(), Some(2), "{bin}: {err}");
         assert!(
-            err.starts_with(&format!("{bin}: error: CAN bus load 810.0 %")),
+            err.starts_with(&format!("{bin}: error: CAN bus load 812.7 %")),
             "{bin}: {err}"
         );
     }

@@ -345,7 +345,7 @@ pub fn load(board: &Path, iface: &str, seconds: f64) -> Result<Report, BoardErro
         sensor_msgs as f64 / span_s
     ));
     lines.push(format!(
-        "  this frame mix at the profile's {} Hz: {:.1} % (profile computes {:.1} % for sample + command frames; limit {} %)\n",
+        "  this frame mix at the profile's {} Hz: {:.1} % (profile computes {:.1} % for sample, command and status frames; limit {} %)\n",
         p.loop_rate_hz,
         at_rate * 100.0,
         computed * 100.0,

@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 
 use amb_config::can_link::{self, CanTiming, TimingOverrides};
 use amb_signals::can::CanLayout;
-use amb_signals::can_timing::{bus_load, BusLoad, DirectionLoad};
+use amb_signals::can_timing::{bus_load, BusLoad, DirectionLoad, StatusIntervals};
 
 use crate::{refuse, BoardError};
 
@@ -74,7 +74,11 @@ fn overload_text(load: &BusLoad, layout: &CanLayout, t: &CanTiming, limit_source
         t.max_bus_load_percent
     );
     if !layout.fd {
-        let fd = bus_load(&CanLayout::FD, t.bitrates, load.rate_hz);
+        let status = StatusIntervals {
+            sensor_periods: load.sensor.status_every_periods,
+            command_periods: load.command.status_every_periods,
+        };
+        let fd = bus_load(&CanLayout::FD, t.bitrates, load.rate_hz, status);
         if fd.load() <= limit {
             fit += &format!(
                 "; CAN FD (--can-fd) at {} / {} would carry {:.0} Hz at {:.1} %",
@@ -101,7 +105,8 @@ fn overload_text(load: &BusLoad, layout: &CanLayout, t: &CanTiming, limit_source
     }
     format!(
         "CAN bus load {:.1} % is over the limit of {:.1} % ({limit_source}): \
-         {kind}, {} frames per period (sample {} frame(s) of {} B, {}; command {} frame(s) of {} B, {}), \
+         {kind}, {} frames per period (sample {} frame(s) of {} B, {}; command {} frame(s) of {} B, {}) \
+         and a status frame of {} bits from each side every {} / {} periods, \
          {:.1} us on the wire per period worst case ({:.1} us without stuffing) against a period of \
          {:.1} us at {} Hz; {fit}",
         load.load() * 100.0,
@@ -113,6 +118,9 @@ fn overload_text(load: &BusLoad, layout: &CanLayout, t: &CanTiming, limit_source
         load.command.frames,
         load.command.frame_len,
         bits_text(&load.command, brs),
+        load.sensor.status_frame_bits.worst(),
+        load.sensor.status_every_periods,
+        load.command.status_every_periods,
         load.wire_time_s() * 1e6,
         load.wire_time_unstuffed_s() * 1e6,
         load.period_s() * 1e6,
@@ -120,16 +128,18 @@ fn overload_text(load: &BusLoad, layout: &CanLayout, t: &CanTiming, limit_source
     )
 }
 
-/// The load of `layout` at `rate_hz`, refused ([`BusOverload`]) if over the
-/// limit of `t`; `limit_source` names where the limit came from (e.g.
+/// The load of `layout` at `rate_hz` with the status frames every
+/// `status` periods, refused ([`BusOverload`]) if over the limit of `t`;
+/// `limit_source` names where the limit came from (e.g.
 /// `configs/links/can.toml: max_bus_load_percent`).
 pub fn check_load(
     layout: &CanLayout,
     t: &CanTiming,
     rate_hz: f64,
+    status: StatusIntervals,
     limit_source: &str,
 ) -> Result<BusLoad, BusOverload> {
-    let load = bus_load(layout, t.bitrates, rate_hz);
+    let load = bus_load(layout, t.bitrates, rate_hz, status);
     if load.load() * 100.0 > t.max_bus_load_percent {
         return Err(BusOverload(overload_text(&load, layout, t, limit_source)));
     }
@@ -140,6 +150,8 @@ fn direction_json(d: &DirectionLoad) -> Value {
     json!({
         "frames": d.frames,
         "frame_len_bytes": d.frame_len,
+        "status_every_periods": d.status_every_periods,
+        "status_frame_bits_worst": d.status_frame_bits.worst(),
         "frame_bits_worst": d.frame_bits.worst(),
         "frame_bits_unstuffed": d.frame_bits.unstuffed(),
         "frame_bits_nominal_worst": d.frame_bits.nominal.worst(),
@@ -173,14 +185,15 @@ pub fn load_report(
     let (text, origin) = can_link::read_link_file(link_file)?;
     let layout = can_link::parse_layout(&text, &origin, fd)?;
     let timing = can_link::parse_timing(&text, &origin)?.with_overrides(overrides)?;
-    let load = bus_load(&layout, timing.bitrates, rate_hz);
+    let status = StatusIntervals::DEFAULT;
+    let load = bus_load(&layout, timing.bitrates, rate_hz, status);
     let limit = timing.max_bus_load_percent / 100.0;
     let source = if overrides.max_bus_load_percent.is_some() {
         "--max-bus-load-percent".to_string()
     } else {
         format!("{origin}: max_bus_load_percent")
     };
-    let refusal = check_load(&layout, &timing, rate_hz, &source)
+    let refusal = check_load(&layout, &timing, rate_hz, status, &source)
         .err()
         .map(|e| e.to_string());
     let bits = load.bits_per_period();
@@ -219,6 +232,8 @@ mod tests {
     }
 
     /// The shipped link file's layout (`fd`: CAN FD) and timing.
+    const ST: StatusIntervals = StatusIntervals::DEFAULT;
+
     fn shipped(fd: bool) -> (CanLayout, CanTiming) {
         let (layout, timing, _) = can_link::load(&link_file(), fd).unwrap();
         (layout, timing)
@@ -227,32 +242,35 @@ mod tests {
     #[test]
     fn classic_at_10_khz_is_refused_with_its_load() {
         let (layout, t) = shipped(false);
-        let e = check_load(&layout, &t, 10_000.0, "can.toml: max_bus_load_percent").unwrap_err();
+        let e =
+            check_load(&layout, &t, 10_000.0, ST, "can.toml: max_bus_load_percent").unwrap_err();
         assert_eq!(
             e.to_string(),
-            "CAN bus load 810.0 % is over the limit of 80.0 % (can.toml: max_bus_load_percent): \
+            "CAN bus load 812.7 % is over the limit of 80.0 % (can.toml: max_bus_load_percent): \
              classic CAN at 1 Mbit/s, 6 frames per period (sample 2 frame(s) of 8 B, 135 bits per \
              frame worst case (111 without stuffing); command 4 frame(s) of 8 B, 135 bits per frame \
-             worst case (111 without stuffing)), 810.0 us on the wire per period worst case (666.0 \
-             us without stuffing) against a period of 100.0 us at 10000 Hz; at most 987 Hz keeps \
-             this bus within 80 %; CAN FD (--can-fd) at 1 Mbit/s / 8 Mbit/s would fit up to 6305 \
-             Hz (126.9 % at 10000 Hz)"
+             worst case (111 without stuffing)) and a status frame of 135 bits from each side every \
+             100 / 100 periods, 812.7 us on the wire per period worst case (668.2 us without \
+             stuffing) against a period of 100.0 us at 10000 Hz; at most 984 Hz keeps this bus \
+             within 80 %; CAN FD (--can-fd) at 1 Mbit/s / 8 Mbit/s would fit up to 6257 Hz (127.8 % \
+             at 10000 Hz)"
         );
     }
 
     #[test]
     fn can_fd_within_the_budget_is_accepted() {
         let (fd, t) = shipped(true);
-        // 1 / 8 Mbit/s: 58.125 + 68.75 us per period worst case.
-        let l = check_load(&fd, &t, 5_000.0, "limit").unwrap();
-        assert!((l.load() - 0.634375).abs() < 1e-9);
-        assert!(check_load(&fd, &t, 6_300.0, "limit").is_ok());
-        // 10 kHz is 126.9 % even on CAN FD: refused, with what would fit.
-        let m = check_load(&fd, &t, 10_000.0, "limit")
+        // 1 / 8 Mbit/s: 58.125 + 68.75 us per period worst case, and a
+        // 48.125 us status frame from each side every 100 periods.
+        let l = check_load(&fd, &t, 5_000.0, ST, "limit").unwrap();
+        assert!((l.load() - 0.6391875).abs() < 1e-9);
+        assert!(check_load(&fd, &t, 6_250.0, ST, "limit").is_ok());
+        // 10 kHz is 127.8 % even on CAN FD: refused, with what would fit.
+        let m = check_load(&fd, &t, 10_000.0, ST, "limit")
             .unwrap_err()
             .to_string();
         assert!(
-            m.contains("126.9 %") && m.contains("at most 6305 Hz"),
+            m.contains("127.8 %") && m.contains("at most 6257 Hz"),
             "{m}"
         );
         assert!(
@@ -264,11 +282,12 @@ mod tests {
         let r = load_report(&path, true, 5_000.0, &TimingOverrides::default()).unwrap();
         assert_eq!(r["fits"], true);
         assert_eq!(r["frames_per_period"], 2);
-        assert!((r["load_percent"].as_f64().unwrap() - 63.4375).abs() < 1e-6);
+        assert!((r["load_percent"].as_f64().unwrap() - 63.91875).abs() < 1e-6);
+        assert_eq!(r["sensor"]["status_every_periods"], 100);
         let r = load_report(&path, false, 10_000.0, &TimingOverrides::default()).unwrap();
         assert_eq!(r["fits"], false);
         assert_eq!(r["bits_per_period_worst"], 810);
-        assert!(r["refusal"].as_str().unwrap().contains("810.0 %"));
+        assert!(r["refusal"].as_str().unwrap().contains("812.7 %"));
         // A wider limit from the command line accepts it.
         let o = TimingOverrides {
             max_bus_load_percent: Some(100.0),

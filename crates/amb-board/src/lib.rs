@@ -175,6 +175,6 @@ pub fn profile_json(p: &Profile) -> Value {
         "loop_rate_hz": p.loop_rate_hz,
         "bus_load_percent": load.load() * 100.0,
         "max_bus_load_percent": p.max_bus_load_percent,
-        "max_rate_hz_at_limit": load.max_rate_hz(p.max_bus_load_percent / 100.0),
+        "max_rate_hz_at_limit": p.max_rate_hz(p.max_bus_load_percent / 100.0),
     })
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 
 use amb_config::can_link::{parse_layout, parse_timing, MAX_DATA_BITRATE, NOMINAL_BITRATE_RANGE};
 use amb_signals::can::{CanLayout, Decoder, Encoder};
-use amb_signals::can_timing::bus_load;
+use amb_signals::can_timing::{bus_load, StatusIntervals};
 use amb_signals::{CurrentCommand, SensorSample};
 use fuzzkit::{fuzz_text, names_origin, seeds_in, Dialect, Seed, Verdict};
 
@@ -62,7 +62,13 @@ fn check(b: &[u8], origin: &str) -> Verdict {
     let timing = match parse_timing(&text, origin) {
         Ok(t) => {
             let r = t.bitrates;
-            let load = bus_load(&CanLayout::preset(true), r, 1000.0).load();
+            let load = bus_load(
+                &CanLayout::preset(true),
+                r,
+                1000.0,
+                StatusIntervals::DEFAULT,
+            )
+            .load();
             if !(NOMINAL_BITRATE_RANGE.contains(&r.nominal_bps)
                 && (r.nominal_bps..=MAX_DATA_BITRATE).contains(&r.data_bps)
                 && t.max_bus_load_percent > 0.0

@@ -16,7 +16,7 @@ use serde::Deserialize;
 
 use amb_plant::RigParams;
 use amb_signals::can::{CanId, CanLayout, DataIds, MessageKind};
-use amb_signals::can_timing::{bus_load, Bitrates, BusLoad};
+use amb_signals::can_timing::{bus_load, Bitrates, BusLoad, StatusIntervals};
 use amb_signals::Scaling;
 
 use crate::can_link::{refusal, MAX_DATA_BITRATE, NOMINAL_BITRATE_RANGE};
@@ -188,9 +188,49 @@ impl Profile {
             .min(u16::MAX as f64) as u16
     }
 
-    /// Worst-case bus load at the loop rate.
+    /// Worst-case bus load at the loop rate, the board status and the
+    /// controller heartbeat at this profile's periods included.
     pub fn bus_load(&self) -> BusLoad {
-        bus_load(&self.layout, self.bitrates, self.loop_rate_hz)
+        bus_load(
+            &self.layout,
+            self.bitrates,
+            self.loop_rate_hz,
+            self.status_intervals(),
+        )
+    }
+
+    /// The highest loop rate at which this profile's bus load stays within
+    /// `limit` (a fraction), Hz (10 ..= 1e6). Its status and heartbeat
+    /// periods are in ms, so their share of the bus does not grow with the
+    /// rate as the messages' does: the rate is searched (bisection on the
+    /// load at each rate), not scaled.
+    pub fn max_rate_hz(&self, limit: f64) -> f64 {
+        let load_at = |rate_hz: f64| {
+            let mut p = self.clone();
+            p.loop_rate_hz = rate_hz;
+            p.bus_load().load()
+        };
+        let (mut lo, mut hi) = (10.0, 1e6);
+        if load_at(lo) > limit {
+            return lo;
+        }
+        for _ in 0..64 {
+            let mid = 0.5 * (lo + hi);
+            if load_at(mid) <= limit {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
+
+    /// The board status and controller heartbeat intervals, loop periods.
+    pub fn status_intervals(&self) -> StatusIntervals {
+        StatusIntervals {
+            sensor_periods: self.board_status_interval(),
+            command_periods: self.heartbeat_interval(),
+        }
     }
 
     /// Status frame interval in loop periods (at least 1).
@@ -534,9 +574,9 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile, ConfigError> {
     let load = p.bus_load();
     if load.load() * 100.0 > p.max_bus_load_percent {
         let limit = p.max_bus_load_percent / 100.0;
-        refuse!(o, "timing.loop_rate_hz", "timing.loop_rate_hz = {} is out of range (allowed 10 ..= {:.0} Hz: the worst-case bus load there is {:.1} %, over bus.max_bus_load_percent = {} with {} frames of {} us per period)",
+        refuse!(o, "timing.loop_rate_hz", "timing.loop_rate_hz = {} is out of range (allowed 10 ..= {:.0} Hz: the worst-case bus load there is {:.1} %, over bus.max_bus_load_percent = {}: {} frames per period and the status frames, {} us on the wire per period)",
             p.loop_rate_hz,
-            load.max_rate_hz(limit).floor(),
+            p.max_rate_hz(limit).floor(),
             load.load() * 100.0,
             p.max_bus_load_percent,
             load.frames_per_period(),
@@ -607,7 +647,13 @@ mod tests {
             let l = p.bus_load().load() * 100.0;
             assert!(l <= p.max_bus_load_percent, "{}: {l} %", p.name);
         }
-        assert!((c.bus_load().load() - 0.81).abs() < 1e-9);
+        // 6 frames of 135 bits per 1 ms period, and a 135-bit status frame
+        // from each side every 10 periods: 837 us per 1000 us.
+        assert!((c.bus_load().load() - 0.837).abs() < 1e-9);
+        // Its status periods are in ms: at the highest rate the messages
+        // take 85 % less the status frames' fixed 2.7 %.
+        let m = c.max_rate_hz(0.85);
+        assert!((m - (0.85 - 0.027) / 810e-6).abs() < 1.0, "{m}");
         assert_eq!(c.max_coil_counts(), 3000);
         assert_eq!(f.max_coil_counts(), 5600);
         assert_eq!(f.heartbeat_interval(), 6);
@@ -625,7 +671,7 @@ mod tests {
             (
                 "loop_rate_hz = 1000.0",
                 "loop_rate_hz = 10000.0",
-                &["timing.loop_rate_hz = 10000", "10 ..= 1049 Hz", "810.0 %"][..],
+                &["timing.loop_rate_hz = 10000", "10 ..= 1015 Hz", "812.7 %"][..],
             ),
             (
                 "kind = \"classic\"",

@@ -58,7 +58,7 @@ impl Default for CtrlLoopConfig {
             wake_margin: Duration::from_micros(30),
             plant_timeout: None,
             tx_faults: TxFaults::NONE,
-            heartbeat_interval: 100,
+            heartbeat_interval: amb_signals::can_timing::DEFAULT_STATUS_INTERVAL_PERIODS,
             speed_from_spin: None,
         }
     }

@@ -130,7 +130,7 @@ impl Default for PlantLoopConfig {
             faults: Vec::new(),
             ctrl_pid: Arc::new(AtomicI32::new(0)),
             events: None,
-            status_interval: 100,
+            status_interval: amb_signals::can_timing::DEFAULT_STATUS_INTERVAL_PERIODS,
             landing_ticks: 0,
             heartbeat_timeout_ticks: 0,
         }

@@ -36,11 +36,12 @@ pub fn check_bus_load(args: &CommonArgs, mode: Mode, rate_hz: f64) -> Result<()>
             max_bus_load_percent: p.max_bus_load_percent,
         };
         let source = format!("{}: bus.max_bus_load_percent", p.origin);
-        amb_board::bus_load::check_load(&p.layout, &t, rate_hz, &source)?;
+        amb_board::bus_load::check_load(&p.layout, &t, rate_hz, p.status_intervals(), &source)?;
         return Ok(());
     }
     let (layout, timing, origin) = amb_config::can_link::load(&args.can_config, args.can_fd)?;
     let source = format!("{origin}: max_bus_load_percent");
-    amb_board::bus_load::check_load(&layout, &timing, rate_hz, &source)?;
+    let status = amb_signals::can_timing::StatusIntervals::DEFAULT;
+    amb_board::bus_load::check_load(&layout, &timing, rate_hz, status, &source)?;
     Ok(())
 }

@@ -258,7 +258,31 @@ impl Default for Bitrates {
     }
 }
 
-/// One direction of the exchange: one message's frames per period.
+/// Loop periods between two status frames of a sender when nothing else
+/// sets it: the plant's board status and the controller's heartbeat in
+/// `amb-hil`'s loops (a board profile sets its own periods).
+pub const DEFAULT_STATUS_INTERVAL_PERIODS: u64 = 100;
+
+/// How often each sender sends its status frame
+/// ([`crate::can::encode_status`]), in loop periods (>= 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatusIntervals {
+    /// The plant's (board's) status frame, periods.
+    pub sensor_periods: u64,
+    /// The controller's heartbeat frame, periods.
+    pub command_periods: u64,
+}
+
+impl StatusIntervals {
+    /// Both every [`DEFAULT_STATUS_INTERVAL_PERIODS`].
+    pub const DEFAULT: Self = Self {
+        sensor_periods: DEFAULT_STATUS_INTERVAL_PERIODS,
+        command_periods: DEFAULT_STATUS_INTERVAL_PERIODS,
+    };
+}
+
+/// One direction of the exchange: one message's frames per period, and
+/// its sender's status frame every `status_every_periods` periods.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DirectionLoad {
     /// Which message.
@@ -269,16 +293,23 @@ pub struct DirectionLoad {
     pub frame_len: usize,
     /// Bits of one frame.
     pub frame_bits: FrameBits,
-    /// Worst-case wire time of all frames of one message, s.
+    /// Bits of the sender's status frame (8 bytes).
+    pub status_frame_bits: FrameBits,
+    /// Loop periods between two status frames (>= 1).
+    pub status_every_periods: u64,
+    /// Worst-case wire time per period: all frames of one message plus
+    /// the status frame's share (its wire time / `status_every_periods`),
+    /// s.
     pub wire_time_s: f64,
     /// The same without dynamic stuff bits, s.
     pub wire_time_unstuffed_s: f64,
     /// `wire_time_s * rate_hz`: the load this direction alone puts on a bus,
-    /// as a fraction (1.0 = saturated).
+    /// as a fraction (1.0 = saturated), status frames included.
     pub load: f64,
 }
 
-/// The bus load of a loop exchanging one sample and one command per period.
+/// The bus load of a loop exchanging one sample and one command per period,
+/// with each sender's status frame every few periods (averaged over them).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BusLoad {
     /// `true`: CAN FD.
@@ -294,11 +325,13 @@ pub struct BusLoad {
 }
 
 impl BusLoad {
-    /// Frames per period, both directions.
+    /// Message frames per period, both directions (the status frames come
+    /// every few periods: see [`DirectionLoad::status_every_periods`]).
     pub fn frames_per_period(&self) -> usize {
         self.sensor.frames + self.command.frames
     }
-    /// Bits per period, both directions.
+    /// Bits of the message frames of one period, both directions (without
+    /// the status frames' share, which is not a whole number of bits).
     pub fn bits_per_period(&self) -> FrameBits {
         self.sensor
             .frame_bits
@@ -348,15 +381,29 @@ pub fn layout_frame_bits(layout: &CanLayout, kind: MessageKind) -> FrameBits {
     }
 }
 
+/// The bits of the status frame of `kind`'s sender in `layout`.
+pub fn status_frame_bits(layout: &CanLayout, kind: MessageKind) -> FrameBits {
+    let extended = CanId::is_extended(layout.status_id(kind));
+    if layout.fd {
+        fd_frame_bits(extended, crate::can::STATUS_LEN, layout.fd_brs)
+    } else {
+        classic_frame_bits(extended, crate::can::STATUS_LEN)
+    }
+}
+
 fn direction(
     layout: &CanLayout,
     kind: MessageKind,
     rates: Bitrates,
     rate_hz: f64,
+    status_every_periods: u64,
 ) -> DirectionLoad {
     let frames = layout.frames(kind);
     let frame_bits = layout_frame_bits(layout, kind);
-    let wire_time_s = frames as f64 * frame_bits.wire_time_s(rates);
+    let status_bits = status_frame_bits(layout, kind);
+    let every = status_every_periods.max(1) as f64;
+    let wire_time_s =
+        frames as f64 * frame_bits.wire_time_s(rates) + status_bits.wire_time_s(rates) / every;
     DirectionLoad {
         kind,
         frames,
@@ -365,20 +412,41 @@ fn direction(
             _ => layout.frame_len(kind),
         },
         frame_bits,
+        status_frame_bits: status_bits,
+        status_every_periods: status_every_periods.max(1),
         wire_time_s,
-        wire_time_unstuffed_s: frames as f64 * frame_bits.wire_time_unstuffed_s(rates),
+        wire_time_unstuffed_s: frames as f64 * frame_bits.wire_time_unstuffed_s(rates)
+            + status_bits.wire_time_unstuffed_s(rates) / every,
         load: wire_time_s * rate_hz,
     }
 }
 
-/// The bus load of `layout` at `rate_hz` with `rates`.
-pub fn bus_load(layout: &CanLayout, rates: Bitrates, rate_hz: f64) -> BusLoad {
+/// The bus load of `layout` at `rate_hz` with `rates`, the senders' status
+/// frames every `status` periods included.
+pub fn bus_load(
+    layout: &CanLayout,
+    rates: Bitrates,
+    rate_hz: f64,
+    status: StatusIntervals,
+) -> BusLoad {
     BusLoad {
         fd: layout.fd,
         bitrates: rates,
         rate_hz,
-        sensor: direction(layout, MessageKind::Sensor, rates, rate_hz),
-        command: direction(layout, MessageKind::Command, rates, rate_hz),
+        sensor: direction(
+            layout,
+            MessageKind::Sensor,
+            rates,
+            rate_hz,
+            status.sensor_periods,
+        ),
+        command: direction(
+            layout,
+            MessageKind::Command,
+            rates,
+            rate_hz,
+            status.command_periods,
+        ),
     }
 }
 
@@ -642,27 +710,43 @@ mod tests {
     #[test]
     fn loads_of_the_presets_at_10_khz() {
         let r = Bitrates::default();
-        // Classic: 6 frames x 135 bits = 810 us per 100 us period: 810 %.
-        let c = bus_load(&CanLayout::CLASSIC, r, 10_000.0);
+        let st = StatusIntervals::DEFAULT;
+        // Classic: 6 frames x 135 bits = 810 us per 100 us period, plus one
+        // 8-byte status frame (135 bits) per direction every 100 periods:
+        // 812.7 us, 812.7 %.
+        let c = bus_load(&CanLayout::CLASSIC, r, 10_000.0, st);
         assert_eq!(c.frames_per_period(), 6);
         assert_eq!(c.bits_per_period().worst(), 810);
         assert_eq!(c.bits_per_period().unstuffed(), 666);
-        assert!((c.load() - 8.10).abs() < 1e-9);
-        assert!((c.load_unstuffed() - 6.66).abs() < 1e-9);
-        assert!((c.max_rate_hz(0.8) - 0.8 / 810e-6).abs() < 1e-6);
-        assert!((c.sensor.load - 2.70).abs() < 1e-9 && (c.command.load - 5.40).abs() < 1e-9);
-        // FD 1/8 Mbit/s: 58.125 + 68.75 = 126.875 us per period: 126.9 %.
-        let f = bus_load(&CanLayout::FD, r, 10_000.0);
+        assert_eq!(c.sensor.status_frame_bits.worst(), 135);
+        assert!((c.load() - 8.127).abs() < 1e-9, "{}", c.load());
+        assert!((c.load_unstuffed() - 6.6822).abs() < 1e-9);
+        assert!((c.max_rate_hz(0.8) - 0.8 / 812.7e-6).abs() < 1e-6);
+        assert!((c.sensor.load - 2.7135).abs() < 1e-9 && (c.command.load - 5.4135).abs() < 1e-9);
+        // FD 1/8 Mbit/s: 58.125 + 68.75 = 126.875 us of messages per
+        // period, plus the 8-byte status frames (34 nominal bits, 96 + 17
+        // data-phase bits worst: 34 + 14.125 = 48.125 us) every 100
+        // periods: 127.8375 us.
+        let f = bus_load(&CanLayout::FD, r, 10_000.0, st);
         assert_eq!(f.frames_per_period(), 2);
-        assert!((f.wire_time_s() - 126.875e-6).abs() < 1e-12);
-        assert!((f.load() - 1.26875).abs() < 1e-9);
-        // At 5 kHz it is 63.4 %, inside an 80 % budget.
-        let f5 = bus_load(&CanLayout::FD, r, 5_000.0);
-        assert!((f5.load() - 0.634375).abs() < 1e-9);
+        let s_us = f.sensor.status_frame_bits.wire_time_s(r) * 1e6;
+        assert!((s_us - 48.125).abs() < 1e-9, "{s_us}");
+        assert!((f.wire_time_s() - (126.875e-6 + 2.0 * 48.125e-6 / 100.0)).abs() < 1e-12);
+        assert!((f.load() - 1.278375).abs() < 1e-9, "{}", f.load());
+        // At 5 kHz it is 63.9 %, inside an 80 % budget.
+        let f5 = bus_load(&CanLayout::FD, r, 5_000.0, st);
+        assert!((f5.load() - 0.6391875).abs() < 1e-9, "{}", f5.load());
+        // A status frame every period costs a whole frame per period.
+        let every = StatusIntervals {
+            sensor_periods: 1,
+            command_periods: 1,
+        };
+        let c1 = bus_load(&CanLayout::CLASSIC, r, 10_000.0, every);
+        assert!((c1.load() - 10.80).abs() < 1e-9, "{}", c1.load());
         // Extended ids cost bits.
         let mut ext = CanLayout::CLASSIC;
         ext.sensor_base_id = CanId::Extended(0x100);
         ext.command_base_id = CanId::Extended(0x200);
-        assert!(bus_load(&ext, r, 10_000.0).load() > c.load());
+        assert!(bus_load(&ext, r, 10_000.0, st).load() > c.load());
     }
 }
