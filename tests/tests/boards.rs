@@ -338,9 +338,12 @@ sleep 1; run LOAD $B/amb board load --board amb-ref-classic --iface vcan0 --seco
     assert_eq!(rc, "0", "{ld}");
     let at = ld["load_at_loop_rate_percent"].as_f64().unwrap();
     let computed = ld["profile_load_percent"].as_f64().unwrap();
-    assert!((computed - 81.0).abs() < 1e-6);
-    // The measured frame mix (6 frames per sample plus status frames) at the
-    // board's rate: the computed figure plus the status frames.
-    assert!(at >= computed && at < computed + 5.0, "{ld}");
+    // 6 frames of 135 bits per 1 ms period, and a 135-bit status frame from
+    // each side every 10 ms: 837 us per 1000 us.
+    assert!((computed - 83.7).abs() < 1e-6, "{ld}");
+    // The measured frame mix (6 frames per sample plus the status frames)
+    // at the board's rate: the computed figure, to the status frames that
+    // fell inside or outside the listening window.
+    assert!((at - computed).abs() < 2.0, "{ld}");
     assert!(ld["ids"].as_array().unwrap().len() >= 8, "{ld}");
 }

@@ -9,6 +9,11 @@ use amb_integration_tests::run;
 
 const NO_IFACE: &str = "amb-test-none";
 
+/// Another missing interface, for the test that runs beside the one on
+/// [`NO_IFACE`]: each run that passes the check takes its interface (one rig
+/// per bus), so two at once on one name would refuse each other.
+const NO_IFACE_2: &str = "amb-test-none2";
+
 /// `amb hil` over CAN (`--can-fd` with `fd`) in real time at `rate` Hz for
 /// 0.5 s on the missing interface.
 fn hil_realtime(fd: bool, rate: &str) -> (Output, String) {
@@ -23,9 +28,9 @@ fn hil_realtime(fd: bool, rate: &str) -> (Output, String) {
 }
 
 /// `bin` (`amb-plant` or `amb-ctrl`) over CAN in `mode` at 10 kHz on the
-/// missing interface.
-fn process_at_10_khz(bin: &str, mode: &str) -> (Output, String) {
-    let args = ["--link", "can", "--iface", NO_IFACE, "--mode", mode];
+/// missing interface `iface`.
+fn process_at_10_khz(bin: &str, mode: &str, iface: &str) -> (Output, String) {
+    let args = ["--link", "can", "--iface", iface, "--mode", mode];
     run(bin, &[&args[..], &["--rate", "10000"]].concat())
 }
 
@@ -71,7 +76,7 @@ fn can_fd_realtime_at_10_khz_is_refused_and_at_5_khz_accepted() {
 #[test]
 fn plant_and_controller_processes_refuse_on_their_own() {
     for bin in ["amb-plant", "amb-ctrl"] {
-        let (out, err) = process_at_10_khz(bin, "realtime");
+        let (out, err) = process_at_10_khz(bin, "realtime", NO_IFACE);
         assert_eq!(out.status.code(), Some(2), "{bin}: {err}");
         assert!(
             err.starts_with(&format!("{bin}: error: CAN bus load 812.7 %")),
@@ -82,7 +87,10 @@ fn plant_and_controller_processes_refuse_on_their_own() {
 
 #[test]
 fn lockstep_is_not_limited_by_wire_time() {
-    let (out, err) = process_at_10_khz("amb-plant", "lockstep");
+    let (out, err) = process_at_10_khz("amb-plant", "lockstep", NO_IFACE_2);
     assert_eq!(out.status.code(), Some(5), "a link that fails: {err}");
-    assert!(!err.contains("bus load") && err.contains(NO_IFACE), "{err}");
+    assert!(
+        !err.contains("bus load") && err.contains(NO_IFACE_2),
+        "{err}"
+    );
 }
