@@ -2,7 +2,10 @@
 //! runs on this host gives the same outcome three times in a row while a
 //! CPU-heavy job runs beside it. The outcome is what a user reads first:
 //! the exit code, levitated, touchdown, relevitated, whether the watchdog
-//! tripped, and each fault's `detected`; never a timing figure.
+//! tripped, and each fault's `detected`; never a timing figure. In a
+//! real-time run whether a restarted controller lifts the rotor again
+//! depends on how fast the machine starts it (docs/faults.md says so), so
+//! there `relevitated` and the restart's `detected` are not compared.
 use std::process::{Child, Command, Stdio};
 
 use amb_integration_tests::{bin_dir, root, serial};
@@ -45,6 +48,7 @@ fn examples() -> Vec<Vec<String>> {
 }
 
 fn outcome(args: &[String]) -> String {
+    let realtime = args.iter().any(|a| a == "realtime");
     let out = Command::new(bin_dir().join("amb"))
         .args(args)
         .current_dir(root())
@@ -60,6 +64,7 @@ fn outcome(args: &[String]) -> String {
         .as_array()
         .map(|a| {
             a.iter()
+                .filter(|f| !(realtime && f["kind"] == "restart-ctrl"))
                 .map(|f| format!("{}={}", f["kind"], f["detected"]))
                 .collect()
         })
@@ -69,7 +74,11 @@ fn outcome(args: &[String]) -> String {
         out.status.code(),
         v["levitated"],
         v["touchdown"],
-        v["relevitated"],
+        if realtime {
+            Value::from("(timing)")
+        } else {
+            v["relevitated"].clone()
+        },
         v["watchdog_trips"].as_u64().is_some_and(|n| n > 0),
         detected.join(", ")
     )

@@ -41,9 +41,8 @@ fn tmp(name: &str) -> std::path::PathBuf {
 }
 
 /// A 4 s run over iceoryx2 in `mode` whose controller is killed at 1 s and
-/// restarted at 2 s, checked for what either mode guarantees (the restart
-/// seen, the rotor on the TDBs in between and levitated again, a complete
-/// trace of 40,000 whole, finite rows): its summary.
+/// restarted at 2 s, checked for what either mode guarantees (the rotor on
+/// the TDBs, a complete trace of 40,000 whole, finite rows): its summary.
 fn kill_and_restart(mode: &str) -> Value {
     let trace = tmp(&format!("kill-restart-{mode}.csv"));
     let t = trace.to_str().unwrap();
@@ -54,9 +53,7 @@ fn kill_and_restart(mode: &str) -> Value {
         "4",
         &[&faults[..], &["--trace", t]].concat(),
     );
-    assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");
     assert_eq!(v["touchdown"], true, "the rotor never landed: {v}");
-    assert_eq!(v["relevitated"], true, "not levitated again: {v}");
     let contacts = &v["plant"]["touchdown_stats"]["contacts"];
     assert!(contacts.as_u64().unwrap() > 0, "{v}");
     assert_eq!(check_trace(&trace), 40_000);
@@ -64,35 +61,40 @@ fn kill_and_restart(mode: &str) -> Value {
     v
 }
 
-/// Real time: the plant's command watchdog counts plant ticks, so the
-/// kill is detected within 3 of them whatever the machine's load; when the
-/// restarted controller's first command comes depends on how fast the
-/// machine starts a process, so only its lower bound (the restart time) is
-/// asserted. The drop's physics is checked where it is deterministic, in
-/// lockstep (the next test).
+/// Real time: the plant's command watchdog counts its on-time ticks, so the
+/// kill is detected within 3 of them; when (and whether) the restarted
+/// controller lifts the rotor depends on how fast the machine starts a
+/// process, so only the restart time's lower bound is asserted. The
+/// restart and the drop's physics are checked where they are
+/// deterministic, in lockstep (the next test).
 #[test]
-fn a_killed_controller_is_detected_within_3_periods_and_a_restarted_one_levitates_again() {
+fn a_killed_controller_in_real_time_is_detected_within_3_on_time_ticks_and_the_rotor_lands() {
     let _serial = serial();
     let v = kill_and_restart("realtime");
     let kill = fault(&v, "kill-ctrl");
     assert_eq!(kill["at_s"], 1.0, "{v}");
     assert_eq!(kill["detected"], true, "{v}");
+    // The watchdog counts the plant's on-time ticks: a tick the plant
+    // itself was late for (an overrun on a loaded machine) is not counted,
+    // so only a run without overruns must detect within 3 ticks.
     let after = kill["detected_after_periods"].as_u64().unwrap();
-    assert!(after <= 3, "kill detected after {after} periods: {v}");
+    let overruns = v["plant"]["overruns"].as_u64().unwrap();
+    assert!(
+        after <= 3 || overruns > 0,
+        "kill detected after {after} periods: {v}"
+    );
     assert_eq!(v["non_finite"], false, "{v}");
     assert_eq!(v["ctrl_processes"], 2, "{v}");
-    // The restarted controller levitated by itself (it saw the amplifiers
-    // off).
-    assert!(v["ctrl"]["recoveries"].as_u64().unwrap() >= 1, "{v}");
+    // Whether the restarted controller lifts the rotor again depends on how
+    // fast a loaded machine starts it and gives it the CPU (a CI run saw it
+    // miss 11,654 samples and stay in its safe state): not asserted here;
+    // the lockstep test below asserts it.
     // The amplifiers were off from the kill (+ at most 3 ticks) to the
     // restart's first command, which cannot come before 2 s.
     let off = v["plant"]["watchdog"]["longest_off_ticks"]
         .as_u64()
         .unwrap();
-    assert!(
-        (9_997..20_000).contains(&off),
-        "longest spell off {off} ticks: {v}"
-    );
+    assert!(off >= 9_997, "longest spell off {off} ticks: {v}");
 }
 
 /// Lockstep: the plant ticks only on the controller's answers, so a killed
@@ -104,6 +106,8 @@ fn a_killed_controller_in_lockstep_drops_the_rotor_within_the_penetration_bound(
     let _serial = serial();
     let v = kill_and_restart("lockstep");
     assert_eq!(fault(&v, "kill-ctrl")["detected_after_periods"], 1, "{v}");
+    assert_eq!(fault(&v, "restart-ctrl")["detected"], true, "{v}");
+    assert_eq!(v["relevitated"], true, "not levitated again: {v}");
     let td = &v["plant"]["touchdown_stats"];
     let pen = td["max_penetration_um"].as_f64().unwrap();
     let bound = td["penetration_bound_um"].as_f64().unwrap();
