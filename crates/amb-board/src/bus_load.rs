@@ -74,11 +74,12 @@ fn overload_text(load: &BusLoad, layout: &CanLayout, t: &CanTiming, limit_source
         t.max_bus_load_percent
     );
     if !layout.fd {
-        let status = StatusIntervals {
-            sensor_periods: load.sensor.status_every_periods,
-            command_periods: load.command.status_every_periods,
-        };
-        let fd = bus_load(&CanLayout::FD, t.bitrates, load.rate_hz, status);
+        let fd = bus_load(
+            &CanLayout::FD,
+            t.bitrates,
+            load.rate_hz,
+            load.status_intervals(),
+        );
         if fd.load() <= limit {
             fit += &format!(
                 "; CAN FD (--can-fd) at {} / {} would carry {:.0} Hz at {:.1} %",

@@ -206,9 +206,11 @@ impl Profile {
     /// load at each rate), not scaled.
     pub fn max_rate_hz(&self, limit: f64) -> f64 {
         let load_at = |rate_hz: f64| {
-            let mut p = self.clone();
-            p.loop_rate_hz = rate_hz;
-            p.bus_load().load()
+            let status = StatusIntervals {
+                sensor_periods: periods(self.board_status_period_ms, rate_hz),
+                command_periods: periods(self.controller_heartbeat_period_ms, rate_hz),
+            };
+            bus_load(&self.layout, self.bitrates, rate_hz, status).load()
         };
         let (mut lo, mut hi) = (10.0, 1e6);
         if load_at(lo) > limit {

@@ -325,6 +325,13 @@ pub struct BusLoad {
 }
 
 impl BusLoad {
+    /// The status intervals this load was computed with.
+    pub fn status_intervals(&self) -> StatusIntervals {
+        StatusIntervals {
+            sensor_periods: self.sensor.status_every_periods,
+            command_periods: self.command.status_every_periods,
+        }
+    }
     /// Message frames per period, both directions (the status frames come
     /// every few periods: see [`DirectionLoad::status_every_periods`]).
     pub fn frames_per_period(&self) -> usize {
