@@ -68,7 +68,7 @@ fn flag_head(
 
 /// Pushes the frames of one message as message `group` (then counts it):
 /// every frame carries its CRC byte, the counter and `every`; the first
-/// frame also `head`.
+/// frame also `head`, the later ones the low nibble of `head`'s tick.
 fn push_message(
     out: &mut Vec<Truth>,
     group: &mut usize,
@@ -83,6 +83,10 @@ fn push_message(
         v.insert("Counter".into(), f64::from(counter));
         if slot == 0 {
             v.extend(head.iter().map(|(k, x)| ((*k).to_string(), *x)));
+        } else {
+            // Later classic frames carry the tick's low nibble.
+            let tick16 = head.iter().find(|(k, _)| *k == "Tick16").unwrap().1;
+            v.insert("TickNibble".into(), (tick16 as u32 & 0xF) as f64);
         }
         out.push(Truth {
             frame: *f,

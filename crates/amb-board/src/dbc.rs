@@ -231,6 +231,8 @@ fn expected(
         (_, "State") if status => (st.state as i64, false),
         (_, "Rejected") if status => (st.rejected as i64, false),
         (_, "Tick16") if status => (st.tick16 as i64, false),
+        (MessageKind::Sensor, "TickNibble") => ((s.tick & 0xF) as i64, false),
+        (MessageKind::Command, "TickNibble") => ((c.answers_tick & 0xF) as i64, false),
         (MessageKind::Sensor, "Tick16") => ((s.tick & 0xFFFF) as i64, false),
         (MessageKind::Command, "Tick16") => ((c.answers_tick & 0xFFFF) as i64, false),
         (MessageKind::Sensor, f) => {

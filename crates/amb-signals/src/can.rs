@@ -11,8 +11,10 @@
 //! Every frame is protected on its own ([`crate::e2e`]): byte 0 is the CRC,
 //! the low nibble of byte 1 the alive counter, and the E2E data id of a frame
 //! is (by default) its CAN id. All frames of one message carry the same
-//! counter. The high nibble of byte 1 of the first (or only) frame carries the
-//! message flags, bit 4 + n = flag bit n:
+//! counter. The high nibble of byte 1 of every classic frame after the first
+//! carries the low 4 bits of the message's tick (the *tick nibble*). The high
+//! nibble of byte 1 of the first (or only) frame carries the message flags,
+//! bit 4 + n = flag bit n:
 //!
 //! | message | byte 1 bit 4 | bit 5 | bit 6 | bit 7 |
 //! |---|---|---|---|---|
@@ -57,10 +59,23 @@
 //! wrong length or of the wrong kind (classic on an FD layout and vice
 //! versa, remote frames) is rejected for *length*; then E2E may reject it for
 //! CRC, repeated counter or counter sequence. A message is returned only once
-//! every frame of its group was accepted with the same counter; a group that
+//! every frame of its group was accepted with the same counter and the same
+//! tick nibble (frame 0's from its tick field); a group that
 //! cannot complete (one of its frames rejected, or a frame of a newer group
 //! arrives first) is discarded whole and counted
 //! ([`DecoderStats::groups_discarded`]), never half-applied.
+//!
+//! No splice: frames of two different messages are never joined into one
+//! unless both their counters (modulo 15 messages) and their tick nibbles
+//! (modulo 16 ticks) agree. The sample is sent once per tick, so a splice
+//! needs a multiple of 240 messages lost in a row (24 ms at 10 kHz, 240 ms
+//! at 1 kHz, far past either side's watchdog window) and then the first
+//! surviving frame to be a later frame of a group. Without the tick nibble
+//! (counter alone) 15 lost messages were enough. A command answers one
+//! sample, so its ticks skip where samples were lost: then a splice needs
+//! both the counter (a multiple of 15 commands lost) and the nibble (ticks
+//! a multiple of 16 apart) to agree, for example 15 commands lost across 16
+//! ticks. CAN FD is not affected (one frame per message).
 //!
 //! With the default max delta counter 1, one lost or corrupted frame costs
 //! two messages: its own group, and the next one, whose frame in the same
@@ -662,9 +677,11 @@ impl<M: CanMessage> Encoder<M> {
             f.fd = self.layout.fd;
             f.brs = self.layout.fd && self.layout.fd_brs;
             f.len = len as u8;
-            if k == 0 {
-                f.data[1] = flags << 4;
-            }
+            f.data[1] = if k == 0 {
+                flags << 4
+            } else {
+                tick_nibble(msg.tick() as u16) << 4
+            };
             if self.layout.fd {
                 f.data[2..2 + kind.body_len()].copy_from_slice(&body[..kind.body_len()]);
             } else {
@@ -737,6 +754,22 @@ pub struct DecoderStats {
     pub groups_discarded: u64,
 }
 
+/// The low 4 bits of a 16-bit tick: carried in the high nibble of byte 1 of
+/// every classic frame after the first, so that a group is assembled only
+/// from frames of one message (see the module docs, "Reception").
+const fn tick_nibble(tick16: u16) -> u8 {
+    (tick16 & 0x0F) as u8
+}
+
+/// What every frame of one message shares: the alive counter and the tick's
+/// low nibble (in frame 0 read from the tick field, in the others from the
+/// high nibble of byte 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct GroupKey {
+    counter: u8,
+    tick_nibble: u8,
+}
+
 /// Receiver side for messages of type `M`: fed frame by frame.
 #[derive(Clone, Debug)]
 pub struct Decoder<M: CanMessage> {
@@ -744,13 +777,13 @@ pub struct Decoder<M: CanMessage> {
     rx: [E2eRx; MAX_FRAMES],
     body: [u8; MAX_BODY],
     flags: u8,
-    /// Counter of the group being assembled, if any.
-    group: Option<u8>,
+    /// Identity of the group being assembled, if any.
+    group: Option<GroupKey>,
     /// Bit k set: frame k of the group is in.
     have: u8,
-    /// Counter of a group discarded while incomplete; its stragglers are
+    /// Identity of a group discarded while incomplete; its stragglers are
     /// dropped without being counted again.
-    dead: Option<u8>,
+    dead: Option<GroupKey>,
     last_tick: u32,
     stats: DecoderStats,
     _m: PhantomData<fn() -> M>,
@@ -850,21 +883,33 @@ impl<M: CanMessage> Decoder<M> {
         }
         self.stats.frames_accepted += 1;
 
-        let counter = data[1] & 0x0F;
-        if self.dead == Some(counter) {
+        let key = GroupKey {
+            counter: data[1] & 0x0F,
+            tick_nibble: if slot == 0 {
+                let t = [data[2], data[3]];
+                tick_nibble(if self.layout.big_endian {
+                    u16::from_be_bytes(t)
+                } else {
+                    u16::from_le_bytes(t)
+                })
+            } else {
+                data[1] >> 4
+            },
+        };
+        if self.dead == Some(key) {
             return Decoded::Dropped;
         }
         self.dead = None;
         match self.group {
-            Some(g) if g == counter && self.have & (1 << slot) == 0 => {}
+            Some(g) if g == key && self.have & (1 << slot) == 0 => {}
             Some(_) => {
                 // A newer group started before this one completed.
                 self.stats.groups_discarded += 1;
-                self.group = Some(counter);
+                self.group = Some(key);
                 self.have = 0;
             }
             None => {
-                self.group = Some(counter);
+                self.group = Some(key);
                 self.have = 0;
             }
         }
@@ -1244,7 +1289,8 @@ mod tests {
         );
         assert_eq!(
             &f[1].payload()[1..],
-            &[0x09, 0x04, 0x03, 0x06, 0x05, 0x08, 0x07]
+            // High nibble of byte 1: the tick's low nibble (0xD of 0xABCD).
+            &[0xD9, 0x04, 0x03, 0x06, 0x05, 0x08, 0x07]
         );
         assert_eq!(f[0].data[0], e2e::frame_crc(0x100, f[0].payload()));
         assert_eq!(f[1].data[0], e2e::frame_crc(0x101, f[1].payload()));
@@ -1269,9 +1315,9 @@ mod tests {
             .encode_with_counter(&c, 14);
         let f = g.as_slice();
         assert_eq!(&f[0].payload()[1..], &[0x5E, 7, 0, 1, 0, 2, 0]);
-        assert_eq!(&f[1].payload()[1..], &[0x0E, 3, 0, 4, 0, 5, 0]);
-        assert_eq!(&f[2].payload()[1..], &[0x0E, 6, 0, 7, 0, 8, 0]);
-        assert_eq!(&f[3].payload()[1..], &[0x0E, 9, 0, 0xFF, 0xFF, 0, 0]);
+        assert_eq!(&f[1].payload()[1..], &[0x7E, 3, 0, 4, 0, 5, 0]);
+        assert_eq!(&f[2].payload()[1..], &[0x7E, 6, 0, 7, 0, 8, 0]);
+        assert_eq!(&f[3].payload()[1..], &[0x7E, 9, 0, 0xFF, 0xFF, 0, 0]);
         assert_eq!(f[3].id, CanId::Standard(0x203));
     }
 

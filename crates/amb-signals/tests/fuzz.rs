@@ -1085,44 +1085,85 @@ fn e2e_bit_errors() {
     tally.report();
 }
 
-// ---------------------------------------------------- known limitation
+// ------------------------------------------------------------- splices
 
-/// A classic group half received, then 30 frames lost (its second frame
-/// and the 14 messages after it), then the second frame of the message 15
-/// later, which carries the same alive counter: the decoder completes the
-/// group from the halves of two messages 15 apart, so the message has the
-/// tick and x1, y1 of one and x2, y2, z of the other. Per-slot E2E cannot
-/// see it (each slot's counter advanced by one); the decoder has no clock
-/// to age a half group. The streams above keep disturbances shorter (see
-/// the module docs). Ignored until the decoder or the link handles it
-/// (a time-out that drops a half group, or a reset after a silence).
-#[test]
-#[ignore = "known limitation: a loss of 15 messages can splice a classic group"]
-fn can_loss_of_15_messages_does_not_splice_a_classic_group() {
+/// Message `tick` of a direction, with counts drawn from the tick, so that
+/// a splice of two messages shows.
+fn tick_msg<M: Msg>(tick: u32) -> M {
+    M::random(&mut Rng::for_case(0x5EED, tick as u64), tick)
+}
+
+/// A classic group partly received (frames `..k` in, `k` > 0), then `lost`
+/// whole messages and frames `..k` of the next lost, then frames `k..` of
+/// that next one arrive: the decoder must not join the two. Returns the message the
+/// late frame completed, if any (`None` = no splice).
+fn splice_after<M: Msg>(lost: u32, k: usize, tick_step: u32) -> Option<M> {
     let l = CanLayout::preset(false);
-    let mut enc = Encoder::<SensorSample>::new(&l).unwrap();
-    let mut dec = Decoder::<SensorSample>::new(&l).unwrap();
-    let s = |t: u32| SensorSample {
-        tick: t,
-        flags: 0,
-        adc_counts: [t as i16; AXES],
-    };
-    for t in 0..3 {
-        for f in enc.encode(&s(t)).as_slice() {
-            assert!(dec.feed_frame(f) != Decoded::Rejected(Rejection::Crc));
+    let mut enc = Encoder::<M>::new(&l).unwrap();
+    let mut dec = Decoder::<M>::new(&l).unwrap();
+    let mut tick = 0u32;
+    for _ in 0..3 {
+        for f in enc.encode(&tick_msg::<M>(tick)).as_slice() {
+            dec.feed_frame(f);
+        }
+        tick += 1;
+    }
+    let first = tick;
+    let half = enc.encode(&tick_msg::<M>(first));
+    for f in &half.as_slice()[..k] {
+        assert_eq!(dec.feed_frame(f), Decoded::Pending);
+    }
+    let mut late = None;
+    for _ in 0..=lost {
+        tick += tick_step;
+        late = Some(enc.encode(&tick_msg::<M>(tick)));
+    }
+    let late = late.unwrap();
+    let mut out = None;
+    for f in &late.as_slice()[k..] {
+        if let Decoded::Message(m) = dec.feed_frame(f) {
+            out = Some(m);
         }
     }
-    let half = enc.encode(&s(3));
-    assert_eq!(dec.feed_frame(&half.as_slice()[0]), Decoded::Pending);
-    let mut late = None;
-    for t in 4..=18 {
-        late = Some(enc.encode(&s(t)));
+    out.filter(|m| *m != tick_msg::<M>(first) && *m != tick_msg::<M>(tick))
+}
+
+/// The finding of issue 19: a classic group half received, then 15
+/// messages lost, then a later frame of the next message, which carries the
+/// same alive counter, was completed from the halves of two messages. The
+/// tick nibble in every later frame tells them apart: for the sample (one
+/// per tick) no loss of 1..=479 messages splices but a multiple of 240, the
+/// bound `amb_signals::can`'s docs state (24 ms of total loss at 10 kHz),
+/// and at exactly 240 the splice does happen, so the bound is what the docs
+/// say and not better. The same for the command's three later frames.
+#[test]
+fn can_loss_of_15_messages_does_not_splice_a_classic_group() {
+    for lost in 0..480u32 {
+        let spliced = splice_after::<SensorSample>(lost, 1, 1).is_some();
+        assert_eq!(
+            spliced,
+            (lost + 1) % 240 == 0,
+            "sample: frame 1 after {lost} lost messages (+ frame 0 of the next)"
+        );
+        for k in 1..4 {
+            let spliced = splice_after::<CurrentCommand>(lost, k, 1).is_some();
+            assert_eq!(
+                spliced,
+                (lost + 1) % 240 == 0,
+                "command: frame {k} after {lost} lost messages"
+            );
+        }
     }
-    let r = dec.feed_frame(&late.unwrap().as_slice()[1]);
-    assert!(
-        !matches!(r, Decoded::Message(m) if m != s(3) && m != s(18)),
-        "spliced: {r:?}"
-    );
+    // Commands whose ticks skip (samples lost too): counter and nibble must
+    // still both agree; 15 messages 2 ticks apart differ in the nibble.
+    for lost in 0..120u32 {
+        let spliced = splice_after::<CurrentCommand>(lost, 1, 2).is_some();
+        assert_eq!(
+            spliced,
+            (lost + 1) % 120 == 0,
+            "command, ticks 2 apart, {lost} lost"
+        );
+    }
 }
 
 /// The iceoryx2 link's integrity check (`amb_signals::shm`): random frames,
