@@ -126,6 +126,15 @@ fn one_controller_binary_levitates_both_board_profiles_on_vcan0_and_vcan1() {
     );
 }
 
+/// The number that follows the first `word` in `e` (0 if none).
+fn count_after(e: &str, word: &str) -> u64 {
+    e.split(word)
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
 #[test]
 fn a_controller_on_another_profile_does_not_levitate_the_board_and_the_counters_say_why() {
     let _serial = serial();
@@ -151,11 +160,11 @@ $B/amb-plant --link can --board amb-ref-fd --iface vcan0 --ctrl {C3K} --duration
 echo "P1RC $?"; kill -9 $c; wait $c 2>/dev/null
 echo "P1ERR $(cat /run/p1.err)"
 # 2: controller big-endian, board little-endian: same ids.
-$B/amb-ctrl --link can --board {be} --iface vcan0 --ctrl {C1K} >/run/c2.json 2>/dev/null & c=$!
+$B/amb-ctrl --link can --board {be} --iface vcan0 --ctrl {C1K} >/dev/null 2>/run/c2.err & c=$!
 $B/amb-plant --link can --board amb-ref-classic --iface vcan0 --ctrl {C1K} --duration 0.3 >/run/p2.json 2>/dev/null
-echo "P2RC $?"; wait $c
+echo "P2RC $?"; wait $c; echo "C2RC $?"
 echo "P2 $(tail -n 1 /run/p2.json)"
-echo "C2 $(tail -n 1 /run/c2.json)"
+echo "C2ERR $(cat /run/c2.err)"
 "#,
         b = b.display(),
         be = be_file.display()
@@ -178,29 +187,32 @@ echo "C2 $(tail -n 1 /run/c2.json)"
     assert_eq!(line("P1RC "), "5", "{so}");
     let e = line("P1ERR ");
     assert!(e.contains("no controller answered"), "{e}");
-    let foreign: u64 = e
-        .split("received ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0);
+    let foreign = count_after(&e, "received ");
     assert!(
         foreign > 0 && e.contains("(foreign)") && e.contains("rejected 0"),
         "{e}"
     );
     // Wrong byte order: the CRC cannot tell (same data ids, the CRC is over
-    // the bytes as sent), the values can: the controller reads the resting
-    // rotor 8 mm off (its tick jumps too) and trips; nothing levitates.
+    // the bytes as sent), the tick nibble can: a later frame carries the low
+    // nibble of the tick as sent, the first frame's tick field read in the
+    // other byte order has another one, so the frames of a message do not
+    // join (only where the two nibbles happen to agree). Nothing levitates,
+    // and the controller says why it heard no messages.
     assert_eq!(line("P2RC "), "0", "{so}");
     let p: Value = serde_json::from_str(&line("P2 ")).unwrap();
-    let c: Value = serde_json::from_str(&line("C2 ")).unwrap();
     assert_eq!(p["levitated"], false, "{p}");
     assert!(p["max_abs_displacement_um"]["x1"].as_f64().unwrap() > 100.0);
     assert_eq!(p["board"]["rejected_frames"], 0, "{p}");
+    assert_eq!(line("C2RC "), "5", "{so}");
+    let e = line("C2ERR ");
     assert!(
-        c["missed_samples"].as_u64().unwrap() > 1000,
-        "the swapped tick16 shows as jumps: {c}"
+        e.contains("rejected 0")
+            && e.contains("do not join into messages")
+            && e.contains("byte order"),
+        "{e}"
     );
+    let discarded = count_after(&e, "discarded ");
+    assert!(discarded > 200, "the plant's 300 samples came apart: {e}");
     let _ = std::fs::remove_dir_all(&be);
 }
 

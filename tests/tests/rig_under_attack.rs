@@ -422,29 +422,37 @@ fn two_pairs_on_their_own_instances_match_lone_runs_and_a_third_on_a_taken_one_i
     }
 }
 
+/// `sh -c SCRIPT` in the vcan guest, `script` made from the path of `amb`:
+/// its stdout and stderr as text; `None` when the guest is skipped.
+fn in_guest(script: impl FnOnce(&str) -> String) -> Option<String> {
+    let g = guest()?;
+    let amb = bin_dir().join("amb").display().to_string();
+    let out = Command::new(g)
+        .args(["sh", "-c", &script(&amb)])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    Some(format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    ))
+}
+
 /// One rig per bus: in the guest, a second pair on the taken vcan0 exits 2
 /// at once and the first run's digest is that of a lone run.
 #[test]
 fn a_second_pair_on_a_taken_vcan_is_refused_in_the_guest() {
     let _serial = serial();
-    let Some(g) = guest() else { return };
-    let amb = bin_dir().join("amb");
-    let amb = amb.display();
-    let script = format!(
+    let Some(text) = in_guest(|amb| {
+        format!(
         "{amb} hil --link can --iface vcan0 --mode lockstep --duration 4 --json > /run/first.json 2>/run/first.err & \
          sleep 1; {amb} hil --link can --iface vcan0 --mode lockstep --duration 1 --json; echo \"second exit $?\"; \
          wait $!; echo \"first exit $?\"; tail -n 1 /run/first.json; cat /run/first.err"
-    );
-    let out = Command::new(g)
-        .args(["sh", "-c", &script])
-        .current_dir(root())
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    )
+    }) else {
+        return;
+    };
     assert!(text.contains("second exit 2"), "{text}");
     assert!(
         text.contains("CAN interface vcan0 (one rig per bus) is taken"),
@@ -459,6 +467,40 @@ fn a_second_pair_on_a_taken_vcan_is_refused_in_the_guest() {
     )
     .unwrap();
     assert_eq!(first["trace_digest"], lone_digest("4"), "{text}");
+}
+
+/// Two machines on one physical bus, each running a rig with the default
+/// ids: emulated in the guest by two launchers on vcan0 with their own
+/// claim directories (the claims of one host cannot see the other host's).
+/// Each end that reads valid frames on the ids it sends on stops: both
+/// launchers exit 5 ("a link failed") and name the bus and the reason,
+/// instead of running on with each other's data (before: one exited 0
+/// after taking 36 % of its frames for counter errors, the other hung for
+/// 60 s and blamed its controller's ids).
+#[test]
+fn two_rigs_with_the_same_ids_on_one_bus_both_stop_with_a_clear_error_in_the_guest() {
+    let _serial = serial();
+    let Some(text) = in_guest(|amb| {
+        format!(
+        "mkdir -p /run/c1 /run/c2; \
+         AMB_CLAIM_DIR=/run/c1 {amb} hil --link can --iface vcan0 --mode lockstep --duration 4 --json > /run/a.json 2>/run/a.err & \
+         sleep 1; AMB_CLAIM_DIR=/run/c2 {amb} hil --link can --iface vcan0 --mode lockstep --duration 4 --json > /run/b.json 2>/run/b.err; \
+         echo \"b exit $?\"; wait $!; echo \"a exit $?\"; echo '--- a'; cat /run/a.err; echo '--- b'; cat /run/b.err"
+    )
+    }) else {
+        return;
+    };
+    assert!(text.contains("a exit 5"), "{text}");
+    assert!(text.contains("b exit 5"), "{text}");
+    let (_, errs) = text.split_once("--- a").unwrap_or_else(|| panic!("{text}"));
+    let (a, b) = errs.split_once("--- b").unwrap_or_else(|| panic!("{text}"));
+    for (who, e) in [("a", a), ("b", b)] {
+        assert!(
+            e.contains("another rig is on CAN bus vcan0") && e.contains("which this end"),
+            "rig {who}: {e}"
+        );
+        assert!(!e.contains("meanwhile this end received"), "rig {who}: {e}");
+    }
 }
 
 /// A run that asked for no fault and still ends with its rotor on a

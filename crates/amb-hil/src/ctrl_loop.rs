@@ -143,6 +143,16 @@ pub enum CtrlLoopError {
         after_samples: u64,
         waited: Duration,
     },
+    /// A sample older than one already answered: the plant's ticks only go
+    /// up, so another rig's plant is on the link (on CAN: a second rig with
+    /// the same ids on the same bus). The run stops rather than mix the two.
+    #[error(
+        "sample {tick} arrived after sample {answered} was answered, and one plant's ticks only \
+         go up: another rig's plant is on this link (on CAN: a second rig with the same ids on \
+         the same bus; one rig per bus, or give each rig its own ids in the link file), or this \
+         end reads the plant's ticks wrong (another byte order in the board profile?)"
+    )]
+    ForeignPlant { tick: u32, answered: u32 },
 }
 
 /// [`CtrlLoopError::NoSample`]'s message: none at all, or silent after some.
@@ -205,8 +215,13 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
                 link.send(&last_cmd)?;
                 rep.resent_commands += 1;
                 skip = true;
-            } else if sample.tick <= t {
-                // Older than what was answered: not for us to answer again.
+            } else if sample.tick < t {
+                return Err(CtrlLoopError::ForeignPlant {
+                    tick: sample.tick,
+                    answered: t,
+                });
+            } else if sample.tick == t {
+                // The END sample again (the plant did not get its answer).
                 skip = true;
             } else {
                 rep.missed_samples += (sample.tick - t - 1) as u64;

@@ -235,6 +235,16 @@ pub enum PlantLoopError {
         .waited.as_secs_f64()
     )]
     CommandTimeout { tick: u64, waited: Duration },
+    /// A command answered a sample this plant has not sent yet: another
+    /// rig's controller is on the link (on CAN: a second rig with the same
+    /// ids on the same bus). The run stops rather than mix the two.
+    #[error(
+        "a command answers sample {answers_tick}, but the newest sample sent is {newest_sent}: \
+         another rig's controller is on this link (on CAN: a second rig with the same ids on the \
+         same bus; one rig per bus, or give each rig its own ids in the link file), or this end \
+         reads the controller's ticks wrong (another byte order in the board profile?)"
+    )]
+    ForeignController { answers_tick: u32, newest_sent: u32 },
 }
 
 /// Waits for the controller's READY handshake.
@@ -448,7 +458,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                             resend_at = now + cfg.retry;
                         }
                         if let Some(c) = link.recv_until(give_up.min(resend_at))? {
-                            accept(c, want, &applied, &mut pending, &mut rep, cfg);
+                            accept(c, want, &applied, &mut pending, &mut rep, cfg)?;
                         }
                     }
                 }
@@ -456,12 +466,12 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                     // No controller: run on at the real-time rate, listening.
                     std::thread::sleep(period);
                     while let Some(c) = link.try_recv()? {
-                        accept(c, want, &applied, &mut pending, &mut rep, cfg);
+                        accept(c, want, &applied, &mut pending, &mut rep, cfg)?;
                     }
                 }
                 Mode::Realtime => {
                     while let Some(c) = link.try_recv()? {
-                        accept(c, want, &applied, &mut pending, &mut rep, cfg);
+                        accept(c, want, &applied, &mut pending, &mut rep, cfg)?;
                     }
                     if pending.is_none_or(|c| c.answers_tick != want) {
                         rep.late_commands += 1;
@@ -569,7 +579,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                         row.wall_loop_latency_ns = now - sent_at_ns;
                         rep.loop_latency.record_ns(now - sent_at_ns);
                     }
-                    accept(c, want, &applied, &mut pending, &mut rep, cfg);
+                    accept(c, want, &applied, &mut pending, &mut rep, cfg)?;
                     if pending.is_some_and(|p| p.answers_tick == want) {
                         break;
                     }
@@ -642,8 +652,10 @@ pub fn run<P: PlantModel, L: PlantEnd>(
 }
 
 /// Files a received command: keeps the newest answer not newer than `want`
-/// (the sample due), counts anything older than what was applied as stale,
-/// rejects and counts a command with values out of range.
+/// (the newest sample sent), counts anything older than what was applied as
+/// stale, rejects and counts a command with values out of range. A command
+/// answering a sample not sent yet cannot come from this rig's controller:
+/// [`PlantLoopError::ForeignController`].
 #[inline]
 fn accept(
     c: CurrentCommand,
@@ -652,17 +664,23 @@ fn accept(
     pending: &mut Option<CurrentCommand>,
     rep: &mut PlantLoopReport,
     cfg: &PlantLoopConfig,
-) {
+) -> Result<(), PlantLoopError> {
     if c.is_ready() {
         if c.flags != command_flags::READY || c.coil_counts.iter().any(|&n| n != 0) {
             rep.rejected_range += 1;
         }
-        return;
+        return Ok(());
     }
     let known = command_flags::ENABLE | command_flags::FAULT;
     if c.flags & !known != 0 || c.coil_counts.iter().any(|&n| n > cfg.max_coil_counts) {
         rep.rejected_range += 1;
-        return;
+        return Ok(());
+    }
+    if c.answers_tick > want {
+        return Err(PlantLoopError::ForeignController {
+            answers_tick: c.answers_tick,
+            newest_sent: want,
+        });
     }
     let newer_than_applied =
         applied.answers_tick == u32::MAX || c.answers_tick > applied.answers_tick;
@@ -672,4 +690,5 @@ fn accept(
     } else {
         rep.stale_commands += 1;
     }
+    Ok(())
 }

@@ -45,6 +45,7 @@ pub fn link_stats(s: &LinkStats) -> Value {
         "overflow_dropped": s.overflow_dropped,
         "injected_dropped": s.injected_dropped,
         "injected_corrupted": s.injected_corrupted,
+        "groups_discarded": s.groups_discarded,
     })
 }
 

@@ -57,7 +57,7 @@ impl ExitKind {
             ExitKind::BadInput => "bad input: arguments or files (the message names file, key, value and what is allowed); an instance or CAN bus another rig holds",
             ExitKind::BlowUp => "the plant blew up (NaN, infinity, past the air gap); the summary is still printed",
             ExitKind::Infeasible => "infeasible request (a motion beyond the platform's limits, a plan the planner cannot find)",
-            ExitKind::PeerOrLink => "the other process died (the summary says which and how) or did not answer, or a link failed",
+            ExitKind::PeerOrLink => "the other process died (the summary says which and how) or did not answer, or a link failed (another rig's frames on the CAN bus)",
             ExitKind::System => "the machine refused (a file not written, a process not started)",
         }
     }

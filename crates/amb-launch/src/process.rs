@@ -50,21 +50,28 @@ fn fault_agent(
     })
 }
 
-/// Why a handshake failed, from what this end heard meanwhile.
-fn handshake_diagnosis(e: &plant_loop::PlantLoopError, s: &amb_link::LinkStats) -> String {
+/// Why no peer was heard (`peer`: "controller" or "plant"), from what this
+/// end received meanwhile.
+fn silence_diagnosis(e: &dyn std::fmt::Display, peer: &str, s: &amb_link::LinkStats) -> String {
     format!(
-        "{e}; meanwhile this end received {} frames with ids it does not own (foreign) and rejected {} (CRC {}, length {}, counter {}): {}",
+        "{e}; meanwhile this end received {} frames with ids it does not own (foreign) and rejected {} (CRC {}, length {}, counter {}), and discarded {} incomplete groups of frames: {}",
         s.foreign_ignored,
         s.rejected(),
         s.rejected_crc,
         s.rejected_length,
         s.rejected_repeated + s.rejected_sequence,
+        s.groups_discarded,
         if s.foreign_ignored > 0 {
-            "the controller speaks other ids (another board profile or link file?)"
+            format!("the {peer} speaks other ids (another board profile or link file?)")
         } else if s.rejected() > 0 {
-            "the controller's frames fail the checks (byte order, data ids, FD vs classic?)"
+            format!("the {peer}'s frames fail the checks (byte order, data ids, FD vs classic?)")
+        } else if s.groups_discarded > 0 {
+            format!(
+                "the {peer}'s frames pass the checks but do not join into messages (their tick \
+                 nibbles disagree with the first frame's tick: another byte order?)"
+            )
         } else {
-            "nothing heard: is the controller running on this interface?"
+            format!("nothing heard: is the {peer} running on this interface?")
         }
     )
 }
@@ -151,8 +158,19 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     // The recorder starts before the RT setup so it keeps normal scheduling.
     let (tx, rec) = Recorder::start(sink, (cfg.steps as usize).clamp(1024, 1 << 17));
     let rt = setup::rt_setup_on(mode, args, args.cpu);
-    if let Err(e) = plant_loop::handshake(&mut link, cfg.handshake_timeout) {
-        return Err(LaunchError::Peer(handshake_diagnosis(&e, &link.stats())));
+    match plant_loop::handshake(&mut link, cfg.handshake_timeout) {
+        Ok(()) => {}
+        // Says what it saw; the traffic counts would only mislead.
+        Err(e @ plant_loop::PlantLoopError::Link(amb_link::LinkError::SecondRig { .. })) => {
+            return Err(e.into())
+        }
+        Err(e) => {
+            return Err(LaunchError::Peer(silence_diagnosis(
+                &e,
+                "controller",
+                &link.stats(),
+            )))
+        }
     }
     let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
     let trace = rec
@@ -203,7 +221,17 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         FaultKind::CorruptFrames,
         faults::CTRL_TX_SEED,
     )?;
-    let rep = ctrl_loop::run(&mut ctrl, &mut link, &cfg)?;
+    let rep = match ctrl_loop::run(&mut ctrl, &mut link, &cfg) {
+        Ok(rep) => rep,
+        Err(e @ ctrl_loop::CtrlLoopError::NoSample { .. }) => {
+            return Err(LaunchError::Peer(silence_diagnosis(
+                &e,
+                "plant",
+                &link.stats(),
+            )))
+        }
+        Err(e) => return Err(e.into()),
+    };
     let mut v = summary::ctrl(&rep, &rt);
     if let Some(p) = &profile {
         v["board"] = json!({

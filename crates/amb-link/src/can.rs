@@ -29,6 +29,12 @@
 //!   frames stay in the socket for the next call. No allocation.
 //! - `recv_until` sleeps in `ppoll()` until a frame arrives or the deadline
 //!   passes (no spinning: the vcan guest is emulated and slow).
+//! - A valid frame on one of the ids this end *sends* on can only come from
+//!   another sender: a second rig with the same ids on the bus. At the
+//!   [`SECOND_RIG_FRAMES`]th, `try_recv` fails with
+//!   [`LinkError::SecondRig`] and the loops stop, rather than mix two rigs'
+//!   data (claims refuse a second rig on one machine; this catches one on
+//!   another machine sharing a physical bus).
 use std::io;
 use std::os::fd::AsRawFd;
 use std::path::Path;
@@ -51,6 +57,14 @@ use amb_signals::e2e::E2eTx;
 /// of foreign traffic cannot keep it from returning.
 pub const MAX_FRAMES_PER_POLL: usize = 1024;
 
+/// Valid frames on this end's own transmit ids (message or status) after
+/// which it stops with [`LinkError::SecondRig`]. This end never reads its
+/// own frames back (`CAN_RAW_RECV_OWN_MSGS` off), so any such frame comes
+/// from another sender; three, not one, so that a random frame that
+/// happens to pass the CRC-8 (one in 256 on our ids) is not taken for a
+/// rig.
+pub const SECOND_RIG_FRAMES: u64 = 3;
+
 /// `ARPHRD_CAN` from `linux/if_arp.h`: the link type of CAN interfaces.
 const ARPHRD_CAN: u32 = 280;
 
@@ -68,6 +82,9 @@ pub struct CanEnd<Tx: CanMessage, Rx: CanMessage> {
     faults: TxFaults,
     status_tx: E2eTx,
     status_rx: StatusRx,
+    /// Valid frames seen on our own transmit ids, and the last such id.
+    own_id_frames: u64,
+    own_id_seen: CanId,
 }
 
 crate::end_aliases!(CanEnd: CanPlantEnd, CanCtrlEnd);
@@ -271,6 +288,8 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
             faults: TxFaults::NONE,
             status_tx: E2eTx::new(layout.status_data_id(Tx::KIND)),
             status_rx: StatusRx::new(layout, Rx::KIND),
+            own_id_frames: 0,
+            own_id_seen: CanId::Extended(0),
         })
     }
 
@@ -324,11 +343,46 @@ impl<Tx: CanMessage, Rx: CanMessage> CanEnd<Tx, Rx> {
         };
         // The peer's status frames are its own id, not one of the messages.
         let data_frame = matches!(frame, CanAnyFrame::Normal(_) | CanAnyFrame::Fd(_));
+        if data_frame && fd == self.layout.fd && self.sends_on(id, data) {
+            self.own_id_frames += 1;
+            self.own_id_seen = id;
+        }
         if data_frame && fd == self.layout.fd && self.status_rx.owns(id) {
             self.status_rx.feed(data);
             return None;
         }
         self.dec.feed(id, data, fd).message()
+    }
+
+    /// True if `data` on `id` is a valid frame (length and E2E CRC) of one
+    /// of the ids this end sends on: then another sender uses our ids.
+    fn sends_on(&self, id: CanId, data: &[u8]) -> bool {
+        let l = &self.layout;
+        let data_id = if let Some(k) = l.slot_of(Tx::KIND, id) {
+            (data.len() == l.frame_len(Tx::KIND)).then(|| l.data_id(Tx::KIND, k))
+        } else if id == l.status_id(Tx::KIND) {
+            (data.len() == amb_signals::can::STATUS_LEN).then(|| l.status_data_id(Tx::KIND))
+        } else {
+            None
+        };
+        data_id.is_some_and(|d| data[0] == amb_signals::e2e::frame_crc(d, data))
+    }
+
+    /// [`LinkError::SecondRig`] once [`SECOND_RIG_FRAMES`] valid frames came
+    /// on our own ids.
+    fn check_second_rig(&self) -> Result<(), LinkError> {
+        if self.own_id_frames < SECOND_RIG_FRAMES {
+            return Ok(());
+        }
+        Err(LinkError::SecondRig {
+            iface: self.iface.clone(),
+            id: format!("{:#05x}", self.own_id_seen.raw()),
+            frames: self.own_id_frames,
+            role: match Tx::KIND {
+                amb_signals::can::MessageKind::Sensor => "plant",
+                amb_signals::can::MessageKind::Command => "controller",
+            },
+        })
     }
 
     /// Waits until the socket is readable or `deadline` passes.
@@ -425,7 +479,9 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
         for _ in 0..MAX_FRAMES_PER_POLL {
             match self.sock.read_frame() {
                 Ok(frame) => {
-                    if let Some(m) = self.feed(&frame) {
+                    let m = self.feed(&frame);
+                    self.check_second_rig()?;
+                    if let Some(m) = m {
                         self.received += 1;
                         return Ok(Some(m));
                     }
@@ -478,6 +534,7 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
             overflow_dropped: self.overflow_dropped,
             injected_dropped: self.faults.dropped,
             injected_corrupted: self.faults.corrupted,
+            groups_discarded: d.groups_discarded,
         }
     }
 
@@ -549,7 +606,7 @@ mod tests {
     use std::sync::Mutex;
     use std::time::Duration;
 
-    use amb_signals::can::{CanLayout, Encoder};
+    use amb_signals::can::{CanLayout, Encoder, MessageKind};
     use amb_signals::e2e::next_counter;
     use amb_signals::{command_flags, sample_flags, AXES, COILS};
     use amb_signals::{CurrentCommand, SensorSample};
@@ -805,6 +862,57 @@ mod tests {
         exchange(true);
     }
 
+    /// Two plants on one bus (two rigs with the same ids): each reads the
+    /// other's samples on the ids it sends on, and stops at the third valid
+    /// one with `SecondRig`, naming the bus and the id; corrupt frames on
+    /// those ids (which pass no CRC) are not taken for a rig.
+    fn second_rig(fd: bool) {
+        let Some(i) = vcan(fd) else { return };
+        let _bus = lock();
+        let l = CanLayout::preset(fd);
+        let [mut a, mut b] = [(); 2].map(|()| open_plant(&i, &l).unwrap());
+        let mut s = 7u32;
+        // One bit flipped in every frame: never valid.
+        b.set_tx_faults(TxFaults::new(0.0, 1.0, 9).unwrap())
+            .unwrap();
+        for t in 0..20 {
+            b.send(&sample(&mut s, t)).unwrap();
+        }
+        assert!(a
+            .recv_until(Instant::now() + Duration::from_millis(50))
+            .unwrap()
+            .is_none());
+        b.set_tx_faults(TxFaults::NONE).unwrap();
+        let per_msg = l.frames(MessageKind::Sensor) as u32;
+        for t in 0..SECOND_RIG_FRAMES as u32 / per_msg + 1 {
+            b.send(&sample(&mut s, t)).unwrap();
+        }
+        match a.recv_until(soon()) {
+            Err(LinkError::SecondRig {
+                iface,
+                frames,
+                role,
+                ..
+            }) => {
+                assert_eq!(
+                    (iface.as_str(), frames, role),
+                    (i.as_str(), SECOND_RIG_FRAMES, "plant")
+                );
+            }
+            other => panic!("a plant read another plant's samples and ran on: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn vcan_a_second_rig_with_our_ids_stops_the_end_classic() {
+        second_rig(false);
+    }
+
+    #[test]
+    fn vcan_a_second_rig_with_our_ids_stops_the_end_fd() {
+        second_rig(true);
+    }
+
     #[test]
     fn vcan_recv_until_sleeps_to_the_deadline() {
         let Some(i) = vcan(false) else { return };
@@ -978,9 +1086,18 @@ mod tests {
         assert_eq!(st.foreign_ignored, base.foreign_ignored + 2);
         assert_eq!(st.received, 7);
         assert_eq!(rx.decoder_stats().groups_discarded, 0);
-        // The sender's socket saw all injected frames too (foreign or bad to
-        // it) and never made a message of them.
-        assert!(tx.try_recv().unwrap().is_none());
+        // The sender's socket saw all injected frames too and never made a
+        // message of them; the replay's `frames` frames are valid frames on
+        // the ids it sends on, so from the third on it takes them for a
+        // second rig.
+        match tx.try_recv() {
+            Ok(None) => assert!(frames < SECOND_RIG_FRAMES),
+            Err(LinkError::SecondRig { frames: n, .. }) => {
+                assert!(frames >= SECOND_RIG_FRAMES && n == SECOND_RIG_FRAMES)
+            }
+            Ok(Some(_)) => panic!("the sender made a message of injected frames"),
+            Err(e) => panic!("the sender: {e}"),
+        }
         assert_eq!(tx.stats().received, 0);
     }
 

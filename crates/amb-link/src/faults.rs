@@ -130,8 +130,8 @@ impl Default for TxFaults {
     }
 }
 
-/// Most messages a [`Delayed`] end holds at once; more are passed on
-/// undelayed and counted in [`Delayed::overflow`].
+/// Most messages a [`Delayed`] end holds at once; beyond it the oldest is
+/// handed out early (order kept) and counted in [`Delayed::overflow`].
 pub const DELAY_SLOTS: usize = 256;
 
 /// Receiver-side delay: every valid message is handed out `delay` after
@@ -145,7 +145,7 @@ pub struct Delayed<E: Endpoint> {
     len: usize,
     /// Messages delayed so far.
     pub delayed: u64,
-    /// Messages passed on undelayed because the ring was full.
+    /// Messages handed out early because the ring was full.
     pub overflow: u64,
 }
 
@@ -185,8 +185,14 @@ impl<E: Endpoint> Endpoint for Delayed<E> {
         let now = Instant::now();
         while let Some(m) = self.inner.try_recv()? {
             if self.len == DELAY_SLOTS {
+                // Full: the oldest goes out early, so the order is kept (a
+                // receiver may take a message older than one it has seen for
+                // another rig's).
                 self.overflow += 1;
-                return Ok(Some(m));
+                let oldest = self.ring[self.head].1.take();
+                self.ring[self.head] = (now + self.delay, Some(m));
+                self.head = (self.head + 1) % DELAY_SLOTS;
+                return Ok(oldest);
             }
             let at = (self.head + self.len) % DELAY_SLOTS;
             self.ring[at] = (now + self.delay, Some(m));

@@ -58,6 +58,11 @@ pub struct LinkStats {
     pub injected_dropped: u64,
     /// Frames this end sent with one bit flipped by an injected fault.
     pub injected_corrupted: u64,
+    /// Classic CAN messages thrown away incomplete: a frame lost or
+    /// rejected, or frames that disagree in alive counter or tick nibble
+    /// (another byte order than the sender's shows as this). 0 on links
+    /// that carry a message in one frame.
+    pub groups_discarded: u64,
 }
 
 /// What an end heard of its peer's status frames (board status or
@@ -92,6 +97,25 @@ pub enum LinkError {
     /// Receiving failed at the OS / middleware level.
     #[error("link receive failed: {0}")]
     Recv(String),
+    /// Valid frames arrived on the ids this end sends on: a second rig with
+    /// the same ids is on the bus (a CAN bus shared by two machines; on one
+    /// machine the claims refuse it before it starts). The end stops rather
+    /// than mix two rigs' data.
+    #[error(
+        "another rig is on CAN bus {iface}: {frames} valid frames arrived on id {id}, which this \
+         end ({role}) sends on; two rigs with the same ids on one bus mix their data. One rig per \
+         bus, or give each rig its own ids in the link file"
+    )]
+    SecondRig {
+        /// The interface.
+        iface: String,
+        /// The id the frames came on (as `0x100`).
+        id: String,
+        /// Valid frames seen on this end's own ids so far.
+        frames: u64,
+        /// `plant` or `controller`: which end saw them.
+        role: &'static str,
+    },
 }
 
 /// One end of a link: sends `Tx`, receives `Rx`.

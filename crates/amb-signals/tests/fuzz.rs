@@ -1138,31 +1138,32 @@ fn splice_after<M: Msg>(lost: u32, k: usize, tick_step: u32) -> Option<M> {
 /// say and not better. The same for the command's three later frames.
 #[test]
 fn can_loss_of_15_messages_does_not_splice_a_classic_group() {
-    for lost in 0..480u32 {
-        let spliced = splice_after::<SensorSample>(lost, 1, 1).is_some();
+    // A splice exactly when the counter and the nibble both wrap: every
+    // `period` messages lost (+1 for the next message's lost first frames).
+    let expect = |spliced: Option<_>, lost: u32, period: u32, what: &str| {
         assert_eq!(
-            spliced,
-            (lost + 1) % 240 == 0,
-            "sample: frame 1 after {lost} lost messages (+ frame 0 of the next)"
+            spliced.is_some(),
+            (lost + 1).is_multiple_of(period),
+            "{what} after {lost} lost messages"
+        );
+    };
+    for lost in 0..480u32 {
+        expect(
+            splice_after::<SensorSample>(lost, 1, 1).map(|_| ()),
+            lost,
+            240,
+            "sample frame 1",
         );
         for k in 1..4 {
-            let spliced = splice_after::<CurrentCommand>(lost, k, 1).is_some();
-            assert_eq!(
-                spliced,
-                (lost + 1) % 240 == 0,
-                "command: frame {k} after {lost} lost messages"
-            );
+            let got = splice_after::<CurrentCommand>(lost, k, 1).map(|_| ());
+            expect(got, lost, 240, "command frames 1..4");
         }
-    }
-    // Commands whose ticks skip (samples lost too): counter and nibble must
-    // still both agree; 15 messages 2 ticks apart differ in the nibble.
-    for lost in 0..120u32 {
-        let spliced = splice_after::<CurrentCommand>(lost, 1, 2).is_some();
-        assert_eq!(
-            spliced,
-            (lost + 1) % 120 == 0,
-            "command, ticks 2 apart, {lost} lost"
-        );
+        // Commands whose ticks skip (samples lost too): 2 ticks apart, the
+        // nibble wraps every 8 messages, the counter every 15.
+        if lost < 120 {
+            let got = splice_after::<CurrentCommand>(lost, 1, 2).map(|_| ());
+            expect(got, lost, 120, "command, ticks 2 apart");
+        }
     }
 }
 
