@@ -606,6 +606,40 @@ fn fifos_devices_and_oversized_models_are_refused_before_anything_is_read_or_bui
     assert!(String::from_utf8_lossy(&out.stderr).contains("0..=99"));
 }
 
+/// A rig whose `name` is a megabyte: the error quoted it whole (1,000,154
+/// bytes of stderr). Now a name has 1 ..= 128 characters, the refusal shows
+/// its first 40 and its length, and no config error is longer than 2 kB.
+#[test]
+fn a_1_mb_name_is_refused_and_not_echoed_whole() {
+    let dir = claims("bigname");
+    let rig = dir.join("big-name.toml");
+    let seed = std::fs::read_to_string(root().join("configs/rigs/zhang2023-rigid.toml")).unwrap();
+    let body: String = seed
+        .lines()
+        .filter(|l| !l.starts_with("name"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(
+        &rig,
+        format!("name = \"{}\"\n{body}", "n".repeat(1_000_000)),
+    )
+    .unwrap();
+    let out = Command::new(bin_dir().join("amb"))
+        .args(["sim", "--duration", "0.01", "--rig", rig.to_str().unwrap()])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{}", &err[..err.len().min(400)]);
+    assert!(err.len() < 2048, "{} bytes of error", err.len());
+    assert!(
+        err.contains("name: ")
+            && err.contains("(1000000 characters) is not a name (allowed: 1 ..= 128"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A plant stopped (SIGSTOP) for 7 s: the controller gives up on it after
 /// 5 s of silence, the launcher stops the plant and still prints the
 /// summary, naming the controller's exit; exit 5.

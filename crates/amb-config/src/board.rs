@@ -549,6 +549,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Profile, ConfigError> {
         1e6,
         "Hz",
     )?;
+    ConfigError::check_name(o, "board.name", &raw.board.name)?;
     let p = Profile {
         origin: origin.to_string(),
         name: raw.board.name.clone(),

@@ -449,6 +449,7 @@ fn checked(
     let start = start_of(&raw, origin)?;
     let x_target_given = raw.levitation.landing_target_x_m.is_some();
     if let Some(name) = &raw.rig_name {
+        ConfigError::check_name(origin, "rig_name", name)?;
         if *name != rig.name {
             return Err(ConfigError::new(
                 origin,

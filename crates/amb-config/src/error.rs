@@ -72,6 +72,29 @@ pub struct ConfigError {
     pub(crate) kind: ConfigErrorKind,
 }
 
+/// The longest name a file may give (`name`, `rig_name`, a disk's or
+/// sleeve's name), characters.
+pub const MAX_NAME_CHARS: usize = 128;
+
+/// The longest error message, bytes: a longer one (a value of a megabyte
+/// quoted in it) is cut, saying how long it was.
+pub const MAX_MESSAGE_BYTES: usize = 2048;
+
+/// `message`, cut at a character boundary to at most [`MAX_MESSAGE_BYTES`]
+/// bytes plus a note of its length.
+fn clip(mut message: String) -> String {
+    if message.len() > MAX_MESSAGE_BYTES {
+        let total = message.len();
+        let mut at = MAX_MESSAGE_BYTES;
+        while !message.is_char_boundary(at) {
+            at -= 1;
+        }
+        message.truncate(at);
+        message.push_str(&format!("... (message cut: {total} bytes)"));
+    }
+    message
+}
+
 impl ConfigError {
     /// An error about `key` of `file`; `message` is the whole sentence
     /// shown after the file name. Kind [`ConfigErrorKind::Invalid`] (see
@@ -84,9 +107,28 @@ impl ConfigError {
         Self {
             file: file.into(),
             key: key.into(),
-            message: message.into(),
+            message: clip(message.into()),
             ..Self::default()
         }
+    }
+
+    /// `Ok` when the name `value` of `key` has 1 ..= [`MAX_NAME_CHARS`]
+    /// characters and no control character; else an error that shows its
+    /// first 40 characters and its length, never the whole of it.
+    pub fn check_name(file: &str, key: &str, value: &str) -> Result<(), Self> {
+        let n = value.chars().count();
+        if (1..=MAX_NAME_CHARS).contains(&n) && !value.chars().any(char::is_control) {
+            return Ok(());
+        }
+        let shown: String = value.chars().take(40).collect();
+        let more = if n > 40 { "..." } else { "" };
+        Err(Self::at_key(
+            file,
+            key,
+            format!(
+                "{shown:?}{more} ({n} characters) is not a name (allowed: 1 ..= {MAX_NAME_CHARS} characters, no control characters)"
+            ),
+        ))
     }
 
     /// An error about `key` whose message starts with the key:

@@ -418,6 +418,9 @@ fn shaft_key(field: &str) -> String {
 
 impl RawRig {
     fn into_params(self, origin: &str) -> Result<RigParams, ConfigError> {
+        if let Some(n) = &self.name {
+            ConfigError::check_name(origin, "name", n)?;
+        }
         if let Some(n) = self.amplifier.command_watchdog_periods {
             let key = "amplifier.command_watchdog_periods";
             ConfigError::check_range(origin, key, n as f64, 1.0, 1e4)?;

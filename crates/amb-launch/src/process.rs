@@ -223,12 +223,16 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
     )?;
     let rep = match ctrl_loop::run(&mut ctrl, &mut link, &cfg) {
         Ok(rep) => rep,
-        Err(e @ ctrl_loop::CtrlLoopError::NoSample { .. }) => {
-            return Err(LaunchError::Peer(silence_diagnosis(
-                &e,
-                "plant",
-                &link.stats(),
-            )))
+        Err(e @ ctrl_loop::CtrlLoopError::NoSample { after_samples, .. }) => {
+            // What this end heard helps when nothing came through, or when
+            // more failed than came through (frames that do not join, or
+            // fail the checks); after a plain silence it would mislead.
+            let s = link.stats();
+            let garbled = s.groups_discarded.max(s.rejected()) > s.received;
+            if after_samples == 0 || garbled {
+                return Err(LaunchError::Peer(silence_diagnosis(&e, "plant", &s)));
+            }
+            return Err(e.into());
         }
         Err(e) => return Err(e.into()),
     };
