@@ -3,13 +3,15 @@
 //! docs for the tables and the checks against the rig).
 
 use crate::error::{format_number, parse_toml, read, ConfigError, ConfigErrorKind};
+use amb_control::tunable::{FilterField, Group};
 use amb_control::{
-    AxisParams, CogParams, ControlError, ControllerParams, Coordinates, GainSchedule,
-    LevitationParams, PidGains, StartMode,
+    AxisParams, CogParams, ControlError, ControllerParams, Coordinates, Filter, GainSchedule,
+    LevitationParams, PidGains, SchedulePoint, StartMode, MAX_SCHEDULE_POINTS,
 };
 use amb_plant::RigParams;
 use amb_signals::{AXES, AXIS_NAMES};
 use serde::Deserialize;
+use std::fmt::Write as _;
 use std::path::Path;
 
 #[derive(Deserialize)]
@@ -437,14 +439,18 @@ pub fn parse_controller(
     rig: &RigParams,
 ) -> Result<ControllerParams, ConfigError> {
     let raw: RawController = parse_toml(text, origin)?;
-    checked(raw, origin, rig).map_err(|e| e.located_in(text))
+    checked(raw, origin, rig, false).map_err(|e| e.located_in(text))
 }
 
 /// The controller parameters of a file's raw form, validated for `rig`.
+/// `index_filters`: a filter value out of range is named with its slot,
+/// `radial.filter[2].freq_hz` ([`check_tuned`]), else by its group's key
+/// alone, `radial.filter.freq_hz` (the file's errors as they always were).
 fn checked(
     raw: RawController,
     origin: &str,
     rig: &RigParams,
+    index_filters: bool,
 ) -> Result<ControllerParams, ConfigError> {
     let start = start_of(&raw, origin)?;
     let x_target_given = raw.levitation.landing_target_x_m.is_some();
@@ -542,7 +548,13 @@ fn checked(
     check_against_rig(&params, rig, origin, &key_of)?;
     amb_control::validate(&params).map_err(|e| match e {
         ControlError::OutOfRange { axis: Some(k), field, value, min, max } => {
-            let mut e = ConfigError::out_of_range(origin, key_of(k, field), value, min, max);
+            let key = match filter_slot(&params, k, field) {
+                Some((slot, f)) if index_filters => {
+                    format!("{}.filter[{slot}].{}", Group::of_axis(k).key(), f.key())
+                }
+                _ => key_of(k, field),
+            };
+            let mut e = ConfigError::out_of_range(origin, key, value, min, max);
             if e.key == "levitation.landing_target_x_m" && !x_target_given {
                 e.message += " (not given: the default is minus the rig's touchdown.radial_clearance_m); set it in [levitation]";
             }
@@ -560,6 +572,21 @@ fn checked(
         }
     })?;
     Ok(params)
+}
+
+/// The slot of axis `k`'s filter that [`amb_control::validate`] refused
+/// with `field` (`filter.freq_hz`, ...): the first whose value of that
+/// field is outside its range (validate checks slot by slot and stops at
+/// the first refusal, with the same ranges).
+fn filter_slot(p: &ControllerParams, k: usize, field: &str) -> Option<(usize, FilterField)> {
+    let f = FilterField::of_key(field.strip_prefix("filter.")?)?;
+    let slot = p.axes.get(k)?.filters.iter().position(|flt| {
+        match (f.get(flt), f.range(flt, p.period_s)) {
+            (Some(v), Some((min, max))) => !(v.is_finite() && v >= min && v <= max),
+            _ => false,
+        }
+    })?;
+    Some((slot, f))
 }
 
 /// The controller's limits against the rig's geometry: each trip limit
@@ -704,4 +731,333 @@ fn check_against_rig(
 pub fn load_controller(path: &Path, rig: &RigParams) -> Result<ControllerParams, ConfigError> {
     let text = read(path)?;
     parse_controller(&text, &path.display().to_string(), rig)
+}
+
+/// The `file` of [`to_toml`]'s errors ([`check_tuned`] puts its `origin`
+/// there).
+pub const TUNED_ORIGIN: &str = "(controller parameters)";
+
+/// A float as TOML reads it back to the same bits: Rust's shortest
+/// round-trip form (`{:?}`: `16000.0`, `1e-7`, `1.5e300`, always with a
+/// `.` or an exponent, so TOML sees a float, never an integer), `nan`,
+/// `inf`, `-inf`.
+pub fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".to_string()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.to_string()
+    } else {
+        format!("{v:?}")
+    }
+}
+
+/// A TOML basic string (quoted, `"` `\` and control characters escaped).
+fn toml_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if c.is_control() => {
+                let _ = write!(out, "\\u{:04X}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// Bit-for-bit equality of two values made of floats (their `{:?}` forms:
+/// the shortest round-trip representation, distinct for distinct bits
+/// except NaN payloads).
+fn same_bits<T: std::fmt::Debug>(a: &T, b: &T) -> bool {
+    format!("{a:?}") == format!("{b:?}")
+}
+
+/// `key = value` lines of one axis table (every [`AxisParams`] key but the
+/// filters).
+fn write_axis(out: &mut String, a: &AxisParams) {
+    for (key, v) in [
+        ("kp_a_per_m", a.kp_a_per_m),
+        ("ki_a_per_m_s", a.ki_a_per_m_s),
+        ("kd_a_s_per_m", a.kd_a_s_per_m),
+        ("d_filter_hz", a.d_filter_hz),
+        ("bias_current_a", a.bias_current_a),
+        ("max_control_current_a", a.max_control_current_a),
+        ("max_coil_current_a", a.max_coil_current_a),
+        ("setpoint_m", a.setpoint_m),
+        ("trip_displacement_m", a.trip_displacement_m),
+    ] {
+        let _ = writeln!(out, "{key} = {}", toml_float(v));
+    }
+}
+
+/// `[[<group>.filter]]` tables of one group (the filters of its first
+/// axis); an error for a filter list the file cannot express (the axes of
+/// the group differ, or an empty slot before a filter).
+fn write_filters(out: &mut String, p: &ControllerParams, group: Group) -> Result<(), ConfigError> {
+    let axes = group.axes();
+    let first = &p.axes[axes.start].filters;
+    for k in axes.clone().skip(1) {
+        if !same_bits(&p.axes[k].filters, first) {
+            return Err(ConfigError::at_key(
+                TUNED_ORIGIN,
+                format!("{}.filter", group.key()),
+                format!(
+                    "the measurement filters of axis {} differ from those of axis {}; a controller file has one filter list per group ([[{}.filter]] for {}), so this set cannot be written",
+                    AXIS_NAMES[k],
+                    AXIS_NAMES[axes.start],
+                    group.key(),
+                    axes.clone().map(|k| AXIS_NAMES[k]).collect::<Vec<_>>().join(", "),
+                ),
+            )
+            .with_kind(ConfigErrorKind::Inconsistent));
+        }
+    }
+    let used = first
+        .iter()
+        .rposition(|f| *f != Filter::None)
+        .map_or(0, |i| i + 1);
+    for (i, f) in first[..used].iter().enumerate() {
+        let _ = writeln!(out, "\n[[{}.filter]]", group.key());
+        let (kind, fields): (&str, &[FilterField]) = match f {
+            Filter::None => {
+                return Err(ConfigError::at_key(
+                    TUNED_ORIGIN,
+                    format!("{}.filter[{i}]", group.key()),
+                    format!(
+                        "an empty filter slot before slot {}; a controller file lists the filters from the first slot on without gaps, so this set cannot be written",
+                        used - 1
+                    ),
+                )
+                .with_kind(ConfigErrorKind::Inconsistent));
+            }
+            Filter::Notch { .. } => (
+                "notch",
+                &[
+                    FilterField::FreqHz,
+                    FilterField::Damping,
+                    FilterField::Depth,
+                ],
+            ),
+            Filter::LowPass2 { .. } => ("lowpass2", &[FilterField::FreqHz, FilterField::Damping]),
+            Filter::LeadLag { .. } => ("lead_lag", &[FilterField::ZeroHz, FilterField::PoleHz]),
+        };
+        let _ = writeln!(out, "kind = \"{kind}\"");
+        for field in fields {
+            if let Some(v) = field.get(f) {
+                let _ = writeln!(out, "{} = {}", field.key(), toml_float(v));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The controller file of a parameter set for the rig named `rig_name`:
+/// complete and explicit, so that [`parse_controller`] reads it back, for
+/// that rig, to a [`ControllerParams`] equal to `p` bit for bit (the
+/// period, the scaling and the COG geometry come from the rig, as for any
+/// controller file; the schedule's unused slots read back as
+/// [`SchedulePoint::ONE`]).
+///
+/// Written: a header comment (written by `amb tune --save`, the rig, a
+/// complete parameter set), `rig_name`, `start`, `coordinates`,
+/// `plant_timeout_periods`; `[radial]` with x1's values and its
+/// `[[radial.filter]]` list, `[axial]` with z's and `[[axial.filter]]`;
+/// `[axis.x1]` .. `[axis.z]` with every per-axis key of every axis (so an
+/// error about a per-axis value names `axis.<name>.<key>`); `[levitation]`
+/// with every key; `[cog.translation]` and `[cog.tilt]` in COG
+/// coordinates; every `[[schedule]]` point with both groups' multipliers.
+/// Floats in their shortest round-trip form ([`toml_float`]).
+///
+/// Errors (file [`TUNED_ORIGIN`]) for what a controller file cannot
+/// express: radial axes whose filters differ (`radial.filter`), an empty
+/// filter slot before a filter (`radial.filter[1]`), landing targets of x1
+/// and x2 (or y1 and y2) that differ (`levitation.landing_target_x_m`).
+pub fn to_toml(p: &ControllerParams, rig_name: &str) -> Result<String, ConfigError> {
+    let lev = &p.levitation;
+    for (key, a, b) in [("x", 0, 2), ("y", 1, 3)] {
+        let (va, vb) = (lev.landing_target_m[a], lev.landing_target_m[b]);
+        if !same_bits(&va, &vb) {
+            return Err(ConfigError::at_key(
+                TUNED_ORIGIN,
+                format!("levitation.landing_target_{key}_m"),
+                format!(
+                    "the landing targets of {} ({}) and {} ({}) differ; a controller file has one for both, so this set cannot be written",
+                    AXIS_NAMES[a],
+                    format_number(va),
+                    AXIS_NAMES[b],
+                    format_number(vb)
+                ),
+            )
+            .with_kind(ConfigErrorKind::Inconsistent));
+        }
+    }
+    let mut out = String::with_capacity(8 * 1024);
+    let _ = writeln!(
+        out,
+        "# Controller parameters written by `amb tune --save` for the rig {}.\n\
+         # A complete parameter set: every key is written explicitly (no\n\
+         # defaults apply) and every axis has all its values in its own\n\
+         # [axis.<name>] table ([radial] holds x1's, [axial] z's), so this\n\
+         # file reads back to exactly the parameters that were running.\n",
+        toml_string(rig_name)
+    );
+    let _ = writeln!(out, "rig_name = {}", toml_string(rig_name));
+    let start = match p.start {
+        StartMode::Run => "run",
+        StartMode::Idle => "idle",
+        StartMode::Levitate => "levitate",
+    };
+    let _ = writeln!(out, "start = \"{start}\"");
+    let coordinates = match p.coordinates {
+        Coordinates::Bearing => "bearing",
+        Coordinates::Cog(_) => "cog",
+    };
+    let _ = writeln!(out, "coordinates = \"{coordinates}\"");
+    let _ = writeln!(out, "plant_timeout_periods = {}", p.plant_timeout_periods);
+    for group in Group::ALL {
+        let _ = writeln!(out, "\n[{}]", group.key());
+        write_axis(&mut out, &p.axes[group.axes().start]);
+        write_filters(&mut out, p, group)?;
+    }
+    for (k, a) in p.axes.iter().enumerate() {
+        let _ = writeln!(out, "\n[axis.{}]", AXIS_NAMES[k]);
+        write_axis(&mut out, a);
+    }
+    let _ = writeln!(out, "\n[levitation]");
+    for (key, v) in [
+        ("ramp_velocity_m_s", lev.ramp_velocity_m_s),
+        ("ramp_accel_m_s2", lev.ramp_accel_m_s2),
+        ("ramp_jerk_m_s3", lev.ramp_jerk_m_s3),
+        ("settle_s", lev.settle_s),
+        ("landing_target_x_m", lev.landing_target_m[0]),
+        ("landing_target_y_m", lev.landing_target_m[1]),
+        ("landing_target_z_m", lev.landing_target_m[4]),
+        ("relevitate_after_amp_off_s", lev.relevitate_after_amp_off_s),
+    ] {
+        let _ = writeln!(out, "{key} = {}", toml_float(v));
+    }
+    if let Coordinates::Cog(c) = &p.coordinates {
+        for (name, g) in [("translation", &c.translation), ("tilt", &c.tilt)] {
+            let _ = writeln!(out, "\n[cog.{name}]");
+            for (key, v) in [
+                ("kp_a_per_m", g.kp_a_per_m),
+                ("ki_a_per_m_s", g.ki_a_per_m_s),
+                ("kd_a_s_per_m", g.kd_a_s_per_m),
+                ("d_filter_hz", g.d_filter_hz),
+            ] {
+                let _ = writeln!(out, "{key} = {}", toml_float(v));
+            }
+        }
+    }
+    let n = p.schedule.len.min(MAX_SCHEDULE_POINTS);
+    for pt in &p.schedule.points[..n] {
+        let _ = writeln!(out, "\n[[schedule]]");
+        let _ = writeln!(out, "speed_rpm = {}", toml_float(pt.speed_rpm));
+        for (name, s) in [("radial", &pt.radial), ("axial", &pt.axial)] {
+            let _ = writeln!(
+                out,
+                "{name} = {{ kp_scale = {}, ki_scale = {}, kd_scale = {} }}",
+                toml_float(s.kp),
+                toml_float(s.ki),
+                toml_float(s.kd)
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// Check a tuned parameter set (from [`amb_control::tunable::Param::set`])
+/// against exactly the checks of a controller file for `rig`: it is written
+/// with [`to_toml`] (as `rig_name`, which must be the rig's name) and read
+/// back with the controller file's parser, so an error names the key
+/// (`axis.y2.kp_a_per_m`, `radial.filter[0].freq_hz`), the value and the
+/// allowed range as a file's would, with `origin` as its file. One
+/// difference: a filter value is named with its slot
+/// (`radial.filter[0].freq_hz`), where a file's error says
+/// `radial.filter.freq_hz`. The errors carry no span (the text is not a
+/// file anyone wrote).
+///
+/// `Ok`: the parameters as read back, equal to `p` bit for bit (unused
+/// schedule slots as [`SchedulePoint::ONE`]). Also an error
+/// ([`ConfigErrorKind::Inconsistent`]) when what the rig gives (period,
+/// scaling, COG geometry) is not what `p` has, and for a set
+/// [`to_toml`] cannot write.
+pub fn check_tuned(
+    p: &ControllerParams,
+    rig: &RigParams,
+    rig_name: &str,
+    origin: &str,
+) -> Result<ControllerParams, ConfigError> {
+    let text = to_toml(p, rig_name).map_err(|e| ConfigError {
+        file: origin.to_string(),
+        ..e
+    })?;
+    let raw: RawController = parse_toml(&text, origin)?;
+    let q = checked(raw, origin, rig, true)?;
+    let of_rig = |key: &str, what: &str, tuned: String, from_rig: String| {
+        ConfigError::at_key(
+            origin,
+            key,
+            format!(
+                "the tuned set has {tuned} but the rig \"{}\" gives {from_rig}; {what} is not tunable: tune the parameters loaded for this rig",
+                rig.name
+            ),
+        )
+        .with_kind(ConfigErrorKind::Inconsistent)
+    };
+    if !same_bits(&p.period_s, &q.period_s) {
+        return Err(of_rig(
+            "period_s",
+            "the exchange period",
+            format!("period_s = {}", format_number(p.period_s)),
+            format!(
+                "{} (1 / interface.exchange_rate_hz)",
+                format_number(q.period_s)
+            ),
+        ));
+    }
+    if !same_bits(&p.scaling, &q.scaling) {
+        return Err(of_rig(
+            "scaling",
+            "the interface scaling",
+            format!("{:?}", p.scaling),
+            format!("{:?}", q.scaling),
+        ));
+    }
+    if let (Coordinates::Cog(a), Coordinates::Cog(b)) = (&p.coordinates, &q.coordinates) {
+        if !same_bits(
+            &(a.sensor_z_m, a.bearing_z_m, a.cog_z_m),
+            &(b.sensor_z_m, b.bearing_z_m, b.cog_z_m),
+        ) {
+            return Err(of_rig(
+                "cog",
+                "the COG geometry",
+                format!(
+                    "sensor planes {:?} m, AMBs {:?} m, centre of mass {} m",
+                    a.sensor_z_m, a.bearing_z_m, a.cog_z_m
+                ),
+                format!(
+                    "sensor planes {:?} m, AMBs {:?} m, centre of mass {} m",
+                    b.sensor_z_m, b.bearing_z_m, b.cog_z_m
+                ),
+            ));
+        }
+    }
+    let mut expected = *p;
+    for pt in &mut expected.schedule.points[p.schedule.len.min(MAX_SCHEDULE_POINTS)..] {
+        *pt = SchedulePoint::ONE;
+    }
+    if !same_bits(&expected, &q) {
+        return Err(ConfigError::new(
+            origin,
+            "",
+            "the tuned parameter set does not read back as written (a bug of to_toml): not applied",
+        )
+        .with_kind(ConfigErrorKind::Inconsistent));
+    }
+    Ok(q)
 }

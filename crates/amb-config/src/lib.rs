@@ -156,7 +156,7 @@ pub mod rig;
 
 mod resolve;
 
-pub use controller::{load_controller, parse_controller};
+pub use controller::{check_tuned, load_controller, parse_controller, to_toml};
 pub use error::{
     format_number, format_number_in, key_span, parse_toml, read, ConfigError, ConfigErrorKind,
 };

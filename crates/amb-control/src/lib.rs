@@ -158,6 +158,20 @@
 //! (0..=`max_coil_current_a`) as a step, [`Controller::ramp_bias_current_a`]
 //! as a rate-limited ramp; either acts from the next sample on, both coil
 //! references still clamped to `0..=max_coil_current_a`.
+//!
+//! # Online tuning
+//!
+//! [`tunable`] is the table of what may change while the loop runs, named
+//! by the controller file's keys (`axis.x1.kp_a_per_m`,
+//! `radial.filter[0].freq_hz`, `cog.tilt.kd_a_s_per_m`, ...), with units
+//! and the ranges [`validate`] enforces (one source for both).
+//! [`Controller::retune`] applies a whole new validated set at a tick
+//! boundary, bumpless: gain changes are absorbed by the integrator (the
+//! next output for an unchanged measurement is the old gains' one),
+//! retuned filter sections are re-primed at steady state on their last
+//! input, bias changes ramp at [`RETUNE_BIAS_RATE_A_PER_S`], setpoint
+//! changes are a step of the reference (the supervisor's lift and landing
+//! ramps are left alone). Anything else is refused and changes nothing.
 #![no_std]
 #![forbid(unsafe_code)]
 // Per-axis loops index several parallel fixed-size arrays at once.
@@ -172,9 +186,11 @@ use core::fmt;
 mod filter;
 mod ramp;
 mod real;
+pub mod tunable;
 pub use filter::{Biquad, BiquadOf, Filter};
 pub use ramp::Ramp;
 pub use real::Real;
+use tunable::{AxisField, FilterField, GainField};
 
 /// Most filters in one axis' measurement path.
 pub const MAX_FILTERS: usize = 4;
@@ -578,6 +594,143 @@ impl fmt::Display for ControlError {
 
 impl core::error::Error for ControlError {}
 
+/// Why [`Controller::retune`] refused a parameter set (nothing changed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RetuneError {
+    /// The new set fails [`validate`].
+    Invalid(ControlError),
+    /// A field that cannot change while the loop runs differs from the
+    /// parameters in use (see [`Controller::retune`] for what may change).
+    NotTunable {
+        /// Axis index (order `x1, y1, x2, y2, z`), `None` for a global
+        /// field.
+        axis: Option<usize>,
+        /// The field, e.g. `period_s`, `max_control_current_a`,
+        /// `filter.kind`, `coordinates`.
+        field: &'static str,
+    },
+}
+
+impl From<ControlError> for RetuneError {
+    fn from(e: ControlError) -> Self {
+        RetuneError::Invalid(e)
+    }
+}
+
+impl fmt::Display for RetuneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            RetuneError::Invalid(e) => e.fmt(f),
+            RetuneError::NotTunable { axis, field } => {
+                match axis {
+                    Some(a) => write!(f, "controller axis {} ", amb_signals::AXIS_NAMES[a])?,
+                    None => write!(f, "controller ")?,
+                }
+                write!(
+                    f,
+                    "{field} cannot change while the loop runs (only the tunable parameters may: gains, derivative filters, bias currents, setpoints, measurement filter values)"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for RetuneError {}
+
+/// The rate at which [`Controller::retune`] moves a changed bias current to
+/// its new value, A/s (with [`Controller::ramp_bias_current_a`]'s ramp).
+///
+/// Why 10 A/s: the bias sets the magnet's current gain (`~ i0`) and
+/// negative stiffness (`~ i0^2`); at 10 A/s a 1 % change of the seed rig's
+/// 1.3 A bias (13 mA) takes 1.3 ms, a fifth of the period of its fastest
+/// crossover (155 Hz, 6.5 ms), so the loop sees its plant change
+/// quasi-statically and the integrator keeps up with the force balance,
+/// where a step would kick every coil by the whole change at once. A
+/// typical retune of 0.1 A takes 10 ms, the whole 0 ..= 2.6 A range 0.26 s:
+/// still immediate for a hand on a knob. At 10 kHz: 1 mA (one command
+/// count of the project interface) per sample.
+pub const RETUNE_BIAS_RATE_A_PER_S: f64 = 10.0;
+
+/// The first field that differs between `old` and `new` and is not
+/// tunable online (`None`: only tunable fields differ).
+fn untunable_difference(
+    old: &ControllerParams,
+    new: &ControllerParams,
+) -> Option<(Option<usize>, &'static str)> {
+    use core::mem::discriminant;
+    let global = |f: &'static str| Some((None, f));
+    if old.period_s != new.period_s {
+        return global("period_s");
+    }
+    if old.scaling != new.scaling {
+        return global("scaling");
+    }
+    if old.start != new.start {
+        return global("start");
+    }
+    if old.levitation != new.levitation {
+        return global("levitation");
+    }
+    if old.plant_timeout_periods != new.plant_timeout_periods {
+        return global("plant_timeout_periods");
+    }
+    if old.schedule != new.schedule {
+        return global("schedule");
+    }
+    match (&old.coordinates, &new.coordinates) {
+        (Coordinates::Bearing, Coordinates::Bearing) => {}
+        (Coordinates::Cog(a), Coordinates::Cog(b)) => {
+            if a.sensor_z_m != b.sensor_z_m {
+                return global("cog.sensor_z_m");
+            }
+            if a.bearing_z_m != b.bearing_z_m {
+                return global("cog.bearing_z_m");
+            }
+            if a.cog_z_m != b.cog_z_m {
+                return global("cog.cog_z_m");
+            }
+        }
+        _ => return global("coordinates"),
+    }
+    for (k, (a, b)) in old.axes.iter().zip(&new.axes).enumerate() {
+        let at = |f: &'static str| Some((Some(k), f));
+        if a.max_control_current_a != b.max_control_current_a {
+            return at("max_control_current_a");
+        }
+        if a.max_coil_current_a != b.max_coil_current_a {
+            return at("max_coil_current_a");
+        }
+        if a.trip_displacement_m != b.trip_displacement_m {
+            return at("trip_displacement_m");
+        }
+        if a.filters
+            .iter()
+            .zip(&b.filters)
+            .any(|(f, g)| discriminant(f) != discriminant(g))
+        {
+            return at("filter.kind");
+        }
+    }
+    // Whatever the list above misses (a field added later) is not tunable
+    // either: `old` with `new`'s tunable values must be `new`.
+    let mut merged = *old;
+    for (m, b) in merged.axes.iter_mut().zip(&new.axes) {
+        for f in AxisField::ALL {
+            f.set(m, f.get(b));
+        }
+        m.filters = b.filters;
+    }
+    if let (Coordinates::Cog(m), Coordinates::Cog(b)) = (&mut merged.coordinates, &new.coordinates)
+    {
+        m.translation = b.translation;
+        m.tilt = b.tilt;
+    }
+    if merged != *new {
+        return global("params");
+    }
+    None
+}
+
 fn check(
     axis: Option<usize>,
     field: &'static str,
@@ -604,11 +757,11 @@ fn check_gains(
     g: &PidGains,
     period_s: f64,
 ) -> Result<(), ControlError> {
-    let f_d_max = 1.0 / (PI * period_s) * (1.0 - 1e-9);
-    check(axis, prefix[0], g.kp_a_per_m, 0.0, 1e7)?;
-    check(axis, prefix[1], g.ki_a_per_m_s, 0.0, 1e10)?;
-    check(axis, prefix[2], g.kd_a_s_per_m, 0.0, 1e4)?;
-    check(axis, prefix[3], g.d_filter_hz, 1e-3, f_d_max)
+    for (field, name) in GainField::ALL.into_iter().zip(prefix) {
+        let (min, max) = field.range(period_s);
+        check(axis, name, field.get(g), min, max)?;
+    }
+    Ok(())
 }
 
 /// Validate a parameter set (ranges as documented on the fields).
@@ -637,13 +790,8 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
             p.period_s,
         )?;
         check(ax, "max_coil_current_a", a.max_coil_current_a, 1e-6, 1e3)?;
-        check(
-            ax,
-            "bias_current_a",
-            a.bias_current_a,
-            0.0,
-            a.max_coil_current_a,
-        )?;
+        let (min, max) = AxisField::BiasCurrentA.range(a, p.period_s);
+        check(ax, "bias_current_a", a.bias_current_a, min, max)?;
         check(
             ax,
             "max_control_current_a",
@@ -652,40 +800,21 @@ pub fn validate(p: &ControllerParams) -> Result<(), ControlError> {
             1e3,
         )?;
         check(ax, "trip_displacement_m", a.trip_displacement_m, 1e-9, 1.0)?;
-        check(
-            ax,
-            "setpoint_m",
-            a.setpoint_m,
-            -a.trip_displacement_m,
-            a.trip_displacement_m,
-        )?;
+        let (min, max) = AxisField::SetpointM.range(a, p.period_s);
+        check(ax, "setpoint_m", a.setpoint_m, min, max)?;
+        // The landing target has the setpoint's range.
         check(
             ax,
             "levitation.landing_target_m",
             p.levitation.landing_target_m[k],
-            -a.trip_displacement_m,
-            a.trip_displacement_m,
+            min,
+            max,
         )?;
-        let nyquist = 0.5 / p.period_s * (1.0 - 1e-9);
+        // Slot by slot, each slot's fields in `FilterField::ALL` order.
         for f in &a.filters {
-            match *f {
-                Filter::None => {}
-                Filter::Notch {
-                    freq_hz,
-                    damping,
-                    depth,
-                } => {
-                    check(ax, "filter.freq_hz", freq_hz, 1.0, nyquist)?;
-                    check(ax, "filter.damping", damping, 0.01, 2.0)?;
-                    check(ax, "filter.depth", depth, 0.0, 1.0)?;
-                }
-                Filter::LowPass2 { freq_hz, damping } => {
-                    check(ax, "filter.freq_hz", freq_hz, 1.0, nyquist)?;
-                    check(ax, "filter.damping", damping, 0.05, 2.0)?;
-                }
-                Filter::LeadLag { zero_hz, pole_hz } => {
-                    check(ax, "filter.zero_hz", zero_hz, 1.0, nyquist)?;
-                    check(ax, "filter.pole_hz", pole_hz, 1.0, nyquist)?;
+            for field in FilterField::ALL {
+                if let (Some(v), Some((min, max))) = (field.get(f), field.range(f, p.period_s)) {
+                    check(ax, field.error_field(), v, min, max)?;
                 }
             }
         }
@@ -819,9 +948,21 @@ pub struct AxisPidOf<R: Real> {
     primed: bool,
     filters_primed: bool,
     chain: [BiquadOf<R>; MAX_FILTERS],
+    /// The input of each filter section at the last sample (where a
+    /// retuned section is re-primed).
+    chain_in: [R; MAX_FILTERS],
     /// The unscheduled gains (f64, the design domain) and the period.
     gains: PidGains,
+    /// The schedule's multipliers in use.
+    scale: GainScale,
     period_s: f64,
+}
+
+/// The Tustin pole of the derivative filter, `(2 tau - T)/(2 tau + T)`,
+/// `tau = 1/(2 pi f_d)`.
+fn d_pole_of(d_filter_hz: f64, period_s: f64) -> f64 {
+    let tau = 1.0 / (2.0 * PI * d_filter_hz);
+    (2.0 * tau - period_s) / (2.0 * tau + period_s)
 }
 
 /// One axis' PID; `AxisPid` is the `f64` one.
@@ -857,11 +998,10 @@ impl<R: Real> AxisPidOf<R> {
         filters: &[Filter; MAX_FILTERS],
         period_s: f64,
     ) -> Self {
-        let tau = 1.0 / (2.0 * PI * gains.d_filter_hz);
         let mut pid = Self {
             kp: R::ZERO,
             ki_t: R::ZERO,
-            d_pole: R::from_f64((2.0 * tau - period_s) / (2.0 * tau + period_s)),
+            d_pole: R::from_f64(d_pole_of(gains.d_filter_hz, period_s)),
             d_gain: R::ZERO,
             limit: R::from_f64(limit_a),
             setpoint: R::from_f64(setpoint_m),
@@ -871,7 +1011,9 @@ impl<R: Real> AxisPidOf<R> {
             primed: false,
             filters_primed: false,
             chain: filters.map(|f| BiquadOf::build(&f, period_s)),
+            chain_in: [R::ZERO; MAX_FILTERS],
             gains: *gains,
+            scale: GainScale::ONE,
             period_s,
         };
         pid.scale_gains(&GainScale::ONE);
@@ -882,6 +1024,7 @@ impl<R: Real> AxisPidOf<R> {
     /// derivative states (in amperes) are kept, so the output does not jump
     /// by the stored terms (see the crate docs).
     pub fn scale_gains(&mut self, s: &GainScale) {
+        self.scale = *s;
         let (g, t) = (&self.gains, self.period_s);
         let tau = 1.0 / (2.0 * PI * g.d_filter_hz);
         self.kp = R::from_f64(g.kp_a_per_m * s.kp);
@@ -918,10 +1061,75 @@ impl<R: Real> AxisPidOf<R> {
             self.filters_primed = true;
         }
         let mut measurement_m = raw_measurement_m;
-        for f in &mut self.chain {
+        for (f, x) in self.chain.iter_mut().zip(self.chain_in.iter_mut()) {
+            *x = measurement_m;
             measurement_m = f.update(measurement_m);
         }
         measurement_m
+    }
+
+    /// New unscheduled gains, bumpless: the schedule's multipliers in use
+    /// stay, and the output the next [`AxisPidOf::law`] gives for the same
+    /// (filtered) measurement as the last one equals, to rounding, the one
+    /// it would have given with the old gains. With `e` the last error,
+    /// `D` the derivative state, `p` the derivative filter's pole, `KiT =
+    /// Ki T`, every gain as scheduled, old `0` and new `1`:
+    ///
+    /// ```text
+    /// D1 = D0 Kd1/Kd0 (0 if Kd0 = 0)
+    /// I1 = clamp(I0 + (Kp0 - Kp1) e + (KiT0 - KiT1) e + p0 D0 - p1 D1, -ic_max, ic_max)
+    /// ```
+    ///
+    /// (the next output is `Kp e + I + KiT e + p D`; the terms beyond
+    /// `(Kp0 - Kp1) e + D0 - D1`, continuity of the last output, also keep
+    /// the next sample's integral increment and derivative decay of the old
+    /// gains). Only the clamp of `I` to the output limit can leave a bump.
+    /// Before the first sample after a reset there is no history: the gains
+    /// are just set. Allocation-free.
+    pub fn retune(&mut self, gains: &PidGains) {
+        let (kp0, kit0, pole0, d0) = (self.kp, self.ki_t, self.d_pole, self.derivative_a);
+        let kd0 = self.gains.kd_a_s_per_m * self.scale.kd;
+        self.gains = *gains;
+        self.d_pole = R::from_f64(d_pole_of(gains.d_filter_hz, self.period_s));
+        let scale = self.scale;
+        self.scale_gains(&scale);
+        if !self.primed {
+            return;
+        }
+        let kd1 = gains.kd_a_s_per_m * scale.kd;
+        let d1 = if kd0 == 0.0 {
+            R::ZERO
+        } else {
+            d0 * R::from_f64(kd1 / kd0)
+        };
+        let e = self.setpoint - self.prev_meas_m;
+        let i = self.integral_a
+            + (kp0 - self.kp) * e
+            + (kit0 - self.ki_t) * e
+            + (pole0 * d0 - self.d_pole * d1);
+        self.integral_a = i.max(-self.limit).min(self.limit);
+        self.derivative_a = d1;
+    }
+
+    /// Replace the measurement filter section in `slot` (0..[`MAX_FILTERS`];
+    /// another slot is ignored) by `f`: its coefficients are rebuilt and,
+    /// once the filters have seen a sample, it is primed at steady state on
+    /// the last input that slot saw (no kick on a quiet signal); the other
+    /// sections keep their state. Parameters assumed validated.
+    pub fn set_filter(&mut self, slot: usize, f: &Filter) {
+        if slot >= MAX_FILTERS {
+            return;
+        }
+        let mut b = BiquadOf::build(f, self.period_s);
+        if self.filters_primed {
+            b.prime(self.chain_in[slot]);
+        }
+        self.chain[slot] = b;
+    }
+
+    /// The unscheduled gains.
+    pub fn gains(&self) -> &PidGains {
+        &self.gains
     }
 
     /// The PID law alone on an (already filtered) measurement, m, to `ic`, A.
@@ -1273,6 +1481,84 @@ impl<R: Real> ControllerOf<R> {
     /// after construction).
     pub fn speed_rpm(&self) -> f64 {
         self.speed_rpm
+    }
+
+    /// Apply a new parameter set while the loop runs, at a tick boundary
+    /// (between two [`Controller::step`]s): bumpless, allocation-free.
+    ///
+    /// `p` must pass [`validate`] and may differ from [`Controller::params`]
+    /// only in the tunable values ([`tunable`]): per axis `kp_a_per_m`,
+    /// `ki_a_per_m_s`, `kd_a_s_per_m`, `d_filter_hz`, `bias_current_a`,
+    /// `setpoint_m`; the values (not the kinds) of the measurement filters;
+    /// the `cog.translation` and `cog.tilt` gains. Anything else (period,
+    /// scaling, start mode, levitation, plant timeout, schedule, the
+    /// coordinates' kind and geometry, control and coil current limits,
+    /// trip limits, filter kinds) is refused with
+    /// [`RetuneError::NotTunable`], an invalid set with
+    /// [`RetuneError::Invalid`]; refused, nothing changes. Applied:
+    ///
+    /// - **Gains** (every PID in use: the bearing axes', and in COG
+    ///   coordinates the translation and tilt ones): at the schedule's
+    ///   multipliers at the current speed ([`Controller::set_speed_rpm`] is
+    ///   kept), the integrator absorbs the change ([`AxisPidOf::retune`]),
+    ///   so the next sample's output for the same measurement as the last
+    ///   one is the one the old gains would give, to rounding; from then on
+    ///   the new gains act.
+    /// - **Filters**: a changed section is rebuilt and re-primed at steady
+    ///   state on the last input it saw ([`AxisPidOf::set_filter`]): a
+    ///   notch moved on a quiet signal does not kick; unchanged sections
+    ///   keep their state exactly.
+    /// - **Bias currents**: a changed one ramps from the bias in use to the
+    ///   new value at [`RETUNE_BIAS_RATE_A_PER_S`] (the ramp of
+    ///   [`Controller::ramp_bias_current_a`]), not a step; an unchanged
+    ///   one keeps any ramp in progress.
+    /// - **Setpoints**: a step of the working setpoint (it is the
+    ///   reference; the derivative acts on the measurement, so only `Kp`
+    ///   and the integral see it). In `Run` it applies from the next
+    ///   sample. The supervisor's moves are not changed: a lift in progress
+    ///   goes on to the setpoint it was planned for, and the new one applies
+    ///   (as a step) from the first `Run` sample after it; a lift not yet
+    ///   started (its first sample records the resting position) plans to
+    ///   the new one; a landing goes on to its target, and the next lift
+    ///   goes to the new setpoint; `Idle` and `Fault` use it at the next
+    ///   [`Controller::enable`] or lift.
+    ///
+    /// [`Controller::params`] reports `p` at once.
+    pub fn retune(&mut self, p: &ControllerParams) -> Result<(), RetuneError> {
+        validate(p)?;
+        if let Some((axis, field)) = untunable_difference(&self.params, p) {
+            return Err(RetuneError::NotTunable { axis, field });
+        }
+        for k in 0..AXES {
+            let (old, new) = (&self.params.axes[k], &p.axes[k]);
+            let g = PidGains::of_axis(new);
+            if g != PidGains::of_axis(old) {
+                self.pid[k].retune(&g);
+            }
+            for slot in 0..MAX_FILTERS {
+                if new.filters[slot] != old.filters[slot] {
+                    self.pid[k].set_filter(slot, &new.filters[slot]);
+                }
+            }
+            if new.bias_current_a != old.bias_current_a {
+                let per_sample = R::from_f64(RETUNE_BIAS_RATE_A_PER_S * p.period_s);
+                self.bias_ramp[k] = Some((R::from_f64(new.bias_current_a), per_sample));
+            }
+        }
+        if let (Coordinates::Cog(old), Coordinates::Cog(new)) =
+            (&self.params.coordinates, &p.coordinates)
+        {
+            for j in 0..2 {
+                if new.translation != old.translation {
+                    self.cog_pid[2 * j].retune(&new.translation);
+                }
+                if new.tilt != old.tilt {
+                    self.cog_pid[2 * j + 1].retune(&new.tilt);
+                }
+            }
+        }
+        self.params = *p;
+        Ok(())
     }
 
     /// Set the bias current of axis `axis` (0..5, order `x1, y1, x2, y2,
@@ -1690,6 +1976,9 @@ impl<R: Real> ControllerOf<R> {
                     next = SupervisorState::Idle;
                 }
             }
+            // The working setpoints (what they are after a lift, `enable`
+            // and `reset`; a retuned one applies here).
+            SupervisorState::Run => self.apply_setpoints(self.working_setpoints()),
             _ => {}
         }
         let mut coils = [R::ZERO; COILS];
