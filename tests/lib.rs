@@ -148,3 +148,15 @@ pub fn f64s(v: &Value) -> Vec<f64> {
     let a = v.as_array().unwrap_or_else(|| panic!("not an array: {v}"));
     a.iter().map(|x| x.as_f64().unwrap()).collect()
 }
+
+/// The Python of the checkers' venv (`hil/install-deps` makes it); panics
+/// with what to run if it is missing.
+pub fn checker_python() -> PathBuf {
+    let p = root().join("hil/.cache/py/bin/python");
+    assert!(
+        p.exists(),
+        "{} missing: run hil/install-deps (it makes the venv with the checkers)",
+        p.display()
+    );
+    p
+}

@@ -12,6 +12,7 @@ pub use amb_launch::{CommonArgs, CtrlArgs, LinkKind, PlantArgs};
 pub mod board_cmd;
 pub mod can;
 pub mod dynamics;
+pub mod panel;
 pub mod sensitivity;
 pub mod usage;
 

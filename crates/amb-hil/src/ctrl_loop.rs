@@ -46,6 +46,9 @@ pub struct CtrlLoopConfig {
     /// sample's plant time `tick * period`
     /// ([`Controller::set_speed_rpm`]); `None`: the speed stays 0.
     pub speed_from_spin: Option<(amb_plant::SpinProfile, f64)>,
+    /// The live side channel ([`crate::tuning`]): new parameter sets taken
+    /// at sample boundaries, snapshots every Nth sample; `None`: off.
+    pub live: Option<std::sync::Arc<crate::tuning::CtrlLiveShared>>,
 }
 
 impl Default for CtrlLoopConfig {
@@ -60,6 +63,7 @@ impl Default for CtrlLoopConfig {
             tx_faults: TxFaults::NONE,
             heartbeat_interval: amb_signals::can_timing::DEFAULT_STATUS_INTERVAL_PERIODS,
             speed_from_spin: None,
+            live: None,
         }
     }
 }
@@ -241,6 +245,9 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
             rep.amp_off_samples += 1;
         }
         let t0 = monotonic_ns();
+        if let Some(live) = &cfg.live {
+            live.take_params(ctrl, sample.tick);
+        }
         if let Some((spin, period_s)) = &cfg.speed_from_spin {
             ctrl.set_speed_rpm(spin_rpm(spin, sample.tick, *period_s));
         }
@@ -250,6 +257,9 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
         link.send(&cmd)?;
         last_cmd = cmd;
         rep.samples += 1;
+        if let Some(live) = cfg.live.as_ref().filter(|l| l.due(rep.samples)) {
+            live.snapshot(ctrl, &rep, sample.tick, link.stats().rejected());
+        }
         if cfg.heartbeat_interval > 0 && rep.samples % cfg.heartbeat_interval == 1 {
             link.send_status(&heartbeat(ctrl, &cmd, link.stats(), &rep))?;
         }

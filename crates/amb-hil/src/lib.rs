@@ -13,10 +13,13 @@
 //! real-time run with no late command reproduces the lockstep trace exactly.
 pub mod analysis;
 pub mod ctrl_loop;
+pub mod droplog;
 pub mod faults;
+pub mod live;
 pub mod modal;
 pub mod nonlinear;
 pub mod plant_loop;
+pub mod recording;
 pub mod rigflow;
 pub mod sens;
 pub mod sens_report;
@@ -25,6 +28,7 @@ pub mod signal;
 pub mod sim;
 pub mod summary;
 pub mod trace;
+pub mod tuning;
 
 /// How the plant paces its ticks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -84,6 +84,10 @@ pub struct PlantLoopConfig {
     /// valid command once heartbeats come again. 0: not watched (links
     /// without status frames have none).
     pub heartbeat_timeout_ticks: u64,
+    /// Where the loop keeps its counters for the live side channel
+    /// ([`crate::live`]): relaxed atomic stores at every tick, nothing
+    /// else; `None`: not kept.
+    pub live: Option<Arc<crate::live::PlantLiveCounters>>,
 }
 
 impl PlantLoopConfig {
@@ -133,6 +137,7 @@ impl Default for PlantLoopConfig {
             status_interval: amb_signals::can_timing::DEFAULT_STATUS_INTERVAL_PERIODS,
             landing_ticks: 0,
             heartbeat_timeout_ticks: 0,
+            live: None,
         }
     }
 }
@@ -373,6 +378,7 @@ pub fn run<P: PlantModel, L: PlantEnd>(
                 at_tick: k,
                 detected_tick,
             });
+            row.fault = Some(f.kind);
         }
         let muted = k < mute_until;
         let stop = crate::signal::stop_requested();
@@ -600,6 +606,12 @@ pub fn run<P: PlantModel, L: PlantEnd>(
 
         if !rec.push(row) {
             rep.records_dropped += 1;
+        }
+        if let Some(live) = &cfg.live {
+            live.store(&rep, k + 1, clock.overruns, clock.skipped);
+            if k.is_multiple_of(64) {
+                live.store_rejected_frames(link.stats().rejected());
+            }
         }
         k += 1;
         if last {

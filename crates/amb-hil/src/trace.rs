@@ -41,6 +41,8 @@ pub struct TraceRow {
     /// ([`crate::plant_loop::PlantLoopConfig::landing_ticks`]): recorded,
     /// but not judged for levitation (the rotor is being set down).
     pub landing: bool,
+    /// A timed fault injected at this tick (the last one, if several).
+    pub fault: Option<crate::faults::FaultKind>,
 }
 
 /// FNV-1a, 64 bit: a small, fixed, dependency-free hash of the exact bits.
@@ -162,35 +164,108 @@ pub struct TraceSink {
     csv: Option<std::io::BufWriter<std::fs::File>>,
 }
 
-/// CSV header: every column with its unit.
-pub fn csv_header() -> String {
-    let mut h = vec!["tick".to_string(), "time_s".into()];
+/// The type of a trace column's values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnType {
+    /// 64-bit float.
+    F64,
+    /// Integer of this many bits, signed or not.
+    Int {
+        /// Bits: 8, 16, 32 or 64.
+        bits: u8,
+        /// Signed.
+        signed: bool,
+    },
+}
+
+/// One column of the trace (the CSV's and the recording's).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Column {
+    /// Name, ending in its unit (`disp_x1_m`).
+    pub name: String,
+    /// Unit as text (`m`, `A`, `N`, `counts`, `ns`, `s`; empty: none).
+    pub unit: &'static str,
+    /// Value type.
+    pub kind: ColumnType,
+}
+
+/// Every column of the trace in order, with its unit and type: the CSV
+/// header, the recording's channels ([`row_values`] gives a row's values).
+pub fn columns() -> Vec<Column> {
+    let int = |bits, signed| ColumnType::Int { bits, signed };
+    let mut c = Vec::new();
+    let mut add =
+        |name: String, unit: &'static str, kind: ColumnType| c.push(Column { name, unit, kind });
+    add("tick".into(), "", int(32, false));
+    add("time_s".into(), "s", ColumnType::F64);
     for a in AXIS_NAMES {
-        h.push(format!("sensor_{a}_counts"));
+        add(format!("sensor_{a}_counts"), "counts", int(16, true));
     }
-    h.push("applied_answers_tick".into());
-    h.push("applied_flags".into());
+    // -1: no command applied yet.
+    add("applied_answers_tick".into(), "", int(64, true));
+    add("applied_flags".into(), "", int(16, false));
     for a in AXIS_NAMES {
-        h.push(format!("coil_{a}_pos_ref_counts"));
-        h.push(format!("coil_{a}_neg_ref_counts"));
+        add(format!("coil_{a}_pos_ref_counts"), "counts", int(16, false));
+        add(format!("coil_{a}_neg_ref_counts"), "counts", int(16, false));
     }
     for a in AXIS_NAMES {
-        h.push(format!("disp_{a}_m"));
+        add(format!("disp_{a}_m"), "m", ColumnType::F64);
     }
     for a in AXIS_NAMES {
-        h.push(format!("coil_{a}_pos_a"));
-        h.push(format!("coil_{a}_neg_a"));
+        add(format!("coil_{a}_pos_a"), "A", ColumnType::F64);
+        add(format!("coil_{a}_neg_a"), "A", ColumnType::F64);
     }
     for a in ["x_amb1", "y_amb1", "x_amb2", "y_amb2", "z_thrust"] {
-        h.push(format!("force_{a}_n"));
+        add(format!("force_{a}_n"), "N", ColumnType::F64);
     }
-    h.push("wall_wakeup_latency_ns".into());
-    h.push("wall_loop_latency_ns".into());
+    add("wall_wakeup_latency_ns".into(), "ns", int(64, false));
+    add("wall_loop_latency_ns".into(), "ns", int(64, false));
     for t in ["tdb1", "tdb2", "tdb_axial"] {
-        h.push(format!("{t}_normal_force_n"));
+        add(format!("{t}_normal_force_n"), "N", ColumnType::F64);
     }
-    h.push("amplifiers_off_flag".into());
-    h.join(",")
+    add("amplifiers_off_flag".into(), "", int(8, false));
+    c
+}
+
+/// Columns of the trace.
+pub const COLUMNS: usize = 2 + AXES + 2 + COILS + AXES + COILS + AXES + 2 + 3 + 1;
+
+/// A row's values in [`columns`] order, as `f64` (every integer column's
+/// value is exact: all are below 2^53).
+pub fn row_values(r: &TraceRow) -> [f64; COLUMNS] {
+    let mut v = [0.0; COLUMNS];
+    let mut i = 0;
+    let mut put = |x: f64| {
+        v[i] = x;
+        i += 1;
+    };
+    put(r.tick as f64);
+    put(r.time_s);
+    r.sensor_counts.iter().for_each(|&c| put(c as f64));
+    put(if r.applied_answers_tick == u32::MAX {
+        -1.0
+    } else {
+        r.applied_answers_tick as f64
+    });
+    put(r.applied_flags as f64);
+    r.applied_coil_counts.iter().for_each(|&c| put(c as f64));
+    r.obs.sensor_displacement_m.iter().for_each(|&x| put(x));
+    r.obs.coil_current_a.iter().for_each(|&x| put(x));
+    r.obs.amb_force_n.iter().for_each(|&x| put(x));
+    put(r.wall_wakeup_latency_ns as f64);
+    put(r.wall_loop_latency_ns as f64);
+    r.obs.tdb_normal_force_n.iter().for_each(|&x| put(x));
+    put(r.amplifiers_off as u8 as f64);
+    v
+}
+
+/// CSV header: every column with its unit.
+pub fn csv_header() -> String {
+    columns()
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 impl TraceSink {
@@ -354,14 +429,28 @@ impl RecordTx {
 pub struct Recorder {
     stop: Arc<std::sync::atomic::AtomicBool>,
     handle: JoinHandle<std::io::Result<TraceSummary>>,
+    forward_dropped: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl Recorder {
     /// Starts the recorder thread with a queue of `capacity` rows.
     pub fn start(sink: TraceSink, capacity: usize) -> (RecordTx, Recorder) {
+        Self::start_forwarding(sink, capacity, None)
+    }
+
+    /// [`Recorder::start`], handing each row on to `forward` after the
+    /// sink took it (the live side channel, [`crate::live`]); a full
+    /// `forward` queue loses the row there, counted in the returned
+    /// counter, never in the trace.
+    pub fn start_forwarding(
+        sink: TraceSink,
+        capacity: usize,
+        forward: Option<Arc<ArrayQueue<TraceRow>>>,
+    ) -> (RecordTx, Recorder) {
         let q = Arc::new(ArrayQueue::new(capacity.max(16)));
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (q2, stop2) = (q.clone(), stop.clone());
+        let forward_dropped = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let (q2, stop2, fd2) = (q.clone(), stop.clone(), forward_dropped.clone());
         let handle = std::thread::Builder::new()
             .name("amb-recorder".into())
             .spawn(move || {
@@ -371,6 +460,11 @@ impl Recorder {
                     let mut n = 0;
                     while let Some(r) = q2.pop() {
                         sink.push(&r)?;
+                        if let Some(f) = &forward {
+                            if f.push(r).is_err() {
+                                fd2.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            }
+                        }
                         n += 1;
                     }
                     if stopping {
@@ -383,7 +477,20 @@ impl Recorder {
                 sink.finish()
             })
             .expect("spawn recorder thread");
-        (RecordTx { q }, Recorder { stop, handle })
+        (
+            RecordTx { q },
+            Recorder {
+                stop,
+                handle,
+                forward_dropped,
+            },
+        )
+    }
+
+    /// Rows the forward queue could not take so far.
+    pub fn forward_dropped(&self) -> u64 {
+        self.forward_dropped
+            .load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Drains what is left, flushes and returns the summary.
@@ -476,6 +583,35 @@ mod tests {
             vals[i].parse::<f64>().unwrap().to_bits(),
             r.obs.sensor_displacement_m[0].to_bits()
         );
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn the_column_table_and_the_values_of_a_row_agree_with_the_csv() {
+        assert_eq!(columns().len(), COLUMNS);
+        let dir = std::env::temp_dir().join(format!("amb-cols-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("t.csv");
+        let mut s = TraceSink::new(check(), Some(&p)).unwrap();
+        let mut r = row(7, 2.5e-6);
+        r.applied_coil_counts[3] = 1234;
+        r.wall_loop_latency_ns = 4321;
+        r.amplifiers_off = true;
+        s.push(&r).unwrap();
+        s.finish().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let vals: Vec<f64> = text
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
+        let mine = row_values(&r);
+        assert_eq!(vals.len(), mine.len());
+        for (i, (a, b)) in vals.iter().zip(mine).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "column {i}");
+        }
         std::fs::remove_dir_all(dir).ok();
     }
 

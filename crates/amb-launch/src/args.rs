@@ -100,6 +100,11 @@ pub struct CommonArgs {
     /// mute-plant, s). Each process applies its own part.
     #[arg(long = "fault", value_name = "SPEC")]
     pub faults: Vec<FaultSpec>,
+    /// Publish live telemetry (for `amb panel`, on the iceoryx2 services
+    /// `amb/<instance>/tap/...`) every N ticks, 0 ..= 1000000; 0: none.
+    /// The controller also serves `amb tune` on its instance.
+    #[arg(long = "telemetry-every", value_name = "N", default_value_t = 10)]
+    pub telemetry_every: u64,
 }
 
 /// Options of the plant process (`amb-plant`, `amb plant`, and the core of
@@ -129,6 +134,25 @@ pub struct PlantArgs {
     /// Seconds to wait for the controller's READY before giving up.
     #[arg(long = "handshake-timeout", default_value_t = 60.0)]
     pub handshake_timeout_s: f64,
+    /// Record every trace column at full rate, with units and the events,
+    /// to this MDF4 file (read by asammdf, CANape; `amb panel --file`).
+    #[arg(long, value_name = "FILE.mf4")]
+    pub record: Option<PathBuf>,
+    /// Keep a drop log: the last seconds at full rate, saved to this
+    /// directory when a touchdown, a watchdog trip, a fault, a threshold
+    /// or the panel triggers it.
+    #[arg(long = "drop-log", value_name = "DIR")]
+    pub drop_log: Option<PathBuf>,
+    /// Drop log: time kept before the trigger, s (0 ..= 60).
+    #[arg(long = "drop-pre-s", default_value_t = 1.0)]
+    pub drop_pre_s: f64,
+    /// Drop log: time recorded after the trigger, s (0 ..= 60).
+    #[arg(long = "drop-post-s", default_value_t = 1.0)]
+    pub drop_post_s: f64,
+    /// Drop log: also trigger when a sensor axis' |displacement| exceeds
+    /// this, um (> 0).
+    #[arg(long = "drop-threshold-um")]
+    pub drop_threshold_um: Option<f64>,
 }
 
 /// Options of the controller process (`amb-ctrl`, `amb ctrl`).

@@ -14,12 +14,15 @@
 //! - [`parent`]: the children die with their launcher;
 //! - [`sim`]: the one-thread run of `amb sim`;
 //! - [`jitter`]: the timing-jitter test against cyclictest;
+//! - [`live`]: the run's live side channel (telemetry for `amb panel`,
+//!   `amb tune`, the recording, the drop log) as the processes set it up;
 //! - [`error`]: [`LaunchError`] and the one exit-code table ([`ExitKind`]).
 pub mod args;
 pub mod can;
 pub mod claim;
 pub mod error;
 pub mod jitter;
+pub mod live;
 pub mod pair;
 pub mod parent;
 pub mod process;

@@ -60,10 +60,20 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     }
     setup::check_faults(&a.common, a.duration)?;
     pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
-    let ccfg = setup::ctrl_loop_config(a.mode, &rig, &ctrl);
+    let mut ccfg = setup::ctrl_loop_config(a.mode, &rig, &ctrl);
     let sink = TraceSink::new(setup::levitation_check(&rig), a.trace.as_deref())
         .map_err(|e| LaunchError::io("opening the trace", e))?;
-    let (tx, rec) = Recorder::start(sink, (pcfg.steps as usize).clamp(1024, 1 << 17));
+    // A fresh instance per run unless one was asked for: two runs never collide.
+    let instance = if a.common.instance == "default" {
+        format!("hil-{}", std::process::id())
+    } else {
+        a.common.instance.clone()
+    };
+    crate::claim::check_instance(&instance)?;
+    let capacity = (pcfg.steps as usize).clamp(1024, 1 << 17);
+    let plive = crate::live::start_plant(a, &rig, a.mode, &instance, capacity, &mut pcfg)?;
+    let clive = crate::live::start_ctrl(&a.common, &rig, &ctrl, &instance, &mut ccfg)?;
+    let (tx, rec) = Recorder::start_forwarding(sink, capacity, plive.as_ref().map(|l| l.queue()));
     let (pcpu, ccpu) = setup::pair_cpus(&a.common);
     let rt = setup::rt_setup_on(a.mode, &a.common, pcpu);
     let crt = setup::rt_request(a.mode, &a.common, ccpu);
@@ -71,10 +81,39 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     let t = rec
         .finish()
         .map_err(|e| LaunchError::io("writing the trace", e))?;
+    let plive = plive
+        .map(|l| {
+            l.finish(
+                r.as_ref()
+                    .ok()
+                    .map(|(p, _, _)| amb_hil::live::PlantFinal::of(p)),
+            )
+        })
+        .transpose()
+        .map_err(|e| {
+            LaunchError::io(
+                "the live side channel",
+                std::io::Error::other(e.to_string()),
+            )
+        })?;
+    let clive = clive.map(|l| {
+        let retunes = l.shared().retunes();
+        let fin = match &r {
+            Ok((_, c, _)) => amb_hil::tuning::counters_of(c, c.link.rejected(), retunes),
+            Err(_) => Default::default(),
+        };
+        l.finish(fin)
+    });
     let (prep, crep, crt) = r.map_err(LaunchError::Peer)?;
     let mut p = summary::plant(&prep, &t, &rt);
     p["touchdown_stats"] = summary::touchdown(&rig, &plant.touchdown());
-    let c = summary::ctrl(&crep, &setup::rt_text(crt));
+    if let Some(l) = &plive {
+        p["live"] = crate::live::plant_json(l);
+    }
+    let mut c = summary::ctrl(&crep, &setup::rt_text(crt));
+    if let Some(l) = &clive {
+        c["live"] = crate::live::ctrl_json(l);
+    }
     let mut v = summary::merge("inproc", a.mode.as_str(), &p, &c);
     v["faults"] = summary::faults(&a.common.faults, rig.period_s(), &p, &[c]);
     Ok(v)
@@ -115,6 +154,8 @@ pub fn child_args(c: &CommonArgs, mode: Option<Mode>, instance: &str) -> Vec<Str
         instance.into(),
         "--rt-priority".into(),
         c.rt_priority.to_string(),
+        "--telemetry-every".into(),
+        c.telemetry_every.to_string(),
     ];
     if let Some(m) = mode {
         v.extend(["--mode".into(), m.as_str().into()]);
@@ -170,6 +211,7 @@ fn precheck(spec: &PairSpec) -> Result<amb_plant::RigParams> {
     }
     crate::can::check_bus_load(&a.common, a.mode, rig.exchange_rate_hz)?;
     setup::check_faults(&a.common, a.duration)?;
+    crate::live::check(a)?;
     Ok(rig)
 }
 
@@ -335,6 +377,7 @@ fn run_two_processes(spec: &PairSpec) -> Result<Value> {
     if !a.miswire.is_empty() {
         pargs.extend(["--miswire".into(), a.miswire.join(",")]);
     }
+    pargs.extend(crate::live::plant_args(a));
     pargs.extend([
         "--handshake-timeout".into(),
         a.handshake_timeout_s.to_string(),

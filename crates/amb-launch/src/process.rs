@@ -155,8 +155,11 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let mut link = setup::with_delay(link, args, FaultKind::DelayUs);
     let sink = TraceSink::new(setup::levitation_check(&rig), trace)
         .map_err(|e| LaunchError::io("opening the trace", e))?;
-    // The recorder starts before the RT setup so it keeps normal scheduling.
-    let (tx, rec) = Recorder::start(sink, (cfg.steps as usize).clamp(1024, 1 << 17));
+    let capacity = (cfg.steps as usize).clamp(1024, 1 << 17);
+    // The recorder and the live thread start before the RT setup so they
+    // keep normal scheduling.
+    let live = crate::live::start_plant(a, &rig, mode, &args.instance, capacity, &mut cfg)?;
+    let (tx, rec) = Recorder::start_forwarding(sink, capacity, live.as_ref().map(|l| l.queue()));
     let rt = setup::rt_setup_on(mode, args, args.cpu);
     match plant_loop::handshake(&mut link, cfg.handshake_timeout) {
         Ok(()) => {}
@@ -173,9 +176,19 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
         }
     }
     let rep = plant_loop::run(&mut plant, &mut link, &cfg, &tx);
+    let forward_dropped = rec.forward_dropped();
     let trace = rec
         .finish()
         .map_err(|e| LaunchError::io("writing the trace", e))?;
+    let live = live
+        .map(|l| l.finish(rep.as_ref().ok().map(amb_hil::live::PlantFinal::of)))
+        .transpose()
+        .map_err(|e| {
+            LaunchError::io(
+                "the live side channel",
+                std::io::Error::other(e.to_string()),
+            )
+        })?;
     // The agent prints what is left, then stops.
     done.store(true, Ordering::Release);
     if let Some(a) = agent {
@@ -186,6 +199,10 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     v["touchdown_stats"] = summary::touchdown(&rig, &plant.touchdown());
     if let Some(p) = &profile {
         v["board"] = amb_board::emulator::emulator_json(p, &rep, &a.miswire);
+    }
+    if let Some(l) = &live {
+        v["live"] = crate::live::plant_json(l);
+        v["live"]["rows_lost_to_the_live_thread"] = json!(forward_dropped);
     }
     Ok(v)
 }
@@ -221,7 +238,17 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         FaultKind::CorruptFrames,
         faults::CTRL_TX_SEED,
     )?;
-    let rep = match ctrl_loop::run(&mut ctrl, &mut link, &cfg) {
+    let live = crate::live::start_ctrl(args, &rig, &ctrl, &args.instance, &mut cfg)?;
+    let ran = ctrl_loop::run(&mut ctrl, &mut link, &cfg);
+    let live = live.map(|l| {
+        let retunes = l.shared().retunes();
+        let fin = match &ran {
+            Ok(rep) => amb_hil::tuning::counters_of(rep, rep.link.rejected(), retunes),
+            Err(_) => Default::default(),
+        };
+        l.finish(fin)
+    });
+    let rep = match ran {
         Ok(rep) => rep,
         Err(e @ ctrl_loop::CtrlLoopError::NoSample { after_samples, .. }) => {
             // What this end heard helps when nothing came through, or when
@@ -237,6 +264,9 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         Err(e) => return Err(e.into()),
     };
     let mut v = summary::ctrl(&rep, &rt);
+    if let Some(l) = &live {
+        v["live"] = crate::live::ctrl_json(l);
+    }
     if let Some(p) = &profile {
         v["board"] = json!({
             "name": p.name,

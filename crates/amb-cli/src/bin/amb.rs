@@ -59,6 +59,16 @@ enum Cmd {
     /// real loop (stepped sine added to the control current) and computed
     /// from the linearised closed-loop model; peaks and zones.
     Sensitivity(amb_cli::sensitivity::SensitivityArgs),
+    /// The instrument panel: a web page with the orbits, traces, spectrum,
+    /// histograms, counters, event log, tuning and drop-log trigger of a
+    /// running rig (--instance), or the playback of a recording (--file);
+    /// Prometheus metrics at /metrics.
+    Panel(amb_cli::panel::PanelArgs),
+    /// Tune the running controller of an instance: KEY=VALUE ... (keys of
+    /// the controller file, e.g. axis.x1.kp_a_per_m=12000), checked against
+    /// the file's ranges (refused: exit 2, nothing changed); --save FILE
+    /// writes the live set as a controller file; alone, lists it.
+    Tune(amb_cli::panel::TuneArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -165,6 +175,8 @@ fn main() -> ExitCode {
         Cmd::Lyapunov(a) => return amb_cli::dynamics::lyapunov_main(a),
         Cmd::Sweep(a) => return amb_cli::dynamics::sweep_main(*a),
         Cmd::CanLoad(a) => return can_load(a),
+        Cmd::Panel(a) => return amb_cli::panel::panel_main(&a),
+        Cmd::Tune(a) => return amb_cli::panel::tune_main(&a),
         Cmd::Motion(MotionCmd::Plan { sample }) => {
             use amb_motion::PlanCommandErrorKind as K;
             let mut input = String::new();
@@ -327,7 +339,26 @@ fn jitter_cmd(a: JitterArgs) -> Result<()> {
             v["loop_latency_us"],
             v["baseline"]["wakeup_latency_us"],
             v["wakeup_p99_ratio"]
-        )
+        );
+        let p = &v["panel"];
+        if p.is_object() {
+            let within = |b: &serde_json::Value| if b == true { "within" } else { "OUTSIDE" };
+            println!(
+                "panel ({}): without: wake-up p99 us {} late {}; with: wake-up p99 us {} late {} clients {}; median with p99 {} us, {} the spread without {}; median with late {}, {} the spread without {}",
+                p["browser"].as_str().unwrap_or(""),
+                p["without"]["wakeup_p99_us"],
+                p["without"]["late_commands"],
+                p["with"]["wakeup_p99_us"],
+                p["with"]["late_commands"],
+                p["with"]["clients"],
+                p["median_with_p99_us"],
+                within(&p["p99_within_spread"]),
+                p["spread_without_p99_us"],
+                p["median_with_late"],
+                within(&p["late_within_spread"]),
+                p["spread_without_late"],
+            );
+        }
     });
     Ok(())
 }
