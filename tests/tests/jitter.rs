@@ -83,3 +83,140 @@ fn jitter_reports_every_histogram_and_the_ratio_to_cyclictest() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let _ = std::fs::remove_file(&plot);
 }
+
+/// PIDs of live processes whose command line contains `needle` (this
+/// test's own excluded).
+fn processes_with(needle: &str) -> Vec<String> {
+    let me = std::process::id().to_string();
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name == me || !name.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        let Ok(c) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let c = String::from_utf8_lossy(&c).replace('\0', " ");
+        if c.contains(needle) {
+            v.push(format!("{name}: {c}"));
+        }
+    }
+    v
+}
+
+/// `amb jitter --panel`: one part without the panel, one with `amb panel`
+/// and a headless Chromium on its page. Checks the mechanics, not the
+/// figures (timing is measured, docs/timing.md): a browser was connected
+/// while the plant ran, each side's per-part figures are there and
+/// consistent, and nothing of the run is left running.
+#[test]
+fn jitter_with_the_panel_attached_side_by_side() {
+    let _serial = serial();
+    let child = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
+        .args([
+            "jitter",
+            "--panel",
+            "--rounds",
+            "2",
+            "--duration",
+            "4",
+            "--json",
+        ])
+        .current_dir(amb_integration_tests::root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn amb jitter");
+    let pid = child.id();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "amb jitter --panel failed with {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
+        out.status
+    );
+    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
+    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    let p = &v["panel"];
+    assert_eq!(p["browser"], "chromium", "{v}");
+    let n = |side: &str, k: &str| p[side][k].as_array().map_or(0, |a| a.len());
+    for (side, k) in [
+        ("without", "wakeup_p99_us"),
+        ("without", "late_commands"),
+        ("with", "wakeup_p99_us"),
+        ("with", "late_commands"),
+        ("with", "clients"),
+    ] {
+        assert_eq!(n(side, k), 1, "one part {side} the panel ({k}): {v}");
+    }
+    assert!(
+        p["with"]["clients"][0].as_u64().unwrap() >= 1,
+        "no browser connected: {v}"
+    );
+    for side in ["without", "with"] {
+        assert!(
+            p[side]["wakeup_p99_us"][0].as_u64().unwrap() > 0,
+            "{side}: {v}"
+        );
+        assert!(p[side]["late_commands"][0].is_u64(), "{side}: {v}");
+    }
+    // One part each side: the spread and the median are that part's.
+    let without = p["without"]["wakeup_p99_us"][0].as_u64().unwrap();
+    assert_eq!(
+        p["spread_without_p99_us"],
+        serde_json::json!([without, without]),
+        "{v}"
+    );
+    assert_eq!(
+        p["median_with_p99_us"].as_f64().unwrap(),
+        p["with"]["wakeup_p99_us"][0].as_f64().unwrap(),
+        "{v}"
+    );
+    assert_eq!(
+        p["p99_within_spread"].as_bool().unwrap(),
+        p["median_with_p99_us"].as_f64().unwrap() <= without as f64,
+        "{v}"
+    );
+    assert!(p["late_within_spread"].is_boolean(), "{v}");
+    // The merged figures cover both parts: 4 s at the rig's rate.
+    let steps = v["steps"].as_u64().unwrap();
+    assert!(steps > 0 && v["wakeup_latency_us"]["count"] == steps, "{v}");
+    // Nothing of the run is left: no panel, browser or plant of a part
+    // (the browser's processes name the part's instance in their profile).
+    let left = processes_with(&format!("jitter-{pid}-"));
+    assert!(left.is_empty(), "left running: {left:#?}");
+    let profile = std::env::temp_dir().join(format!("amb-jitter-{pid}-1-browser"));
+    assert!(!profile.exists(), "{} not removed", profile.display());
+    eprintln!(
+        "panel: without p99 {} us late {}, with p99 {} us late {} clients {}",
+        p["without"]["wakeup_p99_us"],
+        p["without"]["late_commands"],
+        p["with"]["wakeup_p99_us"],
+        p["with"]["late_commands"],
+        p["with"]["clients"]
+    );
+}
+
+/// `--panel` with an odd `--rounds` is refused before anything starts.
+#[test]
+fn jitter_panel_with_odd_rounds_is_refused() {
+    let (out, stderr) = amb_integration_tests::run(
+        "amb",
+        &[
+            "jitter",
+            "--panel",
+            "--rounds",
+            "3",
+            "--duration",
+            "1",
+            "--json",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--rounds 3") && stderr.contains("--panel") && stderr.contains("even"),
+        "{stderr}"
+    );
+}

@@ -8,9 +8,19 @@
 //! alternate and see the same machine phases. The histograms of all parts
 //! are merged (1 us bins) and their percentiles reported; the headline
 //! figure is `wakeup_p99_ratio` = plant wake-up p99 / cyclictest p99.
+//!
+//! With `--panel` the parts alternate between runs without the live
+//! instrument panel and runs with it attached (`amb panel` on the part's
+//! instance, one headless browser connected to it), and the report's
+//! `panel` object sets each side's per-part wake-up p99 and late commands
+//! side by side: whether the runs with the panel stay within the spread of
+//! the runs without it.
 use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use clap::{Args, ValueEnum};
 
@@ -142,6 +152,356 @@ struct JitterPlan {
     pub priority: u8,
     /// CPU for cyclictest (the plant's), if pinned.
     pub cpu: Option<usize>,
+    /// Alternate parts without and with the panel (and this browser).
+    pub panel: Option<String>,
+}
+
+/// The instance name of part `round` of the jitter run of process `pid`.
+pub fn part_instance(pid: u32, round: u32) -> String {
+    format!("jitter-{pid}-{round}")
+}
+
+/// `args` with the value of `--instance` set to `name` (added if absent).
+fn with_instance(args: &[String], name: &str) -> Vec<String> {
+    let mut v = args.to_vec();
+    match v.iter().position(|a| a == "--instance") {
+        Some(i) if i + 1 < v.len() => v[i + 1] = name.to_string(),
+        _ => v.extend(["--instance".into(), name.into()]),
+    }
+    v
+}
+
+/// Refuses `--panel` with rounds that do not split into pairs.
+pub fn check_panel_rounds(panel: bool, rounds: u32) -> Result<()> {
+    if panel && (rounds < 2 || !rounds.is_multiple_of(2)) {
+        crate::refuse!(
+            "--rounds {rounds} is not allowed with --panel (allowed: an even number 2 ..= 100: the parts alternate without and with the panel)"
+        );
+    }
+    Ok(())
+}
+
+/// How long the browser may take to connect to the panel.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a stopped panel or browser may take to exit before SIGKILL.
+const STOP_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// `GET path` on `addr` (HTTP/1.1, `Connection: close`): the body of a
+/// 200 answer.
+fn http_get(addr: SocketAddr, path: &str) -> std::io::Result<String> {
+    let t = Duration::from_secs(2);
+    let mut s = TcpStream::connect_timeout(&addr, t)?;
+    s.set_read_timeout(Some(t))?;
+    s.set_write_timeout(Some(t))?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nAccept: application/json\r\nConnection: close\r\n\r\n"
+    )?;
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw)?;
+    let text = String::from_utf8_lossy(&raw);
+    let (head, body) = text
+        .split_once("\r\n\r\n")
+        .ok_or_else(|| std::io::Error::other(format!("no HTTP answer: {text:?}")))?;
+    let status = head.lines().next().unwrap_or("");
+    if status.split_whitespace().nth(1) != Some("200") {
+        return Err(std::io::Error::other(format!("GET {path}: {status}")));
+    }
+    let chunked = head.lines().any(|l| {
+        let l = l.to_ascii_lowercase();
+        l.starts_with("transfer-encoding:") && l.contains("chunked")
+    });
+    Ok(if chunked {
+        dechunk(body)
+    } else {
+        body.to_string()
+    })
+}
+
+/// The body of a chunked HTTP/1.1 answer.
+fn dechunk(mut s: &str) -> String {
+    let mut out = String::new();
+    while let Some((size, rest)) = s.split_once("\r\n") {
+        let n = usize::from_str_radix(size.split(';').next().unwrap_or("").trim(), 16).unwrap_or(0);
+        if n == 0 || rest.len() < n {
+            break;
+        }
+        out.push_str(&rest[..n]);
+        s = rest[n..].strip_prefix("\r\n").unwrap_or(&rest[n..]);
+    }
+    out
+}
+
+/// Browsers connected to the panel at `addr` (`GET /api/state`).
+fn panel_clients(addr: SocketAddr) -> std::io::Result<u64> {
+    let body = http_get(addr, "/api/state")?;
+    let v: Value = serde_json::from_str(&body)
+        .map_err(|e| std::io::Error::other(format!("/api/state is not JSON ({e}): {body:?}")))?;
+    v["clients"]
+        .as_u64()
+        .ok_or_else(|| std::io::Error::other(format!("/api/state has no clients: {body:?}")))
+}
+
+/// Sends `sig` to `pid` (a negative pid: its process group).
+fn kill(pid: i32, sig: i32) -> bool {
+    // SAFETY: kill(2) on a child's pid or process group.
+    unsafe { libc::kill(pid, sig) == 0 }
+}
+
+/// Waits for `c` up to `t`, then SIGKILLs and reaps it.
+fn wait_or_kill(c: &mut Child, t: Duration) {
+    let end = Instant::now() + t;
+    while Instant::now() < end {
+        if let Ok(Some(_)) | Err(_) = c.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+}
+
+/// Has the kernel send SIGTERM to the child started by `c` when the thread
+/// starting it ends (`amb jitter` killed by a signal runs no destructor):
+/// a part's `amb hil`, panel and browser do not outlive the run.
+fn term_with_parent(c: &mut Command) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: only prctl(2), async-signal-safe, runs between fork and exec.
+    unsafe {
+        c.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong);
+            Ok(())
+        })
+    }
+}
+
+/// PIDs of processes whose command line contains `needle`.
+fn pids_with(needle: &str) -> Vec<i32> {
+    let me = std::process::id() as i32;
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<i32>().ok()) else {
+            continue;
+        };
+        if pid == me {
+            continue;
+        }
+        if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+            if String::from_utf8_lossy(&c).contains(needle) {
+                v.push(pid);
+            }
+        }
+    }
+    v
+}
+
+/// The panel and the headless browser of one part with the panel. Drop
+/// stops both (SIGTERM, then SIGKILL after [`STOP_TIMEOUT`]), waits for
+/// them and every process of the browser's, and removes its profile, on
+/// every path out of the part.
+struct PanelPart {
+    panel: Option<Child>,
+    browser: Option<Child>,
+    /// The browser's profile (`--user-data-dir`, also its XDG dirs, so
+    /// that every process it starts names it on its command line).
+    profile: Option<PathBuf>,
+}
+
+impl PanelPart {
+    /// Starts `amb panel` on `instance` and `browser` on its page; returns
+    /// once the panel reports a browser connected.
+    fn start(amb: &Path, instance: &str, browser: &str) -> Result<(Self, SocketAddr)> {
+        let mut part = PanelPart {
+            panel: None,
+            browser: None,
+            profile: None,
+        };
+        let mut panel = term_with_parent(&mut Command::new(amb))
+            .args(["panel", "--instance", instance, "--listen", "127.0.0.1:0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| LaunchError::io("starting amb panel", e))?;
+        let stderr = panel.stderr.take();
+        part.panel = Some(panel);
+        let stderr = stderr.ok_or_else(|| LaunchError::Peer("amb panel: no stderr".into()))?;
+        // The panel's stderr, read to its end (so it never blocks on a full
+        // pipe); the address goes back once it is printed, or what it said
+        // if it ends without one.
+        let (tx, rx) = std::sync::mpsc::channel::<std::result::Result<SocketAddr, String>>();
+        std::thread::spawn(move || {
+            let mut seen = String::new();
+            let mut tx = Some(tx);
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                let Some(t) = &tx else { continue };
+                let addr = line
+                    .split_once("serving http://")
+                    .and_then(|(_, r)| r.split('/').next())
+                    .and_then(|a| a.parse::<SocketAddr>().ok());
+                match addr {
+                    Some(a) => {
+                        let _ = t.send(Ok(a));
+                        tx = None;
+                    }
+                    None if seen.len() < 4000 => {
+                        seen.push_str(&line);
+                        seen.push('\n');
+                    }
+                    None => {}
+                }
+            }
+            if let Some(t) = tx {
+                let _ = t.send(Err(seen));
+            }
+        });
+        let addr = match rx.recv_timeout(CONNECT_TIMEOUT) {
+            Ok(Ok(a)) => a,
+            Ok(Err(text)) => {
+                return Err(LaunchError::Peer(format!(
+                    "amb panel --instance {instance} ended before serving: {}",
+                    text.trim()
+                )))
+            }
+            Err(_) => {
+                return Err(LaunchError::Peer(format!(
+                    "amb panel --instance {instance} printed no address within {} s",
+                    CONNECT_TIMEOUT.as_secs()
+                )))
+            }
+        };
+        let profile = std::env::temp_dir().join(format!("amb-{instance}-browser"));
+        let _ = std::fs::remove_dir_all(&profile);
+        std::fs::create_dir(&profile).map_err(|e| {
+            LaunchError::io(
+                format!("creating the browser profile {}", profile.display()),
+                e,
+            )
+        })?;
+        part.profile = Some(profile.clone());
+        let url = format!("http://{addr}/");
+        {
+            use std::os::unix::process::CommandExt;
+            let b = term_with_parent(&mut Command::new(browser))
+                .args(["--headless=new", "--no-sandbox", "--disable-gpu"])
+                .arg(format!("--user-data-dir={}", profile.display()))
+                .args(["--window-size=1280,800", &url])
+                .env("XDG_CONFIG_HOME", &profile)
+                .env("XDG_CACHE_HOME", &profile)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .process_group(0)
+                .spawn()
+                .map_err(|e| {
+                    LaunchError::io(format!("starting the browser {browser:?} (--browser)"), e)
+                })?;
+            part.browser = Some(b);
+        }
+        let end = Instant::now() + CONNECT_TIMEOUT;
+        loop {
+            let last = match panel_clients(addr) {
+                Ok(n) if n >= 1 => break,
+                Ok(n) => format!("clients {n}"),
+                Err(e) => e.to_string(),
+            };
+            if let Some(Ok(Some(st))) = part.browser.as_mut().map(|b| b.try_wait()) {
+                return Err(LaunchError::Peer(format!(
+                    "the browser {browser:?} exited ({st}) before connecting to the panel at {url}"
+                )));
+            }
+            if let Some(Ok(Some(st))) = part.panel.as_mut().map(|p| p.try_wait()) {
+                return Err(LaunchError::Peer(format!(
+                    "amb panel --instance {instance} exited ({st}) before a browser connected"
+                )));
+            }
+            if Instant::now() >= end {
+                return Err(LaunchError::Peer(format!(
+                    "the browser {browser:?} did not connect to the panel at {url} within {} s (GET /api/state: {last})",
+                    CONNECT_TIMEOUT.as_secs()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        Ok((part, addr))
+    }
+}
+
+impl Drop for PanelPart {
+    fn drop(&mut self) {
+        if let Some(b) = &self.browser {
+            kill(-(b.id() as i32), libc::SIGTERM);
+        }
+        if let Some(p) = &self.panel {
+            kill(p.id() as i32, libc::SIGTERM);
+        }
+        if let Some(mut b) = self.browser.take() {
+            let pgid = -(b.id() as i32);
+            wait_or_kill(&mut b, STOP_TIMEOUT);
+            // The rest of its process group (renderers, zygotes).
+            let end = Instant::now() + STOP_TIMEOUT;
+            while kill(pgid, 0) && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            kill(pgid, libc::SIGKILL);
+        }
+        if let Some(mut p) = self.panel.take() {
+            wait_or_kill(&mut p, STOP_TIMEOUT);
+        }
+        if let Some(dir) = self.profile.take() {
+            // Helpers that left the group (crash handlers) end with the
+            // browser; they name the profile on their command line.
+            let needle = dir.display().to_string();
+            let end = Instant::now() + STOP_TIMEOUT;
+            while !pids_with(&needle).is_empty() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            for pid in pids_with(&needle) {
+                kill(pid, libc::SIGKILL);
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+}
+
+/// Median of `v` (mean of the middle two of an even count; 0 if empty).
+fn median(v: &[u64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    match s.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => s[n / 2] as f64,
+        n => (s[n / 2 - 1] + s[n / 2]) as f64 / 2.0,
+    }
+}
+
+/// `[min, max]` of `v` (`[0, 0]` if empty).
+fn spread(v: &[u64]) -> [u64; 2] {
+    [
+        v.iter().copied().min().unwrap_or(0),
+        v.iter().copied().max().unwrap_or(0),
+    ]
+}
+
+/// The report's `panel` object from each part's wake-up p99, late
+/// commands and (parts with the panel) browsers connected.
+fn panel_report(browser: &str, without: (&[u64], &[u64]), with: (&[u64], &[u64], &[u64])) -> Value {
+    let sp = spread(without.0);
+    let sl = spread(without.1);
+    let mp = median(with.0);
+    let ml = median(with.1);
+    json!({
+        "browser": browser,
+        "without": {"wakeup_p99_us": without.0, "late_commands": without.1},
+        "with": {"wakeup_p99_us": with.0, "late_commands": with.1, "clients": with.2},
+        "spread_without_p99_us": sp,
+        "spread_without_late": sl,
+        "median_with_p99_us": mp,
+        "median_with_late": ml,
+        "p99_within_spread": mp <= sp[1] as f64,
+        "late_within_spread": ml <= sl[1] as f64,
+    })
 }
 
 /// Runs the plan; returns the JSON report and the merged plant wake-up and
@@ -150,6 +510,7 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
     if !(p.rounds >= 1 && p.rounds <= 100) {
         crate::refuse!("--rounds {} is out of range (allowed 1 ..= 100)", p.rounds);
     }
+    check_panel_rounds(p.panel.is_some(), p.rounds)?;
     let part_s = p.duration_s / p.rounds as f64;
     let interval_us = (1e6 / p.rate_hz).round() as u64;
     let max_us = 10_000;
@@ -159,19 +520,45 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
     let (mut late, mut overruns, mut steps) = (0u64, 0u64, 0u64);
     let mut levitated = true;
     let mut rt = Value::Null;
+    // Per part, without and with the panel: wake-up p99, late commands,
+    // browsers connected.
+    let (mut p99_off, mut late_off) = (Vec::new(), Vec::new());
+    let (mut p99_on, mut late_on, mut clients_on) = (Vec::new(), Vec::new(), Vec::new());
     for r in 0..p.rounds {
-        let out = Command::new(&p.amb)
+        let instance = part_instance(std::process::id(), r);
+        // Odd parts have the panel; it and the browser stop when `attached`
+        // drops, whatever the way out of this iteration.
+        let attached = match &p.panel {
+            Some(browser) if r % 2 == 1 => Some(PanelPart::start(&p.amb, &instance, browser)?),
+            _ => None,
+        };
+        let mut hil = Command::new(&p.amb);
+        term_with_parent(&mut hil)
             .arg("hil")
-            .args(&p.hil_args)
+            .args(with_instance(&p.hil_args, &instance))
             .args([
                 "--mode",
                 "realtime",
                 "--duration",
                 &part_s.to_string(),
                 "--json",
-            ])
-            .output()
-            .map_err(|e| LaunchError::io("starting amb hil", e))?;
+            ]);
+        let (out, clients) = std::thread::scope(|s| {
+            // Asks the panel how many browsers it serves half-way through
+            // the part (or at its end if it ends sooner).
+            let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+            let poll = attached.as_ref().map(|(_, addr)| {
+                let addr = *addr;
+                s.spawn(move || {
+                    let _ = done_rx.recv_timeout(Duration::from_secs_f64(part_s / 2.0));
+                    panel_clients(addr).unwrap_or(0)
+                })
+            });
+            let out = hil.output();
+            drop(done_tx);
+            (out, poll.map(|h| h.join().unwrap_or(0)))
+        });
+        let out = out.map_err(|e| LaunchError::io("starting amb hil", e))?;
         // Exit 1: the part ran, but the machine's load dropped the rotor;
         // its timing is still what this measures (`levitated` says it).
         let dropped = out.status.code() == Some(ExitKind::CriteriaFailed.code().into());
@@ -194,7 +581,25 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
         for (k, n) in names.iter().enumerate() {
             merged[k].add_json(&v["plant"]["histograms_us"][n]);
         }
-        late += v["late_commands"].as_u64().unwrap_or(0);
+        let part_late = v["late_commands"].as_u64().unwrap_or(0);
+        late += part_late;
+        if p.panel.is_some() {
+            let mut w = Bins::default();
+            w.add_json(&v["plant"]["histograms_us"]["wakeup"]);
+            let part_p99 = w.quantile(0.99);
+            match clients {
+                Some(c) => {
+                    p99_on.push(part_p99);
+                    late_on.push(part_late);
+                    clients_on.push(c);
+                }
+                None => {
+                    p99_off.push(part_p99);
+                    late_off.push(part_late);
+                }
+            }
+        }
+        drop(attached);
         overruns += v["overruns"].as_u64().unwrap_or(0);
         steps += v["steps"].as_u64().unwrap_or(0);
         levitated &= v["levitated"] == true;
@@ -248,6 +653,13 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
     ];
     for (k, key) in keys.iter().enumerate() {
         v[*key] = merged[k].percentiles();
+    }
+    if let Some(browser) = &p.panel {
+        v["panel"] = panel_report(
+            browser,
+            (&p99_off, &late_off),
+            (&p99_on, &late_on, &clients_on),
+        );
     }
     let baseline = if p.cyclictest {
         let bp = base.percentiles();
@@ -325,12 +737,23 @@ pub struct JitterSpec {
     /// Write the latency histogram (log counts) as PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Alternate parts without and with the live panel attached (`amb
+    /// panel` on the part's instance, one headless browser on its page);
+    /// report each side's per-part wake-up p99 and late commands. Needs an
+    /// even --rounds.
+    #[arg(long)]
+    pub panel: bool,
+    /// The browser of --panel (Chromium-like: started with `--headless=new
+    /// --no-sandbox --disable-gpu --user-data-dir=DIR`).
+    #[arg(long, value_name = "PROGRAM", default_value = "chromium")]
+    pub browser: String,
 }
 
 /// Runs the jitter test: `rounds` real-time runs of `amb hil` (the `amb`
 /// executable given), alternating with the baseline; the JSON report.
 pub fn run(spec: &JitterSpec, amb: &Path) -> Result<Value> {
     let a = spec;
+    check_panel_rounds(a.panel, a.rounds)?;
     if !(a.duration.is_finite() && a.duration > 0.0) {
         crate::refuse!("--duration {} is out of range (allowed > 0 s)", a.duration);
     }
@@ -345,7 +768,8 @@ pub fn run(spec: &JitterSpec, amb: &Path) -> Result<Value> {
         crate::can::layout(&a.common)?;
     }
     let (pcpu, _) = setup::pair_cpus(&a.common);
-    // `amb hil` sets the mode of the children itself.
+    // `amb hil` sets the mode of the children itself; each part gets its
+    // own instance (`jitter-<pid>-<round>`, set in `run_plan`).
     let mut hil_args = pair::child_args(&a.common, None, "default");
     if let Some(c) = a.common.cpu {
         hil_args.extend(["--cpu".into(), c.to_string()]);
@@ -360,6 +784,7 @@ pub fn run(spec: &JitterSpec, amb: &Path) -> Result<Value> {
         cyclictest: a.baseline == Some(Baseline::Cyclictest),
         priority: a.common.rt_priority,
         cpu: pcpu,
+        panel: a.panel.then(|| a.browser.clone()),
     };
     let (mut v, plant, base) = run_plan(&plan)?;
     if let Some(p) = &a.plot {
@@ -407,5 +832,82 @@ mod tests {
         assert_eq!(b.0.get(&3), Some(&3));
         assert_eq!(b.0.get(&4), Some(&2), "overflows above the range");
         assert!(parse_cyclictest("nothing", 3).is_err());
+    }
+
+    /// `amb jitter` with `args` parsed as the command line does.
+    fn spec(args: &[&str]) -> JitterSpec {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            spec: JitterSpec,
+        }
+        let argv = std::iter::once("amb-jitter").chain(args.iter().copied());
+        Cli::try_parse_from(argv).unwrap().spec
+    }
+
+    #[test]
+    fn panel_needs_an_even_number_of_rounds() {
+        let amb = Path::new("/nonexistent/amb");
+        for rounds in ["1", "3", "7", "0"] {
+            let e = run(&spec(&["--panel", "--rounds", rounds]), amb).unwrap_err();
+            assert!(matches!(e, LaunchError::Refused(_)), "{e:?}");
+            assert_eq!(e.kind().code(), 2);
+            let msg = e.to_string();
+            assert!(
+                msg.contains(&format!("--rounds {rounds}"))
+                    && msg.contains("--panel")
+                    && msg.contains("allowed: an even number"),
+                "{msg}"
+            );
+        }
+        check_panel_rounds(true, 2).unwrap();
+        check_panel_rounds(true, 6).unwrap();
+        check_panel_rounds(false, 3).unwrap();
+        let s = spec(&["--panel"]);
+        assert_eq!((s.rounds, s.browser.as_str()), (4, "chromium"));
+    }
+
+    #[test]
+    fn each_part_gets_its_own_instance() {
+        let args: Vec<String> = [
+            "--link",
+            "iceoryx2",
+            "--instance",
+            "default",
+            "--rt-priority",
+            "80",
+        ]
+        .map(String::from)
+        .to_vec();
+        let v = with_instance(&args, &part_instance(42, 3));
+        assert_eq!(v[3], "jitter-42-3");
+        assert_eq!(v.len(), args.len());
+        assert_eq!(v.iter().filter(|a| *a == "--instance").count(), 1);
+        crate::claim::check_instance(&part_instance(u32::MAX, 99)).unwrap();
+    }
+
+    #[test]
+    fn panel_report_compares_the_median_with_to_the_spread_without() {
+        let v = panel_report(
+            "chromium",
+            (&[12, 20, 15], &[0, 3, 1]),
+            (&[14, 30, 16], &[4, 5, 0], &[1, 1, 1]),
+        );
+        assert_eq!(v["spread_without_p99_us"], json!([12, 20]));
+        assert_eq!(v["spread_without_late"], json!([0, 3]));
+        assert_eq!(v["median_with_p99_us"], 16.0);
+        assert_eq!(v["median_with_late"], 4.0);
+        assert_eq!(v["p99_within_spread"], true);
+        assert_eq!(v["late_within_spread"], false);
+        assert_eq!(v["with"]["clients"], json!([1, 1, 1]));
+        assert_eq!(v["without"]["wakeup_p99_us"], json!([12, 20, 15]));
+        assert_eq!(median(&[4, 1, 3, 2]), 2.5);
+        assert_eq!(median(&[]), 0.0);
+    }
+
+    #[test]
+    fn chunked_bodies_are_joined() {
+        assert_eq!(dechunk("4\r\n{\"a\"\r\n3\r\n:1}\r\n0\r\n\r\n"), "{\"a\":1}");
     }
 }
