@@ -136,6 +136,25 @@ fn hil(args: &[&str]) -> Child {
         .expect("spawn amb hil")
 }
 
+/// `amb hil` in real time at 10 kHz over iceoryx2 on `inst` for
+/// `duration_s`, with `extra` arguments, in the background.
+fn realtime(inst: &str, duration_s: &str, extra: &[&str]) -> Child {
+    let mut a = vec![
+        "--link",
+        "iceoryx2",
+        "--mode",
+        "realtime",
+        "--rate",
+        "10000",
+        "--instance",
+        inst,
+        "--duration",
+        duration_s,
+    ];
+    a.extend_from_slice(extra);
+    hil(&a)
+}
+
 /// Waits for `amb hil`: its exit code and summary.
 fn finish(c: Child) -> (i32, Value, String) {
     let out = c.wait_with_output().unwrap();
@@ -165,6 +184,18 @@ fn tune(args: &[&str]) -> (i32, Value, String) {
         v,
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
+}
+
+/// The value of `key` in `amb tune --instance NAME`'s list.
+fn live_value(list: &Value, key: &str) -> f64 {
+    list["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["key"] == key)
+        .unwrap_or_else(|| panic!("no {key} in {list}"))["value"]
+        .as_f64()
+        .unwrap()
 }
 
 /// The browser checker: its JSON.
@@ -253,22 +284,10 @@ fn the_page_in_chromium_shows_the_orbit_of_the_live_run_changing_and_saves_a_scr
     let inst = format!("pnl-page-{}", std::process::id());
     let trace = tmp("page.csv");
     let (_panel, addr) = panel(&["--instance", &inst]);
-    let mut args = vec![
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "realtime",
-        "--rate",
-        "10000",
-        "--instance",
-        &inst,
-        "--duration",
-        "20",
-    ];
-    args.extend(FE_RUN);
     let t = trace.display().to_string();
-    args.extend(["--trace", &t]);
-    let run = hil(&args);
+    let mut extra = FE_RUN.to_vec();
+    extra.extend(["--trace", &t]);
+    let run = realtime(&inst, "20", &extra);
     wait_plant_time(addr, 1.0, Duration::from_secs(60));
     let shot = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
@@ -407,32 +426,12 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     let trace = tmp("tune.csv");
     let t = trace.display().to_string();
     let (_panel, addr) = panel(&["--instance", &inst]);
-    let run = hil(&[
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "realtime",
-        "--rate",
-        "10000",
-        "--instance",
-        &inst,
-        "--duration",
-        "30",
-        "--trace",
-        &t,
-    ]);
+    let run = realtime(&inst, "30", &["--trace", &t]);
     let key = "axis.x1.kp_a_per_m";
     wait_plant_time(addr, 1.0, Duration::from_secs(60));
     let (c, before, e) = tune(&["--instance", &inst]);
     assert_eq!(c, 0, "{e}");
-    let kp0 = before["values"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|v| v["key"] == key)
-        .unwrap()["value"]
-        .as_f64()
-        .unwrap();
+    let kp0 = live_value(&before, key);
     assert_eq!(kp0, 16_000.0, "the controller file's kp");
     // Step 1: +20 um with the file's gains; step 2: back.
     let (c, s1, e) = tune(&["--instance", &inst, "axis.x1.setpoint_m=2e-5"]);
@@ -479,14 +478,7 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
         "{e}"
     );
     let (_, after, _) = tune(&["--instance", &inst]);
-    let kp = after["values"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|v| v["key"] == key)
-        .unwrap()["value"]
-        .as_f64()
-        .unwrap();
+    let kp = live_value(&after, key);
     assert_eq!(kp, 32_000.0, "the refused value changed nothing");
     let st = state(addr);
     let changes = st["events"]
@@ -560,22 +552,7 @@ fn killing_the_controller_leaves_a_drop_log_with_half_a_second_either_side_of_th
     let dir = tmp("drops");
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.display().to_string();
-    let run = hil(&[
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "realtime",
-        "--rate",
-        "10000",
-        "--instance",
-        &inst,
-        "--duration",
-        "5",
-        "--fault",
-        "kill-ctrl@2.5",
-        "--drop-log",
-        &d,
-    ]);
+    let run = realtime(&inst, "5", &["--fault", "kill-ctrl@2.5", "--drop-log", &d]);
     let (code, sum, err) = finish(run);
     assert!(code == 0 || code == 1, "amb hil exited {code}: {err}");
     let logs = sum["plant"]["live"]["drop_logs"]
@@ -722,20 +699,7 @@ fn metrics_parse_with_prometheus_client_and_equal_the_run_summary_at_the_end() {
     let _g = serial();
     let inst = format!("pnl-metrics-{}", std::process::id());
     let (_panel, addr) = panel(&["--instance", &inst]);
-    let run = hil(&[
-        "--link",
-        "iceoryx2",
-        "--mode",
-        "realtime",
-        "--rate",
-        "10000",
-        "--instance",
-        &inst,
-        "--duration",
-        "3",
-        "--fault",
-        "drop-frames=0.01",
-    ]);
+    let run = realtime(&inst, "3", &["--fault", "drop-frames=0.01"]);
     let (code, sum, err) = finish(run);
     assert!(code == 0 || code == 1, "amb hil exited {code}: {err}");
     let until = Instant::now() + Duration::from_secs(10);

@@ -104,6 +104,24 @@ pub struct CtrlLoopReport {
     pub peer: Option<PeerStatus>,
 }
 
+impl CtrlLoopReport {
+    /// The counters of the live side channel ([`amb_tap::CtrlCounters`]),
+    /// with the link's `rejected_frames` and the parameter sets applied
+    /// (`retunes`): the summary's values.
+    pub fn counters(&self, rejected_frames: u64, retunes: u64) -> amb_tap::CtrlCounters {
+        amb_tap::CtrlCounters {
+            samples: self.samples,
+            missed_samples: self.missed_samples,
+            rejected_range: self.rejected_range,
+            rejected_frames,
+            resent_commands: self.resent_commands,
+            amp_off_samples: self.amp_off_samples,
+            retunes,
+            telemetry_dropped: 0,
+        }
+    }
+}
+
 /// A hook the controller loop calls on every command it computes: after
 /// [`Controller::step`], before the command is sent (and inside the timed
 /// compute span). It may change the command; it must not allocate or
@@ -258,7 +276,7 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
         last_cmd = cmd;
         rep.samples += 1;
         if let Some(live) = cfg.live.as_ref().filter(|l| l.due(rep.samples)) {
-            live.snapshot(ctrl, &rep, sample.tick, link.stats().rejected());
+            live.snapshot(ctrl, rep.counters(link.stats().rejected(), 0), sample.tick);
         }
         if cfg.heartbeat_interval > 0 && rep.samples % cfg.heartbeat_interval == 1 {
             link.send_status(&heartbeat(ctrl, &cmd, link.stats(), &rep))?;

@@ -13,7 +13,7 @@
 //! slow or absent reader, a full queue, a failing file cost the loop
 //! nothing; what is lost is counted.
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -25,70 +25,10 @@ use amb_tap::trigger::Trigger;
 use amb_tap::{Event, EventKind, EventSource, Histogram, PlantCounters, PlantTelemetry};
 
 use crate::droplog::{DropLog, DropLogConfig};
+pub use crate::plant_loop::PlantLiveCounters;
 use crate::plant_loop::PlantLoopReport;
 use crate::recording::TraceRecording;
 use crate::trace::{LevitationCheck, TraceRow};
-
-/// The plant loop's counters for the live side channel: stored with
-/// relaxed atomics at each tick ([`crate::plant_loop::PlantLoopConfig::live`]).
-#[derive(Debug, Default)]
-pub struct PlantLiveCounters {
-    steps: AtomicU64,
-    late_commands: AtomicU64,
-    stale_commands: AtomicU64,
-    rejected_range: AtomicU64,
-    rejected_frames: AtomicU64,
-    overruns: AtomicU64,
-    skipped: AtomicU64,
-    resent_samples: AtomicU64,
-    records_dropped: AtomicU64,
-    watchdog_trips: AtomicU64,
-    amplifiers_off_ticks: AtomicU64,
-}
-
-impl PlantLiveCounters {
-    /// Stores the loop's counters after `steps` ticks. Relaxed stores
-    /// only: no lock, no allocation.
-    #[inline]
-    pub fn store(&self, rep: &PlantLoopReport, steps: u64, overruns: u64, skipped: u64) {
-        let r = Ordering::Relaxed;
-        self.steps.store(steps, r);
-        self.late_commands.store(rep.late_commands, r);
-        self.stale_commands.store(rep.stale_commands, r);
-        self.rejected_range.store(rep.rejected_range, r);
-        self.overruns.store(overruns, r);
-        self.skipped.store(skipped, r);
-        self.resent_samples.store(rep.resent_samples, r);
-        self.records_dropped.store(rep.records_dropped, r);
-        self.watchdog_trips.store(rep.watchdog.trips, r);
-        self.amplifiers_off_ticks.store(rep.watchdog.off_ticks, r);
-    }
-
-    /// Stores the link's rejected frames.
-    #[inline]
-    pub fn store_rejected_frames(&self, n: u64) {
-        self.rejected_frames.store(n, Ordering::Relaxed);
-    }
-
-    /// The counters now.
-    pub fn snapshot(&self) -> PlantCounters {
-        let r = Ordering::Relaxed;
-        PlantCounters {
-            steps: self.steps.load(r),
-            late_commands: self.late_commands.load(r),
-            stale_commands: self.stale_commands.load(r),
-            rejected_range: self.rejected_range.load(r),
-            rejected_frames: self.rejected_frames.load(r),
-            overruns: self.overruns.load(r),
-            skipped: self.skipped.load(r),
-            resent_samples: self.resent_samples.load(r),
-            records_dropped: self.records_dropped.load(r),
-            telemetry_dropped: 0,
-            watchdog_trips: self.watchdog_trips.load(r),
-            amplifiers_off_ticks: self.amplifiers_off_ticks.load(r),
-        }
-    }
-}
 
 /// The counters of a finished run, from its report: the values its
 /// summary prints.
@@ -354,6 +294,13 @@ impl Detector {
     }
 }
 
+fn drop_log_error(e: std::io::Error) -> LiveError {
+    LiveError::File {
+        what: "saving a drop log".into(),
+        reason: e.to_string(),
+    }
+}
+
 /// The running live side channel of the plant.
 pub struct PlantLive {
     queue: Arc<ArrayQueue<TraceRow>>,
@@ -388,7 +335,11 @@ impl Worker {
             let opened = (|| -> Result<_, amb_tap::TapError> {
                 Ok((
                     TapPublisher::<PlantTelemetry>::open("tap-plant", &cfg.instance)?,
-                    TapPublisher::<Event>::open("events-plant", &cfg.instance)?,
+                    TapPublisher::<Event>::open_on(
+                        "events-plant",
+                        &cfg.instance,
+                        amb_tap::events::leaf(EventSource::Plant),
+                    )?,
                     TapReader::<Trigger>::open("trigger-plant", &cfg.instance)?,
                 ))
             })();
@@ -464,6 +415,25 @@ impl Worker {
         Ok(())
     }
 
+    /// A drop log saved to `p` (`why`: how it ended) is an event.
+    fn saved(
+        &mut self,
+        saved: std::io::Result<PathBuf>,
+        tick: u64,
+        time_s: f64,
+        why: &str,
+    ) -> Result<(), LiveError> {
+        let p = saved.map_err(drop_log_error)?;
+        let text = format!("drop log saved ({why}): {}", p.display());
+        self.event(Event::new(
+            EventSource::Plant,
+            EventKind::DropLogSaved,
+            tick,
+            time_s,
+            &text,
+        ))
+    }
+
     fn file_error(&self, e: amb_mdf::MdfError) -> LiveError {
         LiveError::File {
             what: "writing the recording".into(),
@@ -475,21 +445,9 @@ impl Worker {
         let Some(d) = &mut self.drop_log else {
             return Ok(());
         };
-        let (started, cut) = d
-            .trigger(tick, time_s, reason)
-            .map_err(|e| LiveError::File {
-                what: "saving a drop log".into(),
-                reason: e.to_string(),
-            })?;
+        let (started, cut) = d.trigger(tick, time_s, reason).map_err(drop_log_error)?;
         if let Some(p) = cut {
-            let text = format!("drop log saved (cut by the next capture): {}", p.display());
-            self.event(Event::new(
-                EventSource::Plant,
-                EventKind::DropLogSaved,
-                tick,
-                time_s,
-                &text,
-            ))?;
+            self.saved(Ok(p), tick, time_s, "cut by the next capture")?;
         }
         if started {
             let text = format!("drop log triggered by {reason}");
@@ -534,18 +492,12 @@ impl Worker {
         }
         if let Some(d) = &mut self.drop_log {
             if let Some(saved) = d.row(r) {
-                let p = saved.map_err(|e| LiveError::File {
-                    what: "saving a drop log".into(),
-                    reason: e.to_string(),
-                })?;
-                let text = format!("drop log saved: {}", p.display());
-                self.event(Event::new(
-                    EventSource::Plant,
-                    EventKind::DropLogSaved,
+                self.saved(
+                    saved,
                     r.tick as u64,
                     r.time_s,
-                    &text,
-                ))?;
+                    "its time after the trigger complete",
+                )?;
             }
         }
         if self.cfg.realtime {
@@ -636,18 +588,7 @@ impl Worker {
             self.event(e)?;
         }
         if let Some(saved) = self.drop_log.as_mut().and_then(|d| d.finish()) {
-            let p = saved.map_err(|e| LiveError::File {
-                what: "saving a drop log".into(),
-                reason: e.to_string(),
-            })?;
-            let text = format!("drop log saved (the run ended): {}", p.display());
-            self.event(Event::new(
-                EventSource::Plant,
-                EventKind::DropLogSaved,
-                tick,
-                time_s,
-                &text,
-            ))?;
+            self.saved(saved, tick, time_s, "the run ended")?;
         }
         if let Some(d) = &self.drop_log {
             self.rep.drop_logs = d.saved().to_vec();

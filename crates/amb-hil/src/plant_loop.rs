@@ -1,6 +1,6 @@
 //! The plant's loop: publishes sample k at tick k, applies the command that
 //! answers sample k from tick k+1 on, steps the physics, records the tick.
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -11,6 +11,7 @@ use amb_plant::{Observation, PlantModel};
 use amb_rt::{monotonic_ns, DeadlineClock, LatencyHistogram, OverrunPolicy};
 use amb_signals::can::Status;
 use amb_signals::{command_flags, sample_flags, CurrentCommand, SensorSample, AXES};
+use amb_tap::PlantCounters;
 
 use crate::faults::{FaultKind, FaultRecord, TimedFault};
 use crate::trace::{RecordTx, TraceRow};
@@ -85,9 +86,9 @@ pub struct PlantLoopConfig {
     /// without status frames have none).
     pub heartbeat_timeout_ticks: u64,
     /// Where the loop keeps its counters for the live side channel
-    /// ([`crate::live`]): relaxed atomic stores at every tick, nothing
+    /// (`crate::live`): relaxed atomic stores at every tick, nothing
     /// else; `None`: not kept.
-    pub live: Option<Arc<crate::live::PlantLiveCounters>>,
+    pub live: Option<Arc<PlantLiveCounters>>,
 }
 
 impl PlantLoopConfig {
@@ -703,4 +704,65 @@ fn accept(
         rep.stale_commands += 1;
     }
     Ok(())
+}
+
+/// The plant loop's counters for the live side channel: stored with
+/// relaxed atomics at each tick ([`PlantLoopConfig::live`]).
+#[derive(Debug, Default)]
+pub struct PlantLiveCounters {
+    steps: AtomicU64,
+    late_commands: AtomicU64,
+    stale_commands: AtomicU64,
+    rejected_range: AtomicU64,
+    rejected_frames: AtomicU64,
+    overruns: AtomicU64,
+    skipped: AtomicU64,
+    resent_samples: AtomicU64,
+    records_dropped: AtomicU64,
+    watchdog_trips: AtomicU64,
+    amplifiers_off_ticks: AtomicU64,
+}
+
+impl PlantLiveCounters {
+    /// Stores the loop's counters after `steps` ticks. Relaxed stores
+    /// only: no lock, no allocation.
+    #[inline]
+    pub fn store(&self, rep: &PlantLoopReport, steps: u64, overruns: u64, skipped: u64) {
+        let r = Ordering::Relaxed;
+        self.steps.store(steps, r);
+        self.late_commands.store(rep.late_commands, r);
+        self.stale_commands.store(rep.stale_commands, r);
+        self.rejected_range.store(rep.rejected_range, r);
+        self.overruns.store(overruns, r);
+        self.skipped.store(skipped, r);
+        self.resent_samples.store(rep.resent_samples, r);
+        self.records_dropped.store(rep.records_dropped, r);
+        self.watchdog_trips.store(rep.watchdog.trips, r);
+        self.amplifiers_off_ticks.store(rep.watchdog.off_ticks, r);
+    }
+
+    /// Stores the link's rejected frames.
+    #[inline]
+    pub fn store_rejected_frames(&self, n: u64) {
+        self.rejected_frames.store(n, Ordering::Relaxed);
+    }
+
+    /// The counters now.
+    pub fn snapshot(&self) -> PlantCounters {
+        let r = Ordering::Relaxed;
+        PlantCounters {
+            steps: self.steps.load(r),
+            late_commands: self.late_commands.load(r),
+            stale_commands: self.stale_commands.load(r),
+            rejected_range: self.rejected_range.load(r),
+            rejected_frames: self.rejected_frames.load(r),
+            overruns: self.overruns.load(r),
+            skipped: self.skipped.load(r),
+            resent_samples: self.resent_samples.load(r),
+            records_dropped: self.records_dropped.load(r),
+            telemetry_dropped: 0,
+            watchdog_trips: self.watchdog_trips.load(r),
+            amplifiers_off_ticks: self.amplifiers_off_ticks.load(r),
+        }
+    }
 }

@@ -26,8 +26,6 @@ use amb_tap::telemetry::TapPublisher;
 use amb_tap::tune::{TuneOp, TuneRequest, TuneResponse, TuneServer, TuneStatus, TuneValue};
 use amb_tap::{CtrlCounters, CtrlTelemetry, Event, EventSource};
 
-use crate::ctrl_loop::CtrlLoopReport;
-
 /// How long the tuning server waits for the loop to apply a set, s.
 pub const APPLY_TIMEOUT_S: f64 = 2.0;
 
@@ -76,20 +74,12 @@ impl CtrlLiveShared {
     /// The loop's part after a sample was answered: every `decimation`
     /// samples a snapshot into the queue (a full queue loses it, counted).
     #[inline]
-    pub fn snapshot(
-        &self,
-        ctrl: &Controller,
-        rep: &CtrlLoopReport,
-        tick: u32,
-        rejected_frames: u64,
-    ) {
-        let s = snapshot_of(
-            ctrl,
-            rep,
-            tick,
-            rejected_frames,
-            self.retunes.load(Ordering::Relaxed),
-        );
+    pub fn snapshot(&self, ctrl: &Controller, counters: CtrlCounters, tick: u32) {
+        let counters = CtrlCounters {
+            retunes: self.retunes.load(Ordering::Relaxed),
+            ..counters
+        };
+        let s = snapshot_of(ctrl, counters, tick);
         if self.snapshots.push(s).is_err() {
             self.snapshots_dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -119,13 +109,7 @@ pub fn state_code(ctrl: &Controller) -> u32 {
     }
 }
 
-fn snapshot_of(
-    ctrl: &Controller,
-    rep: &CtrlLoopReport,
-    tick: u32,
-    rejected_frames: u64,
-    retunes: u64,
-) -> CtrlTelemetry {
+fn snapshot_of(ctrl: &Controller, counters: CtrlCounters, tick: u32) -> CtrlTelemetry {
     let mut integral_a = [0.0; AXES];
     for (k, x) in integral_a.iter_mut().enumerate() {
         *x = ctrl.axis(k).integral_a();
@@ -137,22 +121,8 @@ fn snapshot_of(
         control_a: ctrl.control_current_a(),
         integral_a,
         bias_a: ctrl.bias_current_a(),
-        counters: counters_of(rep, rejected_frames, retunes),
+        counters,
         ..Default::default()
-    }
-}
-
-/// The controller's counters from its report (the summary's values).
-pub fn counters_of(rep: &CtrlLoopReport, rejected_frames: u64, retunes: u64) -> CtrlCounters {
-    CtrlCounters {
-        samples: rep.samples,
-        missed_samples: rep.missed_samples,
-        rejected_range: rep.rejected_range,
-        rejected_frames,
-        resent_commands: rep.resent_commands,
-        amp_off_samples: rep.amp_off_samples,
-        retunes,
-        telemetry_dropped: 0,
     }
 }
 
@@ -405,7 +375,11 @@ fn run_thread(
         Ok((
             TuneServer::open(&cfg.instance)?,
             TapPublisher::<CtrlTelemetry>::open("tap-ctrl", &cfg.instance)?,
-            TapPublisher::<Event>::open("events-ctrl", &cfg.instance)?,
+            TapPublisher::<Event>::open_on(
+                "events-ctrl",
+                &cfg.instance,
+                amb_tap::events::leaf(EventSource::Ctrl),
+            )?,
         ))
     })();
     let (mut tune, mut telemetry, events) = match opened {

@@ -137,6 +137,37 @@ pub fn start_plant(
         .map_err(|e| LaunchError::Refused(e.to_string()))
 }
 
+/// Ends the plant's live side channel with the run's report (`None`: the
+/// run failed; the last counters stored are published).
+pub fn finish_plant(
+    live: Option<PlantLive>,
+    rep: Option<&amb_hil::plant_loop::PlantLoopReport>,
+) -> Result<Option<PlantLiveReport>> {
+    live.map(|l| l.finish(rep.map(amb_hil::live::PlantFinal::of)))
+        .transpose()
+        .map_err(|e| {
+            LaunchError::io(
+                "the live side channel",
+                std::io::Error::other(e.to_string()),
+            )
+        })
+}
+
+/// Ends the controller's live side channel with the run's report (`None`:
+/// the run failed).
+pub fn finish_ctrl(
+    live: Option<CtrlLive>,
+    rep: Option<&amb_hil::ctrl_loop::CtrlLoopReport>,
+) -> Option<CtrlLiveReport> {
+    live.map(|l| {
+        let retunes = l.shared().retunes();
+        let fin = rep
+            .map(|r| r.counters(r.link.rejected(), retunes))
+            .unwrap_or_default();
+        l.finish(fin)
+    })
+}
+
 /// The plant summary's `live` part.
 pub fn plant_json(r: &PlantLiveReport) -> Value {
     json!({

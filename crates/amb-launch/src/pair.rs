@@ -81,29 +81,8 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     let t = rec
         .finish()
         .map_err(|e| LaunchError::io("writing the trace", e))?;
-    let plive = plive
-        .map(|l| {
-            l.finish(
-                r.as_ref()
-                    .ok()
-                    .map(|(p, _, _)| amb_hil::live::PlantFinal::of(p)),
-            )
-        })
-        .transpose()
-        .map_err(|e| {
-            LaunchError::io(
-                "the live side channel",
-                std::io::Error::other(e.to_string()),
-            )
-        })?;
-    let clive = clive.map(|l| {
-        let retunes = l.shared().retunes();
-        let fin = match &r {
-            Ok((_, c, _)) => amb_hil::tuning::counters_of(c, c.link.rejected(), retunes),
-            Err(_) => Default::default(),
-        };
-        l.finish(fin)
-    });
+    let plive = crate::live::finish_plant(plive, r.as_ref().ok().map(|(p, _, _)| p))?;
+    let clive = crate::live::finish_ctrl(clive, r.as_ref().ok().map(|(_, c, _)| c));
     let (prep, crep, crt) = r.map_err(LaunchError::Peer)?;
     let mut p = summary::plant(&prep, &t, &rt);
     p["touchdown_stats"] = summary::touchdown(&rig, &plant.touchdown());

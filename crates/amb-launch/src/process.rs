@@ -180,15 +180,7 @@ pub fn run_plant_process(a: &PlantArgs) -> Result<Value> {
     let trace = rec
         .finish()
         .map_err(|e| LaunchError::io("writing the trace", e))?;
-    let live = live
-        .map(|l| l.finish(rep.as_ref().ok().map(amb_hil::live::PlantFinal::of)))
-        .transpose()
-        .map_err(|e| {
-            LaunchError::io(
-                "the live side channel",
-                std::io::Error::other(e.to_string()),
-            )
-        })?;
+    let live = crate::live::finish_plant(live, rep.as_ref().ok())?;
     // The agent prints what is left, then stops.
     done.store(true, Ordering::Release);
     if let Some(a) = agent {
@@ -227,8 +219,11 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         None => link,
     };
     let mut link = setup::with_delay(link, args, FaultKind::DelaySamplesUs);
-    let rt = setup::rt_setup_on(mode, args, args.cpu);
     let mut cfg = setup::ctrl_loop_config(mode, &rig, &ctrl);
+    // The live thread starts before the RT setup so it keeps normal
+    // scheduling and may run on any CPU (a thread inherits both).
+    let live = crate::live::start_ctrl(args, &rig, &ctrl, &args.instance, &mut cfg)?;
+    let rt = setup::rt_setup_on(mode, args, args.cpu);
     if let Some(p) = &profile {
         cfg.heartbeat_interval = p.heartbeat_interval();
     }
@@ -238,16 +233,8 @@ pub fn run_ctrl_process(a: &CtrlArgs) -> Result<Value> {
         FaultKind::CorruptFrames,
         faults::CTRL_TX_SEED,
     )?;
-    let live = crate::live::start_ctrl(args, &rig, &ctrl, &args.instance, &mut cfg)?;
     let ran = ctrl_loop::run(&mut ctrl, &mut link, &cfg);
-    let live = live.map(|l| {
-        let retunes = l.shared().retunes();
-        let fin = match &ran {
-            Ok(rep) => amb_hil::tuning::counters_of(rep, rep.link.rejected(), retunes),
-            Err(_) => Default::default(),
-        };
-        l.finish(fin)
-    });
+    let live = crate::live::finish_ctrl(live, ran.as_ref().ok());
     let rep = match ran {
         Ok(rep) => rep,
         Err(e @ ctrl_loop::CtrlLoopError::NoSample { after_samples, .. }) => {

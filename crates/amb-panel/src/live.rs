@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use amb_tap::telemetry::{TapPublisher, TapReader};
 use amb_tap::trigger::Trigger;
 use amb_tap::tune::{TuneClient, TuneRequest, TuneResponse, TuneStatus};
-use amb_tap::{CtrlTelemetry, Event, PlantTelemetry, TapError};
+use amb_tap::{CtrlTelemetry, Event, EventSource, PlantTelemetry, TapError};
 
 use crate::hub::Hub;
 
@@ -34,10 +34,19 @@ pub fn start_reader(
                 Ok::<_, TapError>((
                     TapReader::<PlantTelemetry>::open("panel-plant", &inst)?,
                     TapReader::<CtrlTelemetry>::open("panel-ctrl", &inst)?,
-                    TapReader::<Event>::open("panel-events", &inst)?,
+                    TapReader::<Event>::open_on(
+                        "panel-events",
+                        &inst,
+                        amb_tap::events::leaf(EventSource::Plant),
+                    )?,
+                    TapReader::<Event>::open_on(
+                        "panel-events",
+                        &inst,
+                        amb_tap::events::leaf(EventSource::Ctrl),
+                    )?,
                 ))
             })();
-            let (mut p, mut c, mut e) = match opened {
+            let (mut p, mut c, mut e, mut ec) = match opened {
                 Ok(x) => {
                     let _ = tx.send(Ok(()));
                     x
@@ -59,12 +68,14 @@ pub fn start_reader(
                         hub.ctrl = Some(m);
                         n += 1;
                     }
-                    while let Ok(Some(m)) = e.try_recv() {
-                        hub.event(&m);
-                        n += 1;
+                    for r in [&mut e, &mut ec] {
+                        while let Ok(Some(m)) = r.try_recv() {
+                            hub.event(&m);
+                            n += 1;
+                        }
                     }
-                    hub.lost = [p.lost, c.lost, e.lost];
-                    hub.received = [p.received, c.received, e.received];
+                    hub.lost = [p.lost, c.lost, e.lost + ec.lost];
+                    hub.received = [p.received, c.received, e.received + ec.received];
                 }
                 if n == 0 {
                     std::thread::sleep(Duration::from_millis(2));

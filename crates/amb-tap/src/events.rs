@@ -1,6 +1,7 @@
 //! Events of a run: what happened, at which tick, from which process, on
-//! `amb/<instance>/events` (the plant and the controller both publish
-//! there, each with its own sequence numbers).
+//! `amb/<instance>/events/<source>` ([`leaf`]: one service per process, so
+//! the two processes never create one service at the same moment, which
+//! iceoryx2 resolves by waiting), each with its own sequence numbers.
 use iceoryx2::prelude::*;
 
 use crate::telemetry::TapMessage;
@@ -34,6 +35,15 @@ impl EventSource {
             2 => EventSource::Panel,
             _ => EventSource::Plant,
         }
+    }
+}
+
+/// The service leaf of the events of `source`.
+pub fn leaf(source: EventSource) -> &'static str {
+    match source {
+        EventSource::Plant => "events/plant",
+        EventSource::Ctrl => "events/ctrl",
+        EventSource::Panel => "events/panel",
     }
 }
 
@@ -176,7 +186,8 @@ unsafe impl ZeroCopySend for Event {
 }
 
 impl TapMessage for Event {
-    const LEAF: &'static str = "events";
+    /// The plant's; see [`leaf`].
+    const LEAF: &'static str = "events/plant";
     fn seq(&self) -> u64 {
         self.seq
     }

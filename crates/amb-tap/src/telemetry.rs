@@ -242,9 +242,15 @@ pub struct TapPublisher<M: TapMessage> {
 impl<M: TapMessage> TapPublisher<M> {
     /// Opens the publisher of `M` on `instance` for process `role`.
     pub fn open(role: &str, instance: &str) -> Result<Self, TapError> {
+        Self::open_on(role, instance, M::LEAF)
+    }
+
+    /// [`TapPublisher::open`] on the service `leaf` (events: one service
+    /// per source, [`crate::events::leaf`]).
+    pub fn open_on(role: &str, instance: &str, leaf: &str) -> Result<Self, TapError> {
         let node = service::node(role, instance)?;
-        let svc = service::pubsub::<M>(&node, instance, M::LEAF)?;
-        let publisher = service::publisher_of(&svc, instance, M::LEAF)?;
+        let svc = service::pubsub::<M>(&node, instance, leaf)?;
+        let publisher = service::publisher_of(&svc, instance, leaf)?;
         Ok(Self {
             publisher,
             service: svc,
@@ -294,8 +300,13 @@ pub struct TapReader<M: TapMessage> {
 impl<M: TapMessage> TapReader<M> {
     /// Opens a reader of `M` on `instance` for process `role`.
     pub fn open(role: &str, instance: &str) -> Result<Self, TapError> {
+        Self::open_on(role, instance, M::LEAF)
+    }
+
+    /// [`TapReader::open`] on the service `leaf`.
+    pub fn open_on(role: &str, instance: &str, leaf: &str) -> Result<Self, TapError> {
         let node = service::node(role, instance)?;
-        let subscriber = service::subscriber::<M>(&node, instance, M::LEAF)?;
+        let subscriber = service::subscriber::<M>(&node, instance, leaf)?;
         Ok(Self {
             subscriber,
             _node: node,

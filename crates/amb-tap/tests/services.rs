@@ -52,6 +52,7 @@ fn telemetry_arrives_in_order_and_a_full_reader_loses_counted_samples() {
 #[test]
 fn events_of_two_sources_are_counted_per_source() {
     let inst = instance("ev");
+    // One service for both here, to check the per-source gap counting.
     let mut reader = TapReader::<Event>::open("test-reader", &inst).unwrap();
     let mut plant = TapPublisher::<Event>::open("test-plant", &inst).unwrap();
     let mut ctrl = TapPublisher::<Event>::open("test-ctrl", &inst).unwrap();
@@ -147,4 +148,31 @@ fn a_request_refuses_too_many_or_too_long_keys() {
     assert!(TuneRequest::set(&[(long, 1.0)])
         .unwrap_err()
         .contains("100 bytes"));
+}
+
+/// iceoryx2 drops what a publisher sent but no reader took when the
+/// publisher goes: this is why the live threads, at the end of a run,
+/// wait a moment before dropping their publishers when someone reads
+/// (`amb_hil::live`, `amb_hil::tuning`). Should iceoryx2 keep such
+/// samples one day, this test fails and the wait can go.
+#[test]
+fn a_message_not_read_before_its_publisher_goes_is_lost() {
+    let inst = instance("gone");
+    let alone = TapPublisher::<PlantTelemetry>::open("test-alone", &instance("alone")).unwrap();
+    assert_eq!(alone.readers(), 0);
+    let mut reader = TapReader::<PlantTelemetry>::open("test-reader", &inst).unwrap();
+    {
+        let mut publisher = TapPublisher::<PlantTelemetry>::open("test-pub", &inst).unwrap();
+        assert_eq!(publisher.readers(), 1);
+        publisher.publish(PlantTelemetry {
+            tick: 77,
+            ..Default::default()
+        });
+    }
+    let got = reader.try_recv().unwrap();
+    assert_eq!(
+        got.map(|m| m.tick),
+        None,
+        "the message went with its publisher"
+    );
 }
