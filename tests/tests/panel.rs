@@ -516,9 +516,25 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max)
     };
+    // A drop (the amplifiers off for more than a few ticks on a loaded
+    // machine) in a window would make any comparison meaningless: the
+    // rotor stays within 2.5x the step of its setpoint in a clean one.
+    for (name, r) in [("up", &r1), ("down", &r2), ("up, new gain", &r3)] {
+        let worst = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(
+            worst < 2.5,
+            "the {name} step's window holds a drop ({worst:.1} steps off): the machine's load, not the gain; rerun"
+        );
+    }
+    let peak = |r: &[f64]| r.iter().cloned().fold(f64::MIN, f64::max);
     let same_gain = dist(&r1, &r2);
     let new_gain = dist(&r1, &r3);
-    eprintln!("step responses: same gain differ by {same_gain:.3}, new gain by {new_gain:.3} (of the step)");
+    eprintln!(
+        "step responses: same gain differ by {same_gain:.3}, new gain by {new_gain:.3} (of the step); peaks {:.3} up, {:.3} down, {:.3} up with the new gain",
+        peak(&r1),
+        peak(&r2),
+        peak(&r3)
+    );
     assert!(
         new_gain > 0.1 && new_gain > 3.0 * same_gain,
         "the gain set on the page changed the step response: up/down with the file's gain differ by {same_gain:.3} of the step, with the new gain by {new_gain:.3}"
