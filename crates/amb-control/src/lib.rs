@@ -1333,6 +1333,10 @@ pub struct ControllerOf<R: Real> {
     /// board with its amplifiers off, an amplifier-off spell, a silent
     /// plant).
     recoveries: u64,
+    /// A retune changed the working setpoints: the next `Run` sample
+    /// applies them (in `Run` the PIDs' setpoints are the working ones
+    /// otherwise, so nothing is applied per sample).
+    setpoints_retuned: bool,
 }
 
 /// The controller; `Controller` (= `Controller<f64>`) is the simulation's,
@@ -1448,6 +1452,7 @@ impl<R: Real> ControllerOf<R> {
             resume: None,
             amp_off_samples: 0,
             recoveries: 0,
+            setpoints_retuned: false,
         };
         c.set_speed_rpm(0.0);
         c.reset();
@@ -1556,6 +1561,13 @@ impl<R: Real> ControllerOf<R> {
                     self.cog_pid[2 * j + 1].retune(&new.tilt);
                 }
             }
+        }
+        if p.axes
+            .iter()
+            .zip(&self.params.axes)
+            .any(|(n, o)| n.setpoint_m != o.setpoint_m)
+        {
+            self.setpoints_retuned = true;
         }
         self.params = *p;
         Ok(())
@@ -1976,9 +1988,12 @@ impl<R: Real> ControllerOf<R> {
                     next = SupervisorState::Idle;
                 }
             }
-            // The working setpoints (what they are after a lift, `enable`
-            // and `reset`; a retuned one applies here).
-            SupervisorState::Run => self.apply_setpoints(self.working_setpoints()),
+            // The working setpoints are in place after a lift, `enable`
+            // and `reset`; a retuned one applies here, once.
+            SupervisorState::Run if self.setpoints_retuned => {
+                self.setpoints_retuned = false;
+                self.apply_setpoints(self.working_setpoints());
+            }
             _ => {}
         }
         let mut coils = [R::ZERO; COILS];
