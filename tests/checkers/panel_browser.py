@@ -3,7 +3,7 @@ person would (tests/tests/panel*.rs judge what it prints).
 
     panel_browser.py --url http://127.0.0.1:PORT/ [--screenshot OUT.png]
         [--watch-s 3] [--tune KEY=VALUE] [--trigger] [--seek T]
-        [--wait-event-kind KIND] [--timeout-s 30]
+        [--wait-event-kind KIND [--wait-event-key KEY]] [--timeout-s 30]
 
 Steps, in order: load the page; wait for body[data-connected=true] and for
 data-samples > 0 on both orbits; sample both orbits' data-x-um/data-y-um
@@ -12,8 +12,9 @@ every 0.2 s for --watch-s s; with --tune, select KEY in #tune-key, clear
 change (its data-seq); with --trigger, click #drop-trigger and wait for
 #trigger-status; with --seek (file mode), set #time-slider as a drag would
 (value + input + change events) and wait for a position message near T;
-with --wait-event-kind, wait for li[data-kind=KIND] in #event-log; take a
-1280x800 screenshot.
+with --wait-event-kind, wait for li[data-kind=KIND] in #event-log (and,
+with --wait-event-key, data-key=KEY: a parameter change of that key); take
+a 1280x800 screenshot.
 
 stdout: one JSON object
   {"orbit": [[t_wall_s, x1_um, y1_um, x2_um, y2_um, samples1], ...],
@@ -255,11 +256,13 @@ def run(a):
         log(f"trigger: {trigger}")
         seek = do_seek(driver, a.seek, a.timeout_s) if a.seek is not None else None
         if a.wait_event_kind:
-            kind = a.wait_event_kind
-            wait(driver, a.timeout_s, f"an event of kind {kind!r} in #event-log",
+            kind, key = a.wait_event_kind, a.wait_event_key
+            wait(driver, a.timeout_s, f"an event of kind {kind!r} (key {key!r}) in #event-log",
                  lambda d: d.execute_script(
                      "return Array.from(document.querySelectorAll('#event-log > li'))"
-                     ".some((li) => li.getAttribute('data-kind') === arguments[0]);", kind))
+                     ".some((li) => li.getAttribute('data-kind') === arguments[0]"
+                     " && (arguments[1] === null || li.getAttribute('data-key') === arguments[1]));",
+                     kind, key))
 
         log("collecting")
         st = driver.execute_script(STATE_JS)
@@ -305,6 +308,7 @@ def main():
     ap.add_argument("--trigger", action="store_true")
     ap.add_argument("--seek", type=float, metavar="T")
     ap.add_argument("--wait-event-kind", metavar="KIND")
+    ap.add_argument("--wait-event-key", metavar="KEY")
     ap.add_argument("--timeout-s", type=float, default=30.0)
     ap.add_argument("--verbose", action="store_true", help="stage timings on stderr")
     a = ap.parse_args()

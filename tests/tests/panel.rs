@@ -405,18 +405,78 @@ fn the_page_in_chromium_shows_the_orbit_of_the_live_run_changing_and_saves_a_scr
 
 /// The step response of `x1` to a setpoint step at `tick`: the
 /// displacement over the next `n` ticks minus the value just before, um,
-/// divided by the step, so a step up and a step down compare.
-fn step_response(head: &[String], rows: &[Vec<f64>], tick: u64, step_m: f64, n: usize) -> Vec<f64> {
-    let (it, ix) = (col(head, "tick"), col(head, "disp_x1_m"));
+/// divided by the step, so a step up and a step down compare. `None` when
+/// the amplifiers were off on any tick of the window (the trace's own
+/// flag): a drop, not the gain, would shape it.
+fn step_response(
+    head: &[String],
+    rows: &[Vec<f64>],
+    tick: u64,
+    step_m: f64,
+    n: usize,
+) -> Option<Vec<f64>> {
+    let (it, ix, ioff) = (
+        col(head, "tick"),
+        col(head, "disp_x1_m"),
+        col(head, "amplifiers_off_flag"),
+    );
     let i = rows
         .iter()
         .position(|r| r[it] as u64 == tick)
         .expect("the step's tick in the trace");
+    if rows[i - 1..i + n].iter().any(|r| r[ioff] != 0.0) {
+        return None;
+    }
     let before = rows[i - 1][ix];
-    rows[i..i + n]
-        .iter()
-        .map(|r| (r[ix] - before) / step_m)
-        .collect()
+    Some(
+        rows[i..i + n]
+            .iter()
+            .map(|r| (r[ix] - before) / step_m)
+            .collect(),
+    )
+}
+
+/// Ticks of a step-response window: 150 ms, the rise and the first
+/// overshoot.
+const STEP_WINDOW_TICKS: u64 = 1500;
+
+/// Setpoint steps of `x1` between 0 and 20 um from `amb tune`, alternating,
+/// until `want` of them had no plant disturbance (a watchdog trip,
+/// amplifiers off, touchdown, fault) in their window by the panel's event
+/// log, or `tries` steps were made (one more to end at setpoint 0).
+/// Returns every step's applied tick, size (m) and whether its window
+/// was clean.
+fn clean_steps(addr: SocketAddr, inst: &str, want: usize, tries: usize) -> Vec<(u64, f64, bool)> {
+    let mut steps = Vec::new();
+    let mut up = true;
+    // Down after every up; another up while too few were clean.
+    while !up
+        || (steps.len() < tries && steps.iter().filter(|s: &&(u64, f64, bool)| s.2).count() < want)
+    {
+        let (value, step_m) = if up { ("2e-5", 2e-5) } else { ("0", -2e-5) };
+        let (c, s, e) = tune(&["--instance", inst, &format!("axis.x1.setpoint_m={value}")]);
+        assert_eq!(c, 0, "{e}");
+        let t = s["applied_tick"].as_u64().unwrap();
+        // The window, then time to settle before the next step.
+        let st = wait_plant_time(addr, t as f64 * 1e-4 + 0.6, Duration::from_secs(30));
+        let spoiled = st["events"].as_array().unwrap().iter().any(|e| {
+            let tick = e["tick"].as_u64().unwrap_or(0);
+            e["source"] == "plant"
+                && [
+                    "watchdog_trip",
+                    "amplifiers_on",
+                    "touchdown",
+                    "fault",
+                    "lost_levitation",
+                ]
+                .contains(&e["kind"].as_str().unwrap_or(""))
+                && tick + 1 >= t
+                && tick <= t + STEP_WINDOW_TICKS + 1
+        });
+        steps.push((t, step_m, !spoiled));
+        up = !up;
+    }
+    steps
 }
 
 #[test]
@@ -426,22 +486,18 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     let trace = tmp("tune.csv");
     let t = trace.display().to_string();
     let (_panel, addr) = panel(&["--instance", &inst]);
-    let run = realtime(&inst, "30", &["--trace", &t]);
+    let run = realtime(&inst, "40", &["--trace", &t]);
     let key = "axis.x1.kp_a_per_m";
     wait_plant_time(addr, 1.0, Duration::from_secs(60));
     let (c, before, e) = tune(&["--instance", &inst]);
     assert_eq!(c, 0, "{e}");
     let kp0 = live_value(&before, key);
     assert_eq!(kp0, 16_000.0, "the controller file's kp");
-    // Step 1: +20 um with the file's gains; step 2: back.
-    let (c, s1, e) = tune(&["--instance", &inst, "axis.x1.setpoint_m=2e-5"]);
-    assert_eq!(c, 0, "{e}");
-    let t1 = s1["applied_tick"].as_u64().unwrap();
-    wait_plant_time(addr, (t1 as f64) * 1e-4 + 1.0, Duration::from_secs(30));
-    let (c, s2, e) = tune(&["--instance", &inst, "axis.x1.setpoint_m=0"]);
-    assert_eq!(c, 0, "{e}");
-    let t2 = s2["applied_tick"].as_u64().unwrap();
-    wait_plant_time(addr, (t2 as f64) * 1e-4 + 1.0, Duration::from_secs(30));
+    // Steps of +-20 um with the file's gains: two with a clean window (a
+    // loaded machine trips the command watchdog now and then; a step whose
+    // window holds a trip is made again).
+    let file_steps = clean_steps(addr, &inst, 2, 8);
+    let last_file_tick = file_steps.last().unwrap().0;
     // The gain, from the page's own form.
     let v = browser(
         &format!("http://{addr}/"),
@@ -450,6 +506,8 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
             &format!("{key}=32000"),
             "--wait-event-kind",
             "param_change",
+            "--wait-event-key",
+            key,
         ],
     );
     assert_eq!(v["tune"]["ok"], true, "{}", v["tune"]);
@@ -468,7 +526,7 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     assert_eq!(ev["old"].as_f64(), Some(16_000.0));
     assert_eq!(ev["new"].as_f64(), Some(32_000.0));
     let kp_tick = ev["tick"].as_u64().unwrap();
-    assert!(kp_tick > t2, "applied after the second step");
+    assert!(kp_tick > last_file_tick, "applied after the file's steps");
     // Out of range from the CLI: exit 2, the message names key, value and
     // range, and nothing changes.
     let (c, _, e) = tune(&["--instance", &inst, &format!("{key}=1e9")]);
@@ -480,6 +538,8 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     let (_, after, _) = tune(&["--instance", &inst]);
     let kp = live_value(&after, key);
     assert_eq!(kp, 32_000.0, "the refused value changed nothing");
+    // Steps with the new gain: one with a clean window.
+    let new_steps = clean_steps(addr, &inst, 1, 7);
     let st = state(addr);
     let changes = st["events"]
         .as_array()
@@ -488,14 +548,11 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
         .filter(|e| e["kind"] == "param_change")
         .count();
     assert_eq!(
-        changes, 3,
-        "two setpoint steps and the gain; the refused value is no event: {}",
+        changes,
+        file_steps.len() + 1 + new_steps.len(),
+        "each setpoint step and the gain; the refused value is no event: {}",
         st["events"]
     );
-    // Step 3: +20 um with the new gain.
-    let (c, s3, e) = tune(&["--instance", &inst, "axis.x1.setpoint_m=2e-5"]);
-    assert_eq!(c, 0, "{e}");
-    let t3 = s3["applied_tick"].as_u64().unwrap();
     // Save the live set: it loads back (the file's own check) and has the
     // new gain.
     let saved = tmp("live.toml");
@@ -506,38 +563,59 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     let (code, _, err) = finish(run);
     assert!(code == 0 || code == 1, "amb hil exited {code}: {err}");
     let (head, rows) = csv(&trace);
-    let n = 1500; // 150 ms: the rise and the first overshoot
-    let r1 = step_response(&head, &rows, t1 + 1, 2e-5, n);
-    let r2 = step_response(&head, &rows, t2 + 1, -2e-5, n);
-    let r3 = step_response(&head, &rows, t3 + 1, 2e-5, n);
+    let n = STEP_WINDOW_TICKS as usize;
+    // The trace is the truth: a window the event log called clean must
+    // have the amplifiers on throughout.
+    let responses = |steps: &[(u64, f64, bool)]| -> Vec<Vec<f64>> {
+        steps
+            .iter()
+            .filter(|s| s.2)
+            .map(|&(t, step_m, _)| {
+                step_response(&head, &rows, t + 1, step_m, n).unwrap_or_else(|| {
+                    panic!("the step at tick {t}: the event log saw no trip, the trace has the amplifiers off")
+                })
+            })
+            .collect()
+    };
+    let file_r = responses(&file_steps);
+    let new_r = responses(&new_steps);
+    assert!(
+        file_r.len() >= 2 && !new_r.is_empty(),
+        "too few step windows without a watchdog trip ({} of {} with the file's gain, {} of {} with the new): the machine's load, not the gain; rerun",
+        file_r.len(),
+        file_steps.len(),
+        new_r.len(),
+        new_steps.len()
+    );
     let dist = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max)
     };
-    // A drop (the amplifiers off for more than a few ticks on a loaded
-    // machine) in a window would make any comparison meaningless: the
-    // rotor stays within 2.5x the step of its setpoint in a clean one.
-    for (name, r) in [("up", &r1), ("down", &r2), ("up, new gain", &r3)] {
-        let worst = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        assert!(
-            worst < 2.5,
-            "the {name} step's window holds a drop ({worst:.1} steps off): the machine's load, not the gain; rerun"
-        );
-    }
     let peak = |r: &[f64]| r.iter().cloned().fold(f64::MIN, f64::max);
-    let same_gain = dist(&r1, &r2);
-    let new_gain = dist(&r1, &r3);
+    // The largest difference between two steps with the same gain, the
+    // smallest between one with the file's gain and one with the new.
+    let mut same_gain = 0.0f64;
+    for (i, a) in file_r.iter().enumerate() {
+        for b in &file_r[i + 1..] {
+            same_gain = same_gain.max(dist(a, b));
+        }
+    }
+    let mut new_gain = f64::MAX;
+    for a in &file_r {
+        for b in &new_r {
+            new_gain = new_gain.min(dist(a, b));
+        }
+    }
     eprintln!(
-        "step responses: same gain differ by {same_gain:.3}, new gain by {new_gain:.3} (of the step); peaks {:.3} up, {:.3} down, {:.3} up with the new gain",
-        peak(&r1),
-        peak(&r2),
-        peak(&r3)
+        "step responses: same gain differ by {same_gain:.3}, new gain by {new_gain:.3} (of the step); peaks {:?} with the file's gain, {:?} with the new",
+        file_r.iter().map(|r| (peak(r) * 1e3).round() / 1e3).collect::<Vec<_>>(),
+        new_r.iter().map(|r| (peak(r) * 1e3).round() / 1e3).collect::<Vec<_>>()
     );
     assert!(
         new_gain > 0.1 && new_gain > 3.0 * same_gain,
-        "the gain set on the page changed the step response: up/down with the file's gain differ by {same_gain:.3} of the step, with the new gain by {new_gain:.3}"
+        "the gain set on the page changed the step response: steps with the file's gain differ by up to {same_gain:.3} of the step, with the new gain by at least {new_gain:.3}"
     );
     // The applied command follows the change from the tick it was applied.
     let reload = Command::new(bin_dir().join("amb"))
