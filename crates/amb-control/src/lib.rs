@@ -1165,6 +1165,12 @@ impl<R: Real> AxisPidOf<R> {
         self.setpoint
     }
 
+    /// The (filtered) measurement the law saw last, m (0 before the
+    /// first): the proportional term is `kp * (setpoint - this)`.
+    pub fn measurement_m(&self) -> R {
+        self.prev_meas_m
+    }
+
     /// Current integral term, A.
     pub fn integral_a(&self) -> R {
         self.integral_a

@@ -271,10 +271,22 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
         }
         let mut cmd = ctrl.step(&sample);
         hook.on_command(ctrl, &mut cmd);
-        rep.compute.record_ns(monotonic_ns() - t0);
+        let compute_ns = monotonic_ns() - t0;
+        rep.compute.record_ns(compute_ns);
         link.send(&cmd)?;
         last_cmd = cmd;
         rep.samples += 1;
+        if let Some(live) = cfg.live.as_ref().filter(|l| l.has_xcp()) {
+            let counters = rep.counters(link.stats().rejected(), 0);
+            live.xcp_record(
+                ctrl,
+                sample.tick,
+                &sample.adc_counts,
+                rx_ns,
+                compute_ns,
+                counters,
+            );
+        }
         if let Some(live) = cfg.live.as_ref().filter(|l| l.due(rep.samples)) {
             live.snapshot(ctrl, rep.counters(link.stats().rejected(), 0), sample.tick);
         }

@@ -13,6 +13,7 @@
 //! real-time run with no late command reproduces the lockstep trace exactly.
 pub mod analysis;
 pub mod ctrl_loop;
+pub mod ctrl_view;
 pub mod droplog;
 pub mod faults;
 pub mod live;
@@ -29,6 +30,7 @@ pub mod sim;
 pub mod summary;
 pub mod trace;
 pub mod tuning;
+pub mod xcp;
 
 /// How the plant paces its ticks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -26,6 +26,9 @@ use amb_tap::telemetry::TapPublisher;
 use amb_tap::tune::{TuneOp, TuneRequest, TuneResponse, TuneServer, TuneStatus, TuneValue};
 use amb_tap::{CtrlCounters, CtrlTelemetry, Event, EventSource};
 
+pub use crate::ctrl_view::{key_of, state_code};
+use crate::xcp::{Calibrator, XcpRecord, XcpSlave};
+
 /// How long the tuning server waits for the loop to apply a set, s.
 pub const APPLY_TIMEOUT_S: f64 = 2.0;
 
@@ -39,11 +42,23 @@ pub struct CtrlLiveShared {
     pub decimation: u64,
     snapshots_dropped: AtomicU64,
     retunes: AtomicU64,
+    /// With an XCP slave: a record of every sample answered.
+    xcp: Option<ArrayQueue<XcpRecord>>,
+    xcp_dropped: AtomicU64,
 }
+
+/// XCP records the queue holds: 1.6 s at 10 kHz (7 MB).
+pub const XCP_QUEUE: usize = 16384;
 
 impl CtrlLiveShared {
     /// Queues for a loop taking a snapshot every `decimation` samples.
     pub fn new(decimation: u64) -> Arc<Self> {
+        Self::with_xcp(decimation, false)
+    }
+
+    /// Queues for a loop taking a snapshot every `decimation` samples and,
+    /// with `xcp`, an [`XcpRecord`] of every sample.
+    pub fn with_xcp(decimation: u64, xcp: bool) -> Arc<Self> {
         Arc::new(Self {
             params_in: ArrayQueue::new(2),
             applied: ArrayQueue::new(8),
@@ -51,7 +66,39 @@ impl CtrlLiveShared {
             decimation,
             snapshots_dropped: AtomicU64::new(0),
             retunes: AtomicU64::new(0),
+            xcp: xcp.then(|| ArrayQueue::new(XCP_QUEUE)),
+            xcp_dropped: AtomicU64::new(0),
         })
+    }
+
+    /// The loop's part for XCP after a sample was answered: its record
+    /// into the queue (a full queue loses it, counted). No allocation, no
+    /// lock, no wait; nothing without an XCP slave.
+    #[inline]
+    pub fn xcp_record(
+        &self,
+        ctrl: &Controller,
+        tick: u32,
+        counts: &[i16; AXES],
+        rx_ns: u64,
+        compute_ns: u64,
+        counters: CtrlCounters,
+    ) {
+        if let Some(q) = &self.xcp {
+            let counters = CtrlCounters {
+                retunes: self.retunes.load(Ordering::Relaxed),
+                ..counters
+            };
+            let r = XcpRecord::of(ctrl, tick, counts, rx_ns, compute_ns, counters);
+            if q.push(r).is_err() {
+                self.xcp_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Whether the loop leaves XCP records.
+    pub fn has_xcp(&self) -> bool {
+        self.xcp.is_some()
     }
 
     /// The loop's part at a sample boundary, before the step: applies a
@@ -94,18 +141,6 @@ impl CtrlLiveShared {
     /// Parameter sets applied so far.
     pub fn retunes(&self) -> u64 {
         self.retunes.load(Ordering::Relaxed)
-    }
-}
-
-/// The supervisor state's index in [`amb_tap::telemetry::CTRL_STATES`].
-pub fn state_code(ctrl: &Controller) -> u32 {
-    use amb_control::SupervisorState as S;
-    match ctrl.state() {
-        S::Idle => 0,
-        S::Levitate => 1,
-        S::Run => 2,
-        S::Land => 3,
-        S::Fault(_) => 4,
     }
 }
 
@@ -157,6 +192,10 @@ pub struct CtrlLiveReport {
     /// Why the services could not be opened (the run went on without
     /// them), if they could not.
     pub tap_error: Option<String>,
+    /// The XCP slave's report, if one ran.
+    pub xcp: Option<crate::xcp::XcpReport>,
+    /// Why the XCP slave stopped serving (a socket error), if it did.
+    pub xcp_error: Option<String>,
 }
 
 /// The controller's live helper thread.
@@ -167,20 +206,13 @@ pub struct CtrlLive {
     handle: JoinHandle<CtrlLiveReport>,
 }
 
-struct Server {
+pub(crate) struct Server {
     cfg: CtrlLiveConfig,
     live: ControllerParams,
     next_id: u64,
     shared: Arc<CtrlLiveShared>,
     events: TapPublisher<Event>,
     rep: CtrlLiveReport,
-}
-
-/// The controller-file key of `p`.
-pub fn key_of(p: &Param) -> String {
-    let mut s = String::new();
-    let _ = p.write_key(&mut s);
-    s
 }
 
 /// Every tunable key of `p` with its value, unit and range, in the
@@ -235,37 +267,56 @@ impl Server {
     }
 
     fn set(&mut self, req: &TuneRequest) -> TuneResponse {
+        let mut changes = Vec::new();
+        for (key, value) in req.pairs() {
+            match Param::parse(&key) {
+                Ok(p) => changes.push((p, value)),
+                Err(e) => return TuneResponse::new(TuneStatus::Refused, &format!("{key}: {e}")),
+            }
+        }
+        match self.apply(&changes, "amb tune") {
+            Ok((t, applied)) => {
+                let time_s = t as f64 * self.cfg.period_s;
+                let mut r = TuneResponse::new(
+                    TuneStatus::Ok,
+                    &format!("applied at tick {t} (plant time {time_s:.4} s)"),
+                );
+                r.applied_tick = t;
+                let _ = r.set_values(&applied);
+                r
+            }
+            Err(Refusal::Refused(m)) => TuneResponse::new(TuneStatus::Refused, &m),
+            Err(Refusal::Failed(m)) => TuneResponse::new(TuneStatus::Failed, &m),
+        }
+    }
+
+    /// Checks `changes` against the file's ranges and rules (`origin`
+    /// names the requester in the error), hands the set to the loop, waits
+    /// for the tick it applied at and publishes one `param_change` event
+    /// per key. All or nothing: a refusal changes nothing.
+    pub(crate) fn apply(
+        &mut self,
+        changes: &[(Param, f64)],
+        origin: &str,
+    ) -> Result<(u64, Vec<TuneValue>), Refusal> {
         let mut cand = self.live;
         let mut changed = Vec::new();
-        for (key, value) in req.pairs() {
-            let param = match Param::parse(&key) {
-                Ok(p) => p,
-                Err(e) => return TuneResponse::new(TuneStatus::Refused, &format!("{key}: {e}")),
-            };
+        for &(param, value) in changes {
             let old = param.get(&cand);
             if let Err(e) = param.set(&mut cand, value) {
-                return TuneResponse::new(TuneStatus::Refused, &format!("{key}: {e}"));
+                return Err(Refusal::Refused(format!("{}: {e}", key_of(&param))));
             }
             changed.push((param, old.unwrap_or(f64::NAN), value));
         }
-        let checked = match amb_config::controller::check_tuned(
-            &cand,
-            &self.cfg.rig,
-            &self.cfg.rig_name,
-            "amb tune",
-        ) {
-            Ok(p) => p,
-            Err(e) => {
-                return TuneResponse::new(TuneStatus::Refused, &format!("{e}; nothing changed"))
-            }
-        };
+        let checked =
+            amb_config::controller::check_tuned(&cand, &self.cfg.rig, &self.cfg.rig_name, origin)
+                .map_err(|e| Refusal::Refused(format!("{e}; nothing changed")))?;
         let id = self.next_id;
         self.next_id += 1;
         if self.shared.params_in.push((id, checked)).is_err() {
-            return TuneResponse::new(
-                TuneStatus::Failed,
-                "the loop has not taken the previous set yet; nothing changed",
-            );
+            return Err(Refusal::Failed(
+                "the loop has not taken the previous set yet; nothing changed".into(),
+            ));
         }
         let start = Instant::now();
         let tick = loop {
@@ -278,7 +329,7 @@ impl Server {
             if start.elapsed().as_secs_f64() > APPLY_TIMEOUT_S {
                 break None;
             }
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(Duration::from_micros(100));
         };
         match tick {
             Some(t) if t != u64::MAX => {
@@ -303,43 +354,63 @@ impl Server {
                         max: f64::NAN,
                     });
                 }
-                let mut r = TuneResponse::new(
-                    TuneStatus::Ok,
-                    &format!("applied at tick {t} (plant time {time_s:.4} s)"),
-                );
-                r.applied_tick = t;
-                let _ = r.set_values(&applied);
-                r
+                Ok((t, applied))
             }
-            Some(_) => TuneResponse::new(
-                TuneStatus::Refused,
-                "the controller refused the set (a non-tunable value differs); nothing changed",
-            ),
+            Some(_) => Err(Refusal::Refused(
+                "the controller refused the set (a non-tunable value differs); nothing changed"
+                    .into(),
+            )),
             None => {
                 // Take it back if the loop never took it.
                 let _ = self.shared.params_in.pop();
-                TuneResponse::new(
-                    TuneStatus::Failed,
-                    &format!(
-                        "the loop did not apply the set within {APPLY_TIMEOUT_S} s (is it running?); nothing changed"
-                    ),
-                )
+                Err(Refusal::Failed(format!(
+                    "the loop did not apply the set within {APPLY_TIMEOUT_S} s (is it running?); nothing changed"
+                )))
             }
         }
     }
+}
+
+impl Calibrator for Server {
+    fn live(&self) -> &ControllerParams {
+        &self.live
+    }
+
+    fn reference(&self) -> &ControllerParams {
+        &self.cfg.params
+    }
+
+    fn apply(&mut self, changes: &[(Param, f64)]) -> Result<(), amb_xcp::ErrCode> {
+        match Server::apply(self, changes, "XCP") {
+            Ok(_) => Ok(()),
+            Err(Refusal::Refused(_)) => Err(amb_xcp::ErrCode::OutOfRange),
+            Err(Refusal::Failed(_)) => Err(amb_xcp::ErrCode::Generic),
+        }
+    }
+}
+
+/// Why a parameter change did not happen (nothing changed either way).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Refusal {
+    /// The values break the file's ranges or rules.
+    Refused(String),
+    /// The loop did not take the set.
+    Failed(String),
 }
 
 impl CtrlLive {
     /// Starts the helper thread (its services are opened inside it; one
     /// that cannot be opened is reported in [`CtrlLiveReport::tap_error`],
     /// the loop runs on without it).
-    pub fn start(cfg: CtrlLiveConfig, shared: Arc<CtrlLiveShared>) -> Self {
+    /// With `xcp`, it also serves that XCP slave (the queues need
+    /// [`CtrlLiveShared::with_xcp`]).
+    pub fn start(cfg: CtrlLiveConfig, shared: Arc<CtrlLiveShared>, xcp: Option<XcpSlave>) -> Self {
         let done = Arc::new(AtomicBool::new(false));
         let final_counters = Arc::new(std::sync::Mutex::new(None));
         let (sh, d, f) = (shared.clone(), done.clone(), final_counters.clone());
         let handle = std::thread::Builder::new()
             .name("amb-ctrl-live".into())
-            .spawn(move || run_thread(cfg, sh, d, f))
+            .spawn(move || run_thread(cfg, sh, d, f, xcp))
             .expect("spawn the controller's live thread");
         Self {
             shared,
@@ -370,6 +441,7 @@ fn run_thread(
     shared: Arc<CtrlLiveShared>,
     done: Arc<AtomicBool>,
     final_counters: Arc<std::sync::Mutex<Option<CtrlCounters>>>,
+    mut xcp: Option<XcpSlave>,
 ) -> CtrlLiveReport {
     let opened = (|| -> Result<_, amb_tap::TapError> {
         Ok((
@@ -388,6 +460,9 @@ fn run_thread(
             // Keep the loop's queues drained so nothing piles up.
             while !done.load(Ordering::Acquire) {
                 while shared.snapshots.pop().is_some() {}
+                if let Some(q) = &shared.xcp {
+                    while q.pop().is_some() {}
+                }
                 std::thread::sleep(Duration::from_millis(5));
             }
             return CtrlLiveReport {
@@ -418,6 +493,14 @@ fn run_thread(
         if let Err(e) = tune.poll(|req| server.answer(req)) {
             server.rep.tap_error = Some(e.to_string());
         }
+        if let (Some(x), Some(q)) = (xcp.as_mut(), shared.xcp.as_ref()) {
+            let dropped = shared.xcp_dropped.load(Ordering::Relaxed);
+            if let Err(e) = x.service(q, dropped, &mut server) {
+                server.rep.xcp_error = Some(e.to_string());
+                server.rep.xcp = Some(x.report(dropped));
+                xcp = None;
+            }
+        }
         std::thread::sleep(Duration::from_millis(1));
     }
     if let Some(c) = *final_counters.lock().unwrap_or_else(|e| e.into_inner()) {
@@ -432,6 +515,9 @@ fn run_thread(
         }
     }
     let mut rep = server.rep;
+    if let Some(x) = &xcp {
+        rep.xcp = Some(x.report(shared.xcp_dropped.load(Ordering::Relaxed)));
+    }
     rep.telemetry_published = telemetry.published();
     rep.snapshots_dropped = shared.snapshots_dropped.load(Ordering::Relaxed);
     rep.retunes = shared.retunes();

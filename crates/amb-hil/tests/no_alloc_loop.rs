@@ -65,7 +65,8 @@ fn run(steps: u64, mode: Mode, instance: &str) -> (u64, u64, u64, u64) {
         ..Default::default()
     }
     .with_rig_limits(&rig);
-    let shared = CtrlLiveShared::new(10);
+    // With XCP on: the loop also leaves a record of every sample.
+    let shared = CtrlLiveShared::with_xcp(10, true);
     let ccfg = ctrl_loop::CtrlLoopConfig {
         live: Some(shared.clone()),
         expected_period: (mode == Mode::Realtime)

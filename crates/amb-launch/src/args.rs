@@ -105,6 +105,10 @@ pub struct CommonArgs {
     /// The controller also serves `amb tune` on its instance.
     #[arg(long = "telemetry-every", value_name = "N", default_value_t = 10)]
     pub telemetry_every: u64,
+    /// Serve XCP (measurement and calibration, for CANape, INCA, pyxcp) in
+    /// the controller process: `udp:ADDR:PORT`. Its A2L: `amb a2l`.
+    #[arg(long, value_name = "udp:ADDR:PORT")]
+    pub xcp: Option<amb_xcp::Endpoint>,
 }
 
 /// Options of the plant process (`amb-plant`, `amb plant`, and the core of

@@ -192,10 +192,28 @@ pub fn start_ctrl(
     cfg: &mut amb_hil::ctrl_loop::CtrlLoopConfig,
 ) -> Result<Option<CtrlLive>> {
     check_common(args)?;
-    if args.telemetry_every == 0 {
+    if args.telemetry_every == 0 && args.xcp.is_none() {
         return Ok(None);
     }
-    let shared = CtrlLiveShared::new(args.telemetry_every);
+    let xcp = match &args.xcp {
+        None => None,
+        Some(amb_xcp::Endpoint::Can(iface)) => {
+            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
+        }
+        Some(amb_xcp::Endpoint::Udp(addr)) => {
+            let desc = amb_hil::xcp::description(
+                ctrl.params(),
+                &rig.name,
+                rig.period_s(),
+                transport_of(*addr),
+            );
+            let x = amb_hil::xcp::XcpSlave::bind(*addr, &desc, ctrl.params())
+                .map_err(|e| LaunchError::io(format!("binding the XCP slave to udp:{addr}"), e))?;
+            eprintln!("amb-ctrl: XCP on udp:{}", x.local_addr());
+            Some(x)
+        }
+    };
+    let shared = CtrlLiveShared::with_xcp(args.telemetry_every, xcp.is_some());
     cfg.live = Some(shared.clone());
     Ok(Some(CtrlLive::start(
         CtrlLiveConfig {
@@ -206,7 +224,48 @@ pub fn start_ctrl(
             period_s: rig.period_s(),
         },
         shared,
+        xcp,
     )))
+}
+
+/// The A2L's transport for a slave on `addr` (an unspecified address is
+/// written as 127.0.0.1: the tool must be told the host's address).
+fn transport_of(addr: std::net::SocketAddr) -> amb_xcp::Transport {
+    let host = match addr.ip() {
+        std::net::IpAddr::V4(h) if !h.is_unspecified() => h,
+        _ => std::net::Ipv4Addr::LOCALHOST,
+    };
+    amb_xcp::Transport::Udp {
+        host,
+        port: addr.port(),
+    }
+}
+
+/// `amb a2l --rig R --ctrl C [--xcp udp:ADDR:PORT] [--rate HZ]`: the A2L
+/// of that controller served on `--xcp` (default `udp:127.0.0.1:5555`),
+/// from the same tables the running slave serves.
+pub fn a2l_of(args: &crate::args::CommonArgs) -> Result<String> {
+    let rig = crate::setup::load_rig(args)?;
+    let ctrl = crate::setup::load_ctrl(args, &rig)?;
+    a2l(&rig, ctrl.params(), args.xcp.as_ref())
+}
+
+/// The A2L of the controller of `rig` with `ctrl` served on `xcp`
+/// (default `udp:127.0.0.1:5555`).
+pub fn a2l(
+    rig: &RigParams,
+    ctrl: &amb_control::ControllerParams,
+    xcp: Option<&amb_xcp::Endpoint>,
+) -> Result<String> {
+    let addr = match xcp {
+        None => std::net::SocketAddr::from(([127, 0, 0, 1], 5555)),
+        Some(amb_xcp::Endpoint::Udp(a)) => *a,
+        Some(amb_xcp::Endpoint::Can(iface)) => {
+            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
+        }
+    };
+    let d = amb_hil::xcp::description(ctrl, &rig.name, rig.period_s(), transport_of(addr));
+    Ok(amb_xcp::a2l::write_a2l(&d))
 }
 
 /// The controller summary's `live` part.
@@ -218,6 +277,24 @@ pub fn ctrl_json(r: &CtrlLiveReport) -> Value {
         "retunes": r.retunes,
         "tune_refused": r.refused,
         "tap_error": r.tap_error,
+        "xcp": r.xcp.as_ref().map(|x| json!({
+            "endpoint": x.endpoint,
+            "commands": x.slave.commands,
+            "errors": x.slave.errors,
+            "writes": x.slave.writes,
+            "writes_refused": x.slave.writes_refused,
+            "daq_samples": x.slave.daq_samples,
+            "dtos": x.slave.dtos,
+            "read_failures": x.slave.read_failures,
+            "datagrams_in": x.eth.datagrams_in,
+            "datagrams_out": x.eth.datagrams_out,
+            "malformed": x.eth.malformed,
+            "masters_lost": x.eth.masters_lost,
+            "dto_bytes_dropped": x.eth.dto_bytes_dropped,
+            "records": x.records,
+            "records_dropped": x.records_dropped,
+        })),
+        "xcp_error": r.xcp_error,
     })
 }
 

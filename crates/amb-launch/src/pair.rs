@@ -154,6 +154,10 @@ pub fn child_args(c: &CommonArgs, mode: Option<Mode>, instance: &str) -> Vec<Str
         v.push("--rate".into());
         v.push(r.to_string());
     }
+    if let Some(x) = &c.xcp {
+        v.push("--xcp".into());
+        v.push(x.to_string());
+    }
     v
 }
 

@@ -69,6 +69,20 @@ enum Cmd {
     /// the file's ranges (refused: exit 2, nothing changed); --save FILE
     /// writes the live set as a controller file; alone, lists it.
     Tune(amb_cli::panel::TuneArgs),
+    /// The A2L (ASAM MCD-2 MC) of the controller's XCP slave for a rig,
+    /// controller file and --xcp endpoint: every measurement and
+    /// characteristic with address, type, unit and limits (for CANape,
+    /// INCA, pyxcp).
+    A2l(A2lArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct A2lArgs {
+    #[command(flatten)]
+    common: amb_launch::args::CommonArgs,
+    /// Write the A2L to this file (else stdout).
+    #[arg(long, short = 'o', value_name = "FILE.a2l")]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -177,6 +191,7 @@ fn main() -> ExitCode {
         Cmd::CanLoad(a) => return can_load(a),
         Cmd::Panel(a) => return amb_cli::panel::panel_main(&a),
         Cmd::Tune(a) => return amb_cli::panel::tune_main(&a),
+        Cmd::A2l(a) => a2l_cmd(a),
         Cmd::Motion(MotionCmd::Plan { sample }) => {
             use amb_motion::PlanCommandErrorKind as K;
             let mut input = String::new();
@@ -399,4 +414,16 @@ fn modal_cmd(a: ModalArgs) -> Result<()> {
         );
     });
     Ok(())
+}
+
+fn a2l_cmd(a: A2lArgs) -> Result<()> {
+    let text = amb_launch::live::a2l_of(&a.common)?;
+    match &a.out {
+        Some(p) => std::fs::write(p, text)
+            .map_err(|e| amb_launch::LaunchError::io(format!("writing {}", p.display()), e).into()),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
+    }
 }

@@ -1,0 +1,1495 @@
+//! The A2L (ASAM MCD-2 MC 1.71) the slave's [`Description`] stands for:
+//! what a measurement and calibration tool (CANape, INCA, pyxcp, ...)
+//! loads to know the slave's variables, parameters, DAQ events,
+//! calibration segment and transport.
+//!
+//! The layout follows the one Vector's XCPlite writes (`src/a2l_writer.c`):
+//! `MOD_COMMON` (Intel byte order, byte alignment), `MOD_PAR` with the `EPK`
+//! and the calibration `MEMORY_SEGMENT` (two pages: 0 the working page in
+//! RAM, 1 the read-only reference page), one module-level `IF_DATA XCP`
+//! (`PROTOCOL_LAYER`, `DAQ` with its `EVENT`s, `PAG`, then `XCP_ON_UDP_IP` or
+//! `XCP_ON_CAN`), and per `MEASUREMENT` an `IF_DATA XCP DAQ_EVENT
+//! FIXED_EVENT_LIST`. The standard XCP 1.4 A2ML is embedded, so a parser
+//! can check every `IF_DATA` against it.
+use std::collections::HashSet;
+use std::fmt::Write as _;
+
+use crate::desc::{Description, Event, Transport, XcpType};
+
+/// The XCP protocol layer and transport layer version the A2L declares
+/// (1.4).
+pub const XCP_VERSION: u16 = 0x0104;
+
+/// `MAX_DAQ` of the dynamic DAQ configuration: the number of DAQ lists a
+/// master may allocate. The DTO's identification field
+/// (`IDENTIFICATION_FIELD_TYPE_RELATIVE_BYTE`: ODT number byte, DAQ list
+/// number byte) cannot address more than 256.
+pub const MAX_DAQ: u16 = 256;
+
+/// Protocol timeouts T1..T7, ms, as XCPlite declares them: T1 (command
+/// response) 1 s, T2 2 s, the others unused.
+pub const TIMEOUTS_MS: [u16; 7] = [1000, 2000, 0, 0, 0, 0, 0];
+
+/// The optional commands (`OPTIONAL_CMD`) the slave implements, by their
+/// A2ML names. The mandatory ones (CONNECT, DISCONNECT, GET_STATUS, SYNCH)
+/// are not listed: the XCP A2ML has no names for them.
+pub const OPTIONAL_CMDS: &[&str] = &[
+    "GET_COMM_MODE_INFO",
+    "GET_ID",
+    "SET_MTA",
+    "UPLOAD",
+    "SHORT_UPLOAD",
+    "DOWNLOAD",
+    "SHORT_DOWNLOAD",
+    "SET_CAL_PAGE",
+    "GET_CAL_PAGE",
+    "GET_PAG_PROCESSOR_INFO",
+    "GET_SEGMENT_INFO",
+    "GET_PAGE_INFO",
+    "COPY_CAL_PAGE",
+    "SET_DAQ_PTR",
+    "WRITE_DAQ",
+    "SET_DAQ_LIST_MODE",
+    "GET_DAQ_LIST_MODE",
+    "START_STOP_DAQ_LIST",
+    "START_STOP_SYNCH",
+    "GET_DAQ_CLOCK",
+    "GET_DAQ_PROCESSOR_INFO",
+    "GET_DAQ_RESOLUTION_INFO",
+    "GET_DAQ_EVENT_INFO",
+    "FREE_DAQ",
+    "ALLOC_DAQ",
+    "ALLOC_ODT",
+    "ALLOC_ODT_ENTRY",
+];
+
+/// The name of the calibration segment's `MEMORY_SEGMENT`.
+pub const CAL_SEGMENT_NAME: &str = "calseg";
+
+/// The largest ODT entry, bytes (the A2L's `MAX_ODT_ENTRY_SIZE_DAQ`): what
+/// one DTO holds after its 2-byte identification field (ODT and DAQ list
+/// number), at most 255.
+pub fn max_odt_entry_size(d: &Description) -> u8 {
+    d.max_dto.saturating_sub(2).min(255) as u8
+}
+
+/// An event's cycle as the A2L's `EVENT` codes it: `(time cycle, time
+/// unit)`, the unit being the A2ML's code (3 = 1 µs, 4 = 10 µs, 5 = 100 µs,
+/// 6 = 1 ms, 7 = 10 ms, 8 = 100 ms, 9 = 1 s). `cycle_ns` is the cycle, ns;
+/// 0 (sporadic) gives `(0, 3)`. The coarsest unit that states the cycle
+/// exactly within a byte is chosen (100 µs is `(1, 5)`, 250 µs `(25, 4)`);
+/// a cycle no unit states exactly is rounded in the finest unit whose count
+/// fits (1.2345 ms is `(123, 4)`); above 255 s it is `(255, 9)`.
+pub fn time_cycle(cycle_ns: u64) -> (u8, u8) {
+    const UNITS: std::ops::RangeInclusive<u8> = 3..=9;
+    if cycle_ns == 0 {
+        return (0, 3);
+    }
+    let unit_ns = |u: u8| 10u64.pow(u32::from(u));
+    for u in UNITS.rev() {
+        let n = unit_ns(u);
+        if cycle_ns.is_multiple_of(n) && cycle_ns / n <= 255 {
+            return ((cycle_ns / n) as u8, u);
+        }
+    }
+    for u in UNITS {
+        let n = unit_ns(u);
+        let c = (cycle_ns + n / 2) / n;
+        if c <= 255 {
+            return (c.max(1) as u8, u);
+        }
+    }
+    (255, 9)
+}
+
+/// `s` as an A2L identifier: each character other than an ASCII letter,
+/// digit, `_`, `.`, `[` or `]` becomes `_`, and one that would start with a
+/// digit, `.`, `[` or `]` (or be empty) gets a leading `_`. So
+/// `axis.x1.kp_a_per_m` and `radial.filter[0].freq_hz` stay as they are,
+/// `1st-order` becomes `_1st_order`.
+pub fn a2l_ident(s: &str) -> String {
+    let mut out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '[' | ']') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+        out.insert(0, '_');
+    }
+    out
+}
+
+/// `s` as an A2L string literal, quotes included: `"` and `\` escaped, line
+/// breaks and tabs as `\n`, `\r`, `\t`, other control characters as spaces.
+fn quote(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            c if c.is_control() => out.push(' '),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// At most `max` bytes of `s`, cut at a character boundary.
+fn truncate(s: &str, max: usize) -> &str {
+    if s.len() <= max {
+        return s;
+    }
+    let mut end = max;
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    &s[..end]
+}
+
+/// A number as the A2L writes it: integers plainly, other values in the
+/// shortest form that reads back to the same f64.
+fn num(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-4..1e16).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The physical range a type holds (the identity conversion's range).
+fn type_range(ty: XcpType) -> (f64, f64) {
+    match ty {
+        XcpType::U8 => (0.0, u8::MAX as f64),
+        XcpType::I8 => (i8::MIN as f64, i8::MAX as f64),
+        XcpType::U16 => (0.0, u16::MAX as f64),
+        XcpType::I16 => (i16::MIN as f64, i16::MAX as f64),
+        XcpType::U32 => (0.0, u32::MAX as f64),
+        XcpType::I32 => (i32::MIN as f64, i32::MAX as f64),
+        XcpType::U64 => (0.0, u64::MAX as f64),
+        XcpType::I64 => (i64::MIN as f64, i64::MAX as f64),
+        XcpType::F32 => (f32::MIN as f64, f32::MAX as f64),
+        XcpType::F64 => (f64::MIN, f64::MAX),
+    }
+}
+
+/// `min..=max` clamped to what `ty` holds (a NaN limit becomes the type's
+/// own), so that the A2L's limits never exceed the datatype's range.
+fn limits(ty: XcpType, min: f64, max: f64) -> (f64, f64) {
+    let (lo, hi) = type_range(ty);
+    let lo_v = if min.is_nan() { lo } else { min.clamp(lo, hi) };
+    let hi_v = if max.is_nan() { hi } else { max.clamp(lo, hi) };
+    (lo_v, hi_v.max(lo_v))
+}
+
+fn is_float(ty: XcpType) -> bool {
+    matches!(ty, XcpType::F32 | XcpType::F64)
+}
+
+/// Identifiers handed out so far in one A2L namespace; a name already
+/// taken gets `_2`, `_3`, ... appended.
+#[derive(Default)]
+struct Names(HashSet<String>);
+
+impl Names {
+    fn take(&mut self, wanted: &str) -> String {
+        let base = a2l_ident(wanted);
+        let mut name = base.clone();
+        let mut n = 2;
+        while !self.0.insert(name.clone()) {
+            name = format!("{base}_{n}");
+            n += 1;
+        }
+        name
+    }
+}
+
+/// The conversion method of a (unit, float) pair: its name, e.g.
+/// `CM.f.um` for a float in `µm`, `CM.i.none` for an integer count.
+fn compu_name(unit: &str, float: bool) -> String {
+    let spelled = unit
+        .replace(['µ', 'μ'], "u")
+        .replace('°', "deg")
+        .replace('%', "pct")
+        .replace('Ω', "Ohm");
+    let u = if unit.is_empty() {
+        "none".to_string()
+    } else {
+        a2l_ident(&spelled).trim_start_matches('_').to_string()
+    };
+    let u = if u.is_empty() { "x".to_string() } else { u };
+    format!("CM.{}.{}", if float { "f" } else { "i" }, u)
+}
+
+/// The `RECORD_LAYOUT` of a scalar characteristic of type `ty`.
+fn record_layout_name(ty: XcpType) -> String {
+    format!("RL.VALUE.{}", ty.a2l_name())
+}
+
+/// The complete A2L (ASAM MCD-2 MC 1.71) of `d`, as text.
+///
+/// - `PROJECT` and `MODULE` are named after `d.module`, `HEADER` carries
+///   `d.ident` as `VERSION` and `d.module` as `PROJECT_NO`, `MOD_PAR` has
+///   `EPK "<d.ident>"` (no `ADDR_EPK`: the EPK is not in the slave's memory);
+/// - the calibration segment is `MEMORY_SEGMENT calseg` (`DATA FLASH
+///   INTERN`, `d.cal_segment`'s address and size, bytes) with XCP segment
+///   0, page 0 the writable working page and page 1 the read-only
+///   reference page;
+/// - one `COMPU_METHOD` (`RAT_FUNC`, the identity, with the unit) per
+///   distinct unit and kind (integer `%.0`, float `%.6`), one
+///   `RECORD_LAYOUT` (`FNC_VALUES 1 <type> ROW_DIR DIRECT`) per type the
+///   characteristics use;
+/// - each measurement a `MEASUREMENT` (address extension 0) bound by
+///   `DAQ_EVENT FIXED_EVENT_LIST` to its event, if `d.events` has that
+///   channel; each characteristic a `CHARACTERISTIC ... VALUE`; limits are
+///   clamped to the type's range; both listed in a `GROUP`;
+/// - names are made valid identifiers by [`a2l_ident`] and made unique
+///   (measurements and characteristics share one namespace) by `_2`,
+///   `_3`, ...; event names are cut to 100 bytes, short names to 8;
+/// - the events' cycles are coded by [`time_cycle`]; DAQ timestamps are
+///   4 bytes of 1 µs.
+///
+/// The text is UTF-8; when it holds anything but ASCII (a unit `µm`,
+/// `°C`) it starts with a byte order mark (U+FEFF), as ASAM MCD-2 MC 1.7
+/// allows and Windows tools need to read it as UTF-8 rather than Latin-1.
+pub fn write_a2l(d: &Description) -> String {
+    let mut o = String::with_capacity(64 * 1024);
+    let module = a2l_ident(&d.module);
+
+    // `write!` to a String cannot fail.
+    let _ = writeln!(o, "ASAP2_VERSION 1 71");
+    let _ = writeln!(o, "/begin PROJECT {module} {}", quote(&d.comment));
+    let _ = writeln!(
+        o,
+        "  /begin HEADER {} VERSION {} PROJECT_NO {module} /end HEADER",
+        quote(&d.comment),
+        quote(&d.ident)
+    );
+    let _ = writeln!(o, "\n/begin MODULE {module} {}\n", quote(&d.comment));
+    o.push_str(XCP_AML);
+    o.push('\n');
+    write_mod_common(&mut o);
+    write_mod_par(&mut o, d);
+    write_if_data(&mut o, d);
+
+    // Conversions: one per distinct (unit, float) pair, in first-use order.
+    let mut compu_seen = HashSet::new();
+    let units = d
+        .measurements
+        .iter()
+        .map(|m| (m.unit.as_str(), is_float(m.ty)))
+        .chain(
+            d.characteristics
+                .iter()
+                .map(|c| (c.unit.as_str(), is_float(c.ty))),
+        );
+    let mut compu_names = Names::default();
+    let mut compu = Vec::new();
+    for (unit, float) in units {
+        if compu_seen.insert((unit, float)) {
+            let name = compu_names.take(&compu_name(unit, float));
+            compu.push(((unit, float), name));
+        }
+    }
+    let compu_of = |unit: &str, float: bool| -> &str {
+        compu
+            .iter()
+            .find(|(k, _)| *k == (unit, float))
+            .map(|(_, n)| n.as_str())
+            .unwrap_or("NO_COMPU_METHOD")
+    };
+    o.push('\n');
+    for ((unit, float), name) in &compu {
+        let _ = writeln!(
+            o,
+            "/begin COMPU_METHOD {name} {} RAT_FUNC {} {} COEFFS 0 1 0 0 0 1 /end COMPU_METHOD",
+            quote(&format!(
+                "identity, {}",
+                if unit.is_empty() { "no unit" } else { unit }
+            )),
+            quote(if *float { "%.6" } else { "%.0" }),
+            quote(unit)
+        );
+    }
+
+    // Record layouts: one per type the characteristics use.
+    let mut layouts = Vec::new();
+    for c in &d.characteristics {
+        if !layouts.contains(&c.ty) {
+            layouts.push(c.ty);
+        }
+    }
+    o.push('\n');
+    for ty in &layouts {
+        let _ = writeln!(
+            o,
+            "/begin RECORD_LAYOUT {} FNC_VALUES 1 {} ROW_DIR DIRECT /end RECORD_LAYOUT",
+            record_layout_name(*ty),
+            ty.a2l_name()
+        );
+    }
+
+    // Measurements and characteristics share one namespace.
+    let mut names = Names::default();
+    let mut meas_names = Vec::new();
+    o.push('\n');
+    for m in &d.measurements {
+        let name = names.take(&m.name);
+        let (lo, hi) = limits(m.ty, m.min, m.max);
+        let _ = write!(
+            o,
+            "/begin MEASUREMENT {name} {} {} {} 0 0 {} {} ECU_ADDRESS 0x{:X}",
+            quote(&m.comment),
+            m.ty.a2l_name(),
+            compu_of(&m.unit, is_float(m.ty)),
+            num(lo),
+            num(hi),
+            m.address
+        );
+        if d.events.iter().any(|e| e.channel == m.event) {
+            let _ = write!(
+                o,
+                " /begin IF_DATA XCP /begin DAQ_EVENT FIXED_EVENT_LIST EVENT 0x{:X} /end DAQ_EVENT /end IF_DATA",
+                m.event
+            );
+        }
+        let _ = writeln!(o, " /end MEASUREMENT");
+        meas_names.push(name);
+    }
+    let mut char_names = Vec::new();
+    o.push('\n');
+    for c in &d.characteristics {
+        let name = names.take(&c.name);
+        let (lo, hi) = limits(c.ty, c.min, c.max);
+        let _ = writeln!(
+            o,
+            "/begin CHARACTERISTIC {name} {} VALUE 0x{:X} {} 0 {} {} {} /end CHARACTERISTIC",
+            quote(&c.comment),
+            c.address,
+            record_layout_name(c.ty),
+            compu_of(&c.unit, is_float(c.ty)),
+            num(lo),
+            num(hi)
+        );
+        char_names.push(name);
+    }
+
+    o.push('\n');
+    if !meas_names.is_empty() {
+        let _ = writeln!(
+            o,
+            "/begin GROUP Measurements \"measured variables\" ROOT /begin REF_MEASUREMENT {} /end REF_MEASUREMENT /end GROUP",
+            meas_names.join(" ")
+        );
+    }
+    if !char_names.is_empty() {
+        let _ = writeln!(
+            o,
+            "/begin GROUP Characteristics \"calibration parameters\" ROOT /begin REF_CHARACTERISTIC {} /end REF_CHARACTERISTIC /end GROUP",
+            char_names.join(" ")
+        );
+    }
+
+    let _ = writeln!(o, "\n/end MODULE\n/end PROJECT");
+    if o.is_ascii() {
+        o
+    } else {
+        let mut bom = String::with_capacity(o.len() + 3);
+        bom.push('\u{FEFF}');
+        bom.push_str(&o);
+        bom
+    }
+}
+
+fn write_mod_common(o: &mut String) {
+    o.push_str(
+        "/begin MOD_COMMON \"\"\n  BYTE_ORDER MSB_LAST\n  ALIGNMENT_BYTE 1\n  ALIGNMENT_WORD 1\n  \
+         ALIGNMENT_LONG 1\n  ALIGNMENT_FLOAT16_IEEE 1\n  ALIGNMENT_FLOAT32_IEEE 1\n  \
+         ALIGNMENT_FLOAT64_IEEE 1\n  ALIGNMENT_INT64 1\n/end MOD_COMMON\n\n",
+    );
+}
+
+fn write_mod_par(o: &mut String, d: &Description) {
+    let _ = writeln!(o, "/begin MOD_PAR {}", quote(&d.comment));
+    let _ = writeln!(o, "  EPK {}", quote(&d.ident));
+    let _ = writeln!(
+        o,
+        "  /begin MEMORY_SEGMENT {CAL_SEGMENT_NAME} \"calibration parameters\" DATA FLASH INTERN 0x{:X} 0x{:X} -1 -1 -1 -1 -1",
+        d.cal_segment.address, d.cal_segment.size
+    );
+    o.push_str(
+        "    /begin IF_DATA XCP\n      /begin SEGMENT 0 2 0 0 0\n        \
+         /begin PAGE 0 ECU_ACCESS_DONT_CARE XCP_READ_ACCESS_DONT_CARE XCP_WRITE_ACCESS_DONT_CARE /end PAGE\n        \
+         /begin PAGE 1 ECU_ACCESS_DONT_CARE XCP_READ_ACCESS_DONT_CARE XCP_WRITE_ACCESS_NOT_ALLOWED /end PAGE\n      \
+         /end SEGMENT\n    /end IF_DATA\n  /end MEMORY_SEGMENT\n/end MOD_PAR\n\n",
+    );
+}
+
+fn write_event(o: &mut String, e: &Event) {
+    let (cycle, unit) = time_cycle(e.cycle_ns);
+    let _ = writeln!(
+        o,
+        "    /begin EVENT {} {} 0x{:X} DAQ 0xFF {cycle} {unit} 0 /end EVENT",
+        quote(truncate(&e.name, 100)),
+        quote(truncate(&e.short_name, 8)),
+        e.channel
+    );
+}
+
+fn write_if_data(o: &mut String, d: &Description) {
+    let t = TIMEOUTS_MS.map(|t| t.to_string()).join(" ");
+    let _ = writeln!(o, "/begin IF_DATA XCP");
+    let _ = writeln!(o, "  /begin PROTOCOL_LAYER");
+    let _ = writeln!(
+        o,
+        "    0x{XCP_VERSION:04X} {t} {} {} BYTE_ORDER_MSB_LAST ADDRESS_GRANULARITY_BYTE",
+        d.max_cto, d.max_dto
+    );
+    for c in OPTIONAL_CMDS {
+        let _ = writeln!(o, "    OPTIONAL_CMD {c}");
+    }
+    let _ = writeln!(o, "  /end PROTOCOL_LAYER");
+    let _ = writeln!(o, "  /begin DAQ");
+    let _ = writeln!(
+        o,
+        "    DYNAMIC {MAX_DAQ} {} 0 OPTIMISATION_TYPE_DEFAULT ADDRESS_EXTENSION_FREE IDENTIFICATION_FIELD_TYPE_RELATIVE_BYTE GRANULARITY_ODT_ENTRY_SIZE_DAQ_BYTE 0x{:X} NO_OVERLOAD_INDICATION",
+        d.events.len().min(u16::MAX as usize),
+        max_odt_entry_size(d)
+    );
+    let _ = writeln!(
+        o,
+        "    /begin TIMESTAMP_SUPPORTED 0x1 SIZE_DWORD UNIT_1US TIMESTAMP_FIXED /end TIMESTAMP_SUPPORTED"
+    );
+    for e in &d.events {
+        write_event(o, e);
+    }
+    let _ = writeln!(o, "  /end DAQ");
+    let _ = writeln!(o, "  /begin PAG 1 /end PAG");
+    match &d.transport {
+        Transport::Udp { host, port } => {
+            let _ = writeln!(
+                o,
+                "  /begin XCP_ON_UDP_IP\n    0x{XCP_VERSION:04X} {port} ADDRESS \"{host}\"\n  /end XCP_ON_UDP_IP"
+            );
+        }
+        Transport::Can {
+            cmd_id,
+            resp_id,
+            baudrate,
+            fd,
+            ..
+        } => {
+            let _ = writeln!(o, "  /begin XCP_ON_CAN");
+            let _ = writeln!(o, "    0x{XCP_VERSION:04X}");
+            let _ = writeln!(o, "    CAN_ID_MASTER 0x{cmd_id:X}");
+            let _ = writeln!(o, "    CAN_ID_SLAVE 0x{resp_id:X}");
+            let _ = writeln!(o, "    BAUDRATE {baudrate}");
+            if *fd {
+                let _ = writeln!(o, "    /begin CAN_FD MAX_DLC 64 /end CAN_FD");
+            }
+            let _ = writeln!(o, "  /end XCP_ON_CAN");
+        }
+    }
+    let _ = writeln!(o, "/end IF_DATA\n");
+}
+
+/// The ASAM XCP 1.4 A2ML (`XCP_104.aml` as Vector's XCPlite ships it, MIT
+/// licensed, Copyright (c) 2022 Vector Informatik GmbH; comments removed):
+/// the grammar of every `IF_DATA XCP` above.
+const XCP_AML: &str = r#"/begin A2ML
+struct Protocol_Layer {
+  uint;
+  uint;
+  uint;
+  uint;
+  uint;
+  uint;
+  uint;
+  uint;
+  uchar;
+  uint;
+  enum {
+    "BYTE_ORDER_MSB_LAST"  = 0,
+    "BYTE_ORDER_MSB_FIRST" = 1
+  };
+  enum {
+    "ADDRESS_GRANULARITY_BYTE"    = 1,
+    "ADDRESS_GRANULARITY_WORD"    = 2,
+    "ADDRESS_GRANULARITY_DWORD"   = 4
+  };
+  taggedstruct {
+    ("OPTIONAL_CMD" enum {
+      "GET_COMM_MODE_INFO"               = 0xFB,
+      "GET_ID"                           = 0xFA,
+      "SET_REQUEST"                      = 0xF9,
+      "GET_SEED"                         = 0xF8,
+      "UNLOCK"                           = 0xF7,
+      "SET_MTA"                          = 0xF6,
+      "UPLOAD"                           = 0xF5,
+      "SHORT_UPLOAD"                     = 0xF4,
+      "BUILD_CHECKSUM"                   = 0xF3,
+      "TRANSPORT_LAYER_CMD"              = 0xF2,
+      "USER_CMD"                         = 0xF1,
+      "DOWNLOAD"                         = 0xF0,
+      "DOWNLOAD_NEXT"                    = 0xEF,
+      "DOWNLOAD_MAX"                     = 0xEE,
+      "SHORT_DOWNLOAD"                   = 0xED,
+      "MODIFY_BITS"                      = 0xEC,
+      "SET_CAL_PAGE"                     = 0xEB,
+      "GET_CAL_PAGE"                     = 0xEA,
+      "GET_PAG_PROCESSOR_INFO"           = 0xE9,
+      "GET_SEGMENT_INFO"                 = 0xE8,
+      "GET_PAGE_INFO"                    = 0xE7,
+      "SET_SEGMENT_MODE"                 = 0xE6,
+      "GET_SEGMENT_MODE"                 = 0xE5,
+      "COPY_CAL_PAGE"                    = 0xE4,
+      "CLEAR_DAQ_LIST"                   = 0xE3,
+      "SET_DAQ_PTR"                      = 0xE2,
+      "WRITE_DAQ"                        = 0xE1,
+      "SET_DAQ_LIST_MODE"                = 0xE0,
+      "GET_DAQ_LIST_MODE"                = 0xDF,
+      "START_STOP_DAQ_LIST"              = 0xDE,
+      "START_STOP_SYNCH"                 = 0xDD,
+      "GET_DAQ_CLOCK"                    = 0xDC,
+      "READ_DAQ"                         = 0xDB,
+      "GET_DAQ_PROCESSOR_INFO"           = 0xDA,
+      "GET_DAQ_RESOLUTION_INFO"          = 0xD9,
+      "GET_DAQ_LIST_INFO"                = 0xD8,
+      "GET_DAQ_EVENT_INFO"               = 0xD7,
+      "FREE_DAQ"                         = 0xD6,
+      "ALLOC_DAQ"                        = 0xD5,
+      "ALLOC_ODT"                        = 0xD4,
+      "ALLOC_ODT_ENTRY"                  = 0xD3,
+      "PROGRAM_START"                    = 0xD2,
+      "PROGRAM_CLEAR"                    = 0xD1,
+      "PROGRAM"                          = 0xD0,
+      "PROGRAM_RESET"                    = 0xCF,
+      "GET_PGM_PROCESSOR_INFO"           = 0xCE,
+      "GET_SECTOR_INFO"                  = 0xCD,
+      "PROGRAM_PREPARE"                  = 0xCC,
+      "PROGRAM_FORMAT"                   = 0xCB,
+      "PROGRAM_NEXT"                     = 0xCA,
+      "PROGRAM_MAX"                      = 0xC9,
+      "PROGRAM_VERIFY"                   = 0xC8,
+      "WRITE_DAQ_MULTIPLE"               = 0xC7,
+      "TIME_CORRELATION_PROPERTIES"      = 0xC6,
+      "DTO_CTR_PROPERTIES"               = 0xC5
+    })*;
+    ("OPTIONAL_LEVEL1_CMD" enum {
+      "GET_VERSION"                      = 0x00,
+      "SET_DAQ_PACKED_MODE"              = 0x01,
+      "GET_DAQ_PACKED_MODE"              = 0x02,
+      "SW_DBG_COMMAND_SPACE"             = 0xFC,
+      "POD_COMMAND_SPACE"                = 0xFD
+    })*;
+    "COMMUNICATION_MODE_SUPPORTED" taggedunion {
+      "BLOCK" taggedstruct {
+        "SLAVE";
+        "MASTER" struct {
+          uchar;
+          uchar;
+        };
+      };
+      "INTERLEAVED" uchar;
+    };
+    "SEED_AND_KEY_EXTERNAL_FUNCTION" char[256];
+    "MAX_DTO_STIM" uint;
+    block "ECU_STATES" taggedstruct{
+      (block "STATE" struct{
+        uchar;
+        char[100];
+        taggedstruct {
+          "ECU_SWITCHED_TO_DEFAULT_PAGE";
+        };
+        enum {
+          "NOT_ACTIVE" = 0,
+          "ACTIVE" = 1,
+          "GETTER_ONLY" = 2
+        };
+        enum {
+          "NOT_ACTIVE" = 0,
+          "ACTIVE" = 1
+        };
+        enum {
+          "NOT_ACTIVE" = 0,
+          "ACTIVE" = 1
+        };
+        enum {
+          "NOT_ACTIVE" = 0,
+          "ACTIVE" = 1
+        };
+        taggedstruct {
+          (block "MEMORY_ACCESS" struct{
+            uchar;
+            uchar;
+            enum {
+              "READ_ACCESS_NOT_ALLOWED" = 0,
+              "READ_ACCESS_ALLOWED" = 1
+            };
+            enum {
+              "WRITE_ACCESS_NOT_ALLOWED" = 0,
+              "WRITE_ACCESS_ALLOWED" = 1
+            };
+          })*;
+        };
+      })*;
+    };
+  };
+};
+struct Daq {
+  enum {
+    "STATIC"  = 0,
+    "DYNAMIC" = 1
+  };
+  uint;
+  uint;
+  uchar;
+  enum {
+    "OPTIMISATION_TYPE_DEFAULT"            = 0,
+    "OPTIMISATION_TYPE_ODT_TYPE_16"        = 1,
+    "OPTIMISATION_TYPE_ODT_TYPE_32"        = 2,
+    "OPTIMISATION_TYPE_ODT_TYPE_64"        = 3,
+    "OPTIMISATION_TYPE_ODT_TYPE_ALIGNMENT" = 4,
+    "OPTIMISATION_TYPE_MAX_ENTRY_SIZE"     = 5
+  };
+  enum {
+    "ADDRESS_EXTENSION_FREE" = 0,
+    "ADDRESS_EXTENSION_ODT"  = 1,
+    "ADDRESS_EXTENSION_DAQ"  = 3
+  };
+  enum {
+    "IDENTIFICATION_FIELD_TYPE_ABSOLUTE"              = 0,
+    "IDENTIFICATION_FIELD_TYPE_RELATIVE_BYTE"         = 1,
+    "IDENTIFICATION_FIELD_TYPE_RELATIVE_WORD"         = 2,
+    "IDENTIFICATION_FIELD_TYPE_RELATIVE_WORD_ALIGNED" = 3
+  };
+  enum {
+    "GRANULARITY_ODT_ENTRY_SIZE_DAQ_BYTE"    = 1,
+    "GRANULARITY_ODT_ENTRY_SIZE_DAQ_WORD"    = 2,
+    "GRANULARITY_ODT_ENTRY_SIZE_DAQ_DWORD"   = 4,
+    "GRANULARITY_ODT_ENTRY_SIZE_DAQ_DLONG"   = 8
+  };
+  uchar;
+  enum {
+    "NO_OVERLOAD_INDICATION"    = 0,
+    "OVERLOAD_INDICATION_PID"   = 1,
+    "OVERLOAD_INDICATION_EVENT" = 2
+  };
+  taggedstruct {
+    "DAQ_ALTERNATING_SUPPORTED" uint;
+    "PRESCALER_SUPPORTED";
+    "RESUME_SUPPORTED";
+    "STORE_DAQ_SUPPORTED";
+    "DTO_CTR_FIELD_SUPPORTED";
+    "OPTIMISATION_TYPE_ODT_STRICT";
+    block "STIM" struct {
+      enum {
+        "GRANULARITY_ODT_ENTRY_SIZE_STIM_BYTE"   = 1,
+        "GRANULARITY_ODT_ENTRY_SIZE_STIM_WORD"   = 2,
+        "GRANULARITY_ODT_ENTRY_SIZE_STIM_DWORD"  = 4,
+        "GRANULARITY_ODT_ENTRY_SIZE_STIM_DLONG"  = 8
+      };
+      uchar;
+      taggedstruct {
+        "BIT_STIM_SUPPORTED";
+        "MIN_ST_STIM" uchar;
+      };
+    };
+    block "TIMESTAMP_SUPPORTED" struct {
+      uint;
+      enum {
+        "NO_TIME_STAMP" = 0,
+        "SIZE_BYTE"     = 1,
+        "SIZE_WORD"     = 2,
+        "SIZE_DWORD"    = 4
+      };
+      enum {
+        "UNIT_1NS"   = 0,
+        "UNIT_10NS"  = 1,
+        "UNIT_100NS" = 2,
+        "UNIT_1US"   = 3,
+        "UNIT_10US"  = 4,
+        "UNIT_100US" = 5,
+        "UNIT_1MS"   = 6,
+        "UNIT_10MS"  = 7,
+        "UNIT_100MS" = 8,
+        "UNIT_1S"    = 9,
+        "UNIT_1PS"   = 10,
+        "UNIT_10PS"  = 11,
+        "UNIT_100PS" = 12
+      };
+      taggedstruct {
+        "TIMESTAMP_FIXED";
+      };
+    };
+    "PID_OFF_SUPPORTED";
+    "MAX_DAQ_TOTAL" uint;
+    "MAX_ODT_TOTAL" uint;
+    "MAX_ODT_DAQ_TOTAL" uint;
+    "MAX_ODT_STIM_TOTAL" uint;
+    "MAX_ODT_ENTRIES_TOTAL" uint;
+    "MAX_ODT_ENTRIES_DAQ_TOTAL" uint;
+    "MAX_ODT_ENTRIES_STIM_TOTAL" uint;
+    "CPU_LOAD_MAX_TOTAL" float;
+    "CORE_LOAD_MAX_TOTAL" float;
+    (block "CORE_LOAD_MAX" struct {
+      uint;
+      float;
+    })*;
+    block "DAQ_MEMORY_CONSUMPTION" struct {
+      ulong;
+      uint;
+      uint;
+      uint;
+      uint;
+      uint;
+      taggedstruct {
+        block "BUFFER_RESERVE" struct {
+          uchar;
+          uchar;
+        };
+      };
+    };
+    (block "DAQ_LIST" struct {
+      uint;
+      taggedstruct {
+        "DAQ_LIST_TYPE" enum {
+          "DAQ"      = 1,
+          "STIM"     = 2,
+          "DAQ_STIM" = 3
+        };
+        "MAX_ODT"         uchar;
+        "MAX_ODT_ENTRIES" uchar;
+        "FIRST_PID" uchar;
+        "EVENT_FIXED" uint;
+        "DAQ_PACKED_MODE_SUPPORTED";
+        block "PREDEFINED" taggedstruct {
+          (block "ODT" struct {
+            uchar;
+            taggedstruct {
+              ("ODT_ENTRY" struct {
+                uchar;
+                ulong;
+                uchar;
+                uchar;
+                uchar;
+              })*;
+            };
+          })*;
+        };
+      };
+    })*;
+    (block "EVENT" struct {
+      char[101];
+      char[9];
+      uint;
+      enum {
+        "DAQ"      = 1,
+        "STIM"     = 2,
+        "DAQ_STIM" = 3
+      };
+      uchar;
+      uchar;
+      uchar;
+      uchar;
+      taggedstruct {
+        "COMPLEMENTARY_BYPASS_EVENT_CHANNEL_NUMBER" uint;
+        "CONSISTENCY" enum {
+          "DAQ"   = 0,
+          "EVENT" = 1,
+          "ODT"   = 2,
+          "NONE"  = 3
+        };
+        "EVENT_COUNTER_PRESENT";
+        "RELATED_EVENT_CHANNEL_NUMBER" uint;
+        "RELATED_EVENT_CHANNEL_NUMBER_FIXED";
+        "DTO_CTR_DAQ_MODE" enum {
+          "INSERT_COUNTER" = 0,
+          "INSERT_STIM_COUNTER_COPY" = 1
+        };
+        "DTO_CTR_DAQ_MODE_FIXED";
+        "DTO_CTR_STIM_MODE" enum {
+          "DO_NOT_CHECK_COUNTER" = 0,
+          "CHECK_COUNTER" = 1
+        };
+        "DTO_CTR_STIM_MODE_FIXED";
+        "STIM_DTO_CTR_COPY_PRESENT";
+        block "DAQ_PACKED_MODE" struct {
+          enum {
+            "ELEMENT_GROUPED" = 1,
+            "EVENT_GROUPED"   = 2
+          };
+          enum {
+            "STS_LAST"      = 0,
+            "STS_FIRST"     = 1
+          };
+          enum {
+            "OPTIONAL"      = 0,
+            "MANDATORY"     = 1
+          };
+          uint;
+          taggedstruct {
+            ("ALT_SAMPLE_COUNT" uint)*;
+          };
+        };
+        block "MIN_CYCLE_TIME" struct {
+          uchar;
+          uchar;
+        };
+        block "BUFFER_RESERVE_EVENT" struct {
+          uchar;
+          uchar;
+        };
+        "CPU_LOAD_MAX" float;
+        block "CPU_LOAD_CONSUMPTION_DAQ" struct {
+          float;
+          float;
+          float;
+          taggedstruct {
+            (block "ODT_ENTRY_SIZE_FACTOR_TABLE" struct{
+              uint;
+              float;
+            })*;
+            block "CORE_LOAD_EP" struct {
+              uint;
+              float;
+            };
+          };
+        };
+        block "CPU_LOAD_CONSUMPTION_STIM" struct {
+          float;
+          float;
+          float;
+          taggedstruct {
+            (block "ODT_ENTRY_SIZE_FACTOR_TABLE" struct{
+              uint;
+              float;
+            })*;
+            block "CORE_LOAD_EP" struct {
+              uint;
+              float;
+            };
+          };
+        };
+        block "CPU_LOAD_CONSUMPTION_QUEUE" struct {
+          float;
+          float;
+          taggedstruct {
+            block "CORE_LOAD_EP" struct {
+              uint;
+              float;
+            };
+          };
+        };
+        block "CPU_LOAD_CONSUMPTION_QUEUE_STIM" struct {
+          float;
+          float;
+          taggedstruct {
+            block "CORE_LOAD_EP" struct {
+              uint;
+              float;
+            };
+          };
+        };
+      };
+    })*;
+  };
+};
+taggedunion Daq_Event {
+  "FIXED_EVENT_LIST" taggedstruct {
+    ("EVENT" uint)*;
+  };
+  "VARIABLE" taggedstruct {
+    block "AVAILABLE_EVENT_LIST" taggedstruct {
+      ("EVENT" uint)*;
+    };
+    block "DEFAULT_EVENT_LIST" taggedstruct {
+      ("EVENT" uint)*;
+    };
+    block "CONSISTENCY_EVENT_LIST" taggedstruct {
+      ("EVENT" uint)*;
+    };
+  };
+};
+struct Pag {
+  uchar;
+  taggedstruct {
+    "FREEZE_SUPPORTED";
+  };
+};
+struct Pgm {
+  enum {
+    "PGM_MODE_ABSOLUTE"                = 1,
+    "PGM_MODE_FUNCTIONAL"              = 2,
+    "PGM_MODE_ABSOLUTE_AND_FUNCTIONAL" = 3
+  };
+  uchar;
+  uchar;
+  taggedstruct {
+    (block "SECTOR" struct {
+      char[101];
+      uchar;
+      ulong;
+      ulong;
+      uchar;
+      uchar;
+      uchar;
+    })*;
+    "COMMUNICATION_MODE_SUPPORTED" taggedunion {
+      "BLOCK" taggedstruct {
+        "SLAVE";
+        "MASTER" struct {
+          uchar;
+          uchar;
+        };
+      };
+      "INTERLEAVED" uchar;
+    };
+  };
+};
+struct Segment {
+  uchar;
+  uchar;
+  uchar;
+  uchar;
+  uchar;
+  taggedstruct {
+    block "CHECKSUM" struct {
+      enum {
+        "XCP_ADD_11"       =   1,
+        "XCP_ADD_12"       =   2,
+        "XCP_ADD_14"       =   3,
+        "XCP_ADD_22"       =   4,
+        "XCP_ADD_24"       =   5,
+        "XCP_ADD_44"       =   6,
+        "XCP_CRC_16"       =   7,
+        "XCP_CRC_16_CITT"  =   8,
+        "XCP_CRC_32"       =   9,
+        "XCP_USER_DEFINED" = 255
+      };
+      taggedstruct {
+        "MAX_BLOCK_SIZE" ulong;
+        "EXTERNAL_FUNCTION" char[256];
+        "MTA_BLOCK_SIZE_ALIGN" uint;
+      };
+    };
+    "DEFAULT_PAGE_NUMBER" uchar;
+    (block "PAGE" struct {
+      uchar;
+      enum {
+        "ECU_ACCESS_NOT_ALLOWED"      = 0,
+        "ECU_ACCESS_WITHOUT_XCP_ONLY" = 1,
+        "ECU_ACCESS_WITH_XCP_ONLY"    = 2,
+        "ECU_ACCESS_DONT_CARE"        = 3
+      };
+      enum {
+        "XCP_READ_ACCESS_NOT_ALLOWED"      = 0,
+        "XCP_READ_ACCESS_WITHOUT_ECU_ONLY" = 1,
+        "XCP_READ_ACCESS_WITH_ECU_ONLY"    = 2,
+        "XCP_READ_ACCESS_DONT_CARE"        = 3
+      };
+      enum {
+        "XCP_WRITE_ACCESS_NOT_ALLOWED"      = 0,
+        "XCP_WRITE_ACCESS_WITHOUT_ECU_ONLY" = 1,
+        "XCP_WRITE_ACCESS_WITH_ECU_ONLY"    = 2,
+        "XCP_WRITE_ACCESS_DONT_CARE"        = 3
+      };
+      taggedstruct {
+        "INIT_SEGMENT" uchar;
+      };
+    })*;
+    (block "ADDRESS_MAPPING" struct {
+      ulong;
+      ulong;
+      ulong;
+    })*;
+    "PGM_VERIFY" ulong;
+  };
+};
+taggedstruct Time_Correlation {
+  "DAQ_TIMESTAMPS_RELATE_TO" enum {
+    "XCP_SLAVE_CLOCK"           = 0,
+    "ECU_CLOCK"                 = 1
+  };
+  (block "CLOCK" struct {
+    char;
+    char;
+    char;
+    char;
+    char;
+    char;
+    char;
+    char;
+    enum {
+      "XCP_SLAVE_CLOCK"             = 0,
+      "ECU_CLOCK"                   = 1,
+      "XCP_SLAVE_GRANDMASTER_CLOCK" = 2,
+      "ECU_GRANDMASTER_CLOCK"       = 3
+    };
+    enum {
+      "RANDOMLY_READABLE" = 0,
+      "LIMITED_READABLE"  = 1,
+      "NOT_READABLE"      = 2
+    };
+    enum {
+      "SYN_UNSUPPORTED"      = 0,
+      "SYNCHRONIZATION_ONLY" = 1,
+      "SYNTONIZATION_ONLY"   = 2,
+      "SYN_ALL"              = 3
+    };
+    uchar;
+    taggedstruct {
+      block "TIMESTAMP_CHARACTERIZATION" struct {
+        uint;
+        enum {
+          "UNIT_1NS"   = 0,
+          "UNIT_10NS"  = 1,
+          "UNIT_100NS" = 2,
+          "UNIT_1US"   = 3,
+          "UNIT_10US"  = 4,
+          "UNIT_100US" = 5,
+          "UNIT_1MS"   = 6,
+          "UNIT_10MS"  = 7,
+          "UNIT_100MS" = 8,
+          "UNIT_1S"    = 9,
+          "UNIT_1PS"   = 10,
+          "UNIT_10PS"  = 11,
+          "UNIT_100PS" = 12
+        };
+        enum {
+          "SIZE_FOUR_BYTE"  = 4,
+          "SIZE_EIGHT_BYTE" = 8
+        };
+      };
+    };
+    uint64;
+    enum {
+      "ATOMIC_TIME"                = 0,
+      "UNIVERSAL_COORDINATED_TIME" = 1,
+      "ARBITRARY"                  = 2
+    };
+  })*;
+};
+taggedstruct Common_Parameters {
+  block "PROTOCOL_LAYER" struct Protocol_Layer;
+  block "TIME_CORRELATION" taggedstruct Time_Correlation;
+  block "SEGMENT" struct Segment;
+  block "DAQ" struct Daq;
+  block "PAG" struct Pag;
+  block "PGM" struct Pgm;
+  block "DAQ_EVENT" taggedunion Daq_Event;
+};
+struct CAN_Parameters {
+  uint;
+  taggedstruct {
+    "CAN_ID_BROADCAST" ulong;
+    "CAN_ID_MASTER" ulong;
+    "CAN_ID_MASTER_INCREMENTAL";
+    "CAN_ID_SLAVE" ulong;
+    "CAN_ID_GET_DAQ_CLOCK_MULTICAST" ulong;
+    "BAUDRATE" ulong;
+    "SAMPLE_POINT" uchar;
+    "SAMPLE_RATE" enum {
+      "SINGLE" = 1,
+      "TRIPLE" = 3
+    };
+    "BTL_CYCLES" uchar;
+    "SJW" uchar;
+    "SYNC_EDGE" enum {
+      "SINGLE" = 1,
+      "DUAL" = 2
+    };
+    "MAX_DLC_REQUIRED";
+    (block "DAQ_LIST_CAN_ID" struct {
+      uint;
+      taggedstruct {
+        "VARIABLE";
+        "FIXED" ulong;
+      };
+    })*;
+    (block "EVENT_CAN_ID_LIST" struct {
+      uint;
+      taggedstruct {
+        ("FIXED" ulong)*;
+      };
+    })*;
+    "MAX_BUS_LOAD"  ulong;
+    "MEASUREMENT_SPLIT_ALLOWED";
+    block "CAN_FD" struct {
+      taggedstruct {
+        "MAX_DLC" uint;
+        "CAN_FD_DATA_TRANSFER_BAUDRATE" ulong;
+        "SAMPLE_POINT" uchar;
+        "BTL_CYCLES" uchar;
+        "SJW" uchar;
+        "SYNC_EDGE" enum {
+          "SINGLE" = 1,
+          "DUAL"   = 2
+        };
+        "MAX_DLC_REQUIRED";
+        "SECONDARY_SAMPLE_POINT" uchar;
+        "TRANSCEIVER_DELAY_COMPENSATION" enum {
+          "OFF" = 0,
+          "ON" = 1
+        };
+      };
+    };
+  };
+  taggedstruct {
+    ("OPTIONAL_TL_SUBCMD" enum {
+      "GET_SLAVE_ID"                     = 0xFF,
+      "GET_DAQ_ID"                       = 0xFE,
+      "SET_DAQ_ID"                       = 0xFD,
+      "GET_DAQ_CLOCK_MULTICAST"          = 0xFA
+    })*;
+  };
+};
+struct SxI_Parameters {
+  uint;
+  ulong;
+  taggedstruct {
+    "ASYNCH_FULL_DUPLEX_MODE" struct {
+      enum {
+        "PARITY_NONE" = 0,
+        "PARITY_ODD" = 1,
+        "PARITY_EVEN" = 2
+      };
+      enum {
+        "ONE_STOP_BIT" = 1,
+        "TWO_STOP_BITS" = 2
+      };
+      taggedstruct {
+        block "FRAMING" struct {
+          uchar;
+          uchar;
+        };
+      };
+    };
+    "SYNCH_FULL_DUPLEX_MODE_BYTE";
+    "SYNCH_FULL_DUPLEX_MODE_WORD";
+    "SYNCH_FULL_DUPLEX_MODE_DWORD";
+    "SYNCH_MASTER_SLAVE_MODE_BYTE";
+    "SYNCH_MASTER_SLAVE_MODE_WORD";
+    "SYNCH_MASTER_SLAVE_MODE_DWORD";
+  };
+  enum {
+    "HEADER_LEN_BYTE" = 0,
+    "HEADER_LEN_CTR_BYTE" = 1,
+    "HEADER_LEN_FILL_BYTE" = 2,
+    "HEADER_LEN_WORD" = 3,
+    "HEADER_LEN_CTR_WORD" = 4,
+    "HEADER_LEN_FILL_WORD" = 5
+  };
+  enum {
+    "NO_CHECKSUM" = 0,
+    "CHECKSUM_BYTE" = 1,
+    "CHECKSUM_WORD" = 2
+  };
+};
+struct TCP_IP_Parameters {
+  uint;
+  uint;
+  taggedunion {
+    "HOST_NAME" char[256];
+    "ADDRESS" char[15];
+    "IPV6" char[39];
+  };
+  taggedstruct{
+    "MAX_BUS_LOAD"  ulong;
+    "MAX_BIT_RATE"  ulong;
+  };
+  taggedstruct{
+    "PACKET_ALIGNMENT" enum {
+      "PACKET_ALIGNMENT_8"  = 0,
+      "PACKET_ALIGNMENT_16" = 1,
+      "PACKET_ALIGNMENT_32" = 2
+    };
+  };
+  taggedstruct{
+    ("OPTIONAL_TL_SUBCMD" enum {
+      "GET_SLAVE_ID"             = 0xFF,
+      "GET_SLAVE_ID_EXTENDED"    = 0xFD,
+      "SET_SLAVE_IP_ADDRESS"     = 0xFC,
+      "GET_DAQ_CLOCK_MULTICAST"  = 0xFA
+    })*;
+  };
+};
+struct UDP_IP_Parameters {
+  uint;
+  uint;
+  taggedunion {
+    "HOST_NAME" char[256];
+    "ADDRESS" char[15];
+    "IPV6" char[39];
+  };
+  taggedstruct{
+    "MAX_BUS_LOAD"  ulong;
+    "MAX_BIT_RATE"  ulong;
+  };
+  taggedstruct{
+    "PACKET_ALIGNMENT" enum {
+      "PACKET_ALIGNMENT_8"  = 0,
+      "PACKET_ALIGNMENT_16" = 1,
+      "PACKET_ALIGNMENT_32" = 2
+    };
+  };
+  taggedstruct{
+    ("OPTIONAL_TL_SUBCMD" enum {
+      "GET_SLAVE_ID"             = 0xFF,
+      "GET_SLAVE_ID_EXTENDED"    = 0xFD,
+      "SET_SLAVE_IP_ADDRESS"     = 0xFC,
+      "GET_DAQ_CLOCK_MULTICAST"  = 0xFA
+    })*;
+  };
+};
+struct ep_parameters {
+  uchar;
+  enum {
+    "BULK_TRANSFER"      = 2,
+    "INTERRUPT_TRANSFER" = 3
+  };
+  uint;
+  uchar;
+  enum {
+    "MESSAGE_PACKING_SINGLE"    = 0,
+    "MESSAGE_PACKING_MULTIPLE"  = 1,
+    "MESSAGE_PACKING_STREAMING" = 2
+  };
+  enum {
+    "ALIGNMENT_8_BIT" = 0,
+    "ALIGNMENT_16_BIT"= 1,
+    "ALIGNMENT_32_BIT"= 2,
+    "ALIGNMENT_64_BIT"= 3
+  };
+  taggedstruct {
+    "RECOMMENDED_HOST_BUFSIZE" uint;
+  };
+};
+struct USB_Parameters {
+  uint;
+  uint;
+  uint;
+  uchar;
+  enum {
+    "HEADER_LEN_BYTE"      = 0,
+    "HEADER_LEN_CTR_BYTE"  = 1,
+    "HEADER_LEN_FILL_BYTE"  = 2,
+    "HEADER_LEN_WORD"      = 3,
+    "HEADER_LEN_CTR_WORD"  = 4,
+    "HEADER_LEN_FILL_WORD" = 5
+  };
+  taggedunion {
+    block "OUT_EP_CMD_STIM" struct ep_parameters;
+  };
+  taggedunion {
+    block "IN_EP_RESERR_DAQ_EVSERV" struct ep_parameters;
+  };
+  taggedstruct {
+    "ALTERNATE_SETTING_NO" uchar;
+    "INTERFACE_STRING_DESCRIPTOR" char [101];
+    (block "OUT_EP_ONLY_STIM" struct ep_parameters)*;
+    (block "IN_EP_ONLY_DAQ" struct ep_parameters)*;
+    block "IN_EP_ONLY_EVSERV" struct ep_parameters;
+    (block "DAQ_LIST_USB_ENDPOINT" struct {
+      uint;
+      taggedstruct {
+        "FIXED_IN" uchar;
+        "FIXED_OUT" uchar;
+      };
+    })*;
+  };
+  taggedstruct {
+    ("OPTIONAL_TL_SUBCMD" enum {
+      "GET_DAQ_EP"         = 0xFF,
+      "SET_DAQ_EP"         = 0xFE
+    })*;
+  };
+};
+enum packet_assignment_type {
+  "NOT_ALLOWED",
+  "FIXED",
+  "VARIABLE_INITIALISED",
+  "VARIABLE"
+};
+struct buffer {
+  uchar;
+  taggedstruct {
+    "MAX_FLX_LEN_BUF" taggedunion {
+      "FIXED" uchar;
+      "VARIABLE" uchar;
+    };
+    block "LPDU_ID" taggedstruct {
+      "FLX_SLOT_ID" taggedunion {
+        "FIXED" uint;
+        "VARIABLE" taggedstruct{
+          "INITIAL_VALUE" uint;
+        };
+      };
+      "OFFSET" taggedunion {
+        "FIXED" uchar;
+        "VARIABLE" taggedstruct{
+          "INITIAL_VALUE" uchar;
+        };
+      };
+      "CYCLE_REPETITION" taggedunion {
+        "FIXED" uchar;
+        "VARIABLE" taggedstruct{
+          "INITIAL_VALUE" uchar;
+        };
+      };
+      "CHANNEL" taggedunion {
+        "FIXED" enum {
+          "A" = 0,
+          "B" = 1
+        };
+        "VARIABLE" taggedstruct{
+          "INITIAL_VALUE" enum {
+            "A" = 0,
+            "B" = 1
+          };
+        };
+      };
+    };
+    block "XCP_PACKET" taggedstruct {
+      "CMD" enum packet_assignment_type;
+      "RES_ERR" enum packet_assignment_type;
+      "EV_SERV" enum packet_assignment_type;
+      "DAQ" enum packet_assignment_type;
+      "STIM" enum packet_assignment_type;
+      "MULTICAST" enum packet_assignment_type;
+    };
+  };
+};
+struct FLX_Parameters {
+  uint;
+  uint;
+  char[256];
+  char[256];
+  uchar;
+  enum {
+    "HEADER_NAX"               = 0,
+    "HEADER_NAX_FILL"          = 1,
+    "HEADER_NAX_CTR"           = 2,
+    "HEADER_NAX_FILL3"         = 3,
+    "HEADER_NAX_CTR_FILL2"     = 4,
+    "HEADER_NAX_LEN"           = 5,
+    "HEADER_NAX_CTR_LEN"       = 6,
+    "HEADER_NAX_FILL2_LEN"     = 7,
+    "HEADER_NAX_CTR_FILL_LEN"  = 8
+  };
+  enum {
+    "PACKET_ALIGNMENT_8"  = 0,
+    "PACKET_ALIGNMENT_16" = 1,
+    "PACKET_ALIGNMENT_32" = 2
+  };
+  taggedunion {
+    block "INITIAL_CMD_BUFFER" struct buffer;
+  };
+  taggedunion {
+    block "INITIAL_RES_ERR_BUFFER" struct buffer;
+  };
+  taggedstruct {
+    (block "POOL_BUFFER" struct buffer)*;
+  };
+  taggedstruct {
+    ("OPTIONAL_TL_SUBCMD" enum {
+      "FLX_ASSIGN"               = 0xFF,
+      "FLX_ACTIVATE"             = 0xFE,
+      "FLX_DEACTIVATE"           = 0xFD,
+      "GET_DAQ_FLX_BUF"          = 0xFC,
+      "SET_DAQ_FLX_BUF"          = 0xFB,
+      "GET_DAQ_CLOCK_MULTICAST"  = 0xFA
+    })*;
+  };
+};
+block "IF_DATA" taggedunion if_data {
+"XCP" struct {
+  taggedstruct Common_Parameters;
+  taggedstruct {
+  block "XCP_ON_CAN" struct {
+    struct CAN_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  block "XCP_ON_SxI" struct {
+    struct SxI_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  block "XCP_ON_TCP_IP" struct {
+    struct TCP_IP_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  block "XCP_ON_UDP_IP" struct {
+    struct UDP_IP_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  block "XCP_ON_USB" struct {
+    struct USB_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  block "XCP_ON_FLX" struct {
+    struct FLX_Parameters;
+    taggedstruct Common_Parameters;
+  };
+  };
+};
+"XCPplus" struct {
+  uint;
+  taggedstruct Common_Parameters;
+  taggedstruct {
+  (block "XCP_ON_CAN" struct {
+    struct CAN_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  (block "XCP_ON_SxI" struct {
+    struct SxI_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  (block "XCP_ON_TCP_IP" struct {
+    struct TCP_IP_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  (block "XCP_ON_UDP_IP" struct {
+    struct UDP_IP_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  (block "XCP_ON_USB" struct {
+    struct USB_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  (block "XCP_ON_FLX" struct {
+    struct FLX_Parameters;
+    taggedstruct Common_Parameters;
+    taggedstruct {
+    "TRANSPORT_LAYER_INSTANCE" char[101];
+    };
+  })*;
+  };
+};
+};
+/end A2ML
+"#;
