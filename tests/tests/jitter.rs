@@ -220,3 +220,77 @@ fn jitter_panel_with_odd_rounds_is_refused() {
         "{stderr}"
     );
 }
+
+/// `amb jitter --xcp-daq`: one part without XCP, one with the controller
+/// serving XCP and a master running a DAQ list of every measurement at the
+/// loop tick. Checks the mechanics, not the figures (docs/timing.md): the
+/// DAQ samples sent reached the master, nearly one per record the loop
+/// left, and nothing of the run is left running.
+#[test]
+fn jitter_with_an_xcp_daq_list_side_by_side() {
+    let _serial = serial();
+    let child = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
+        .args([
+            "jitter",
+            "--xcp-daq",
+            "--rounds",
+            "2",
+            "--duration",
+            "4",
+            "--json",
+        ])
+        .current_dir(amb_integration_tests::root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn amb jitter");
+    let pid = child.id();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "amb jitter --xcp-daq failed with {}\nstdout:\n{stdout}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
+    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    let x = &v["xcp"];
+    let one = |side: &str, k: &str| -> u64 {
+        let a = x[side][k]
+            .as_array()
+            .unwrap_or_else(|| panic!("{side}.{k}: {v}"));
+        assert_eq!(a.len(), 1, "one part {side} XCP ({k}): {v}");
+        a[0].as_u64().unwrap()
+    };
+    assert!(one("without", "wakeup_p99_us") > 0, "{v}");
+    assert!(one("with", "wakeup_p99_us") > 0, "{v}");
+    let (received, sent, records) = (
+        one("with", "daq_samples_received"),
+        one("with", "daq_samples_sent"),
+        one("with", "records"),
+    );
+    // 2 s at 10 kHz: the master connects within the first 0.5 s and
+    // receives every sample the slave sent to it but those in flight at
+    // the end.
+    assert!(records >= 19_000, "{v}");
+    assert!(sent >= records * 3 / 4 && sent <= records, "{v}");
+    assert!(
+        received <= sent && received + 100 >= sent,
+        "lost on loopback: {v}"
+    );
+    assert_eq!(
+        x["p99_within_spread"].as_bool().unwrap(),
+        x["median_with_p99_us"].as_f64().unwrap() <= one("without", "wakeup_p99_us") as f64,
+        "{v}"
+    );
+    let left = processes_with(&format!("jitter-{pid}-"));
+    assert!(left.is_empty(), "left running: {left:#?}");
+    eprintln!(
+        "xcp: without p99 {} us late {}, with p99 {} us late {}, DAQ {received}/{sent} of {records}",
+        x["without"]["wakeup_p99_us"],
+        x["without"]["late_commands"],
+        x["with"]["wakeup_p99_us"],
+        x["with"]["late_commands"],
+    );
+}

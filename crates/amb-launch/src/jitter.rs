@@ -154,6 +154,8 @@ struct JitterPlan {
     pub cpu: Option<usize>,
     /// Alternate parts without and with the panel (and this browser).
     pub panel: Option<String>,
+    /// Alternate parts without and with an XCP DAQ list at the loop tick.
+    pub xcp_daq: bool,
 }
 
 /// The instance name of part `round` of the jitter run of process `pid`.
@@ -173,10 +175,18 @@ fn with_instance(args: &[String], name: &str) -> Vec<String> {
 
 /// Refuses `--panel` with rounds that do not split into pairs.
 pub fn check_panel_rounds(panel: bool, rounds: u32) -> Result<()> {
-    if panel && (rounds < 2 || !rounds.is_multiple_of(2)) {
-        crate::refuse!(
-            "--rounds {rounds} is not allowed with --panel (allowed: an even number 2 ..= 100: the parts alternate without and with the panel)"
-        );
+    check_alternating(panel.then_some(("--panel", "the panel")), rounds)
+}
+
+/// Refuses an alternating comparison (`flag`, `what` the parts alternate
+/// without and with) with rounds that do not split into pairs.
+fn check_alternating(side: Option<(&str, &str)>, rounds: u32) -> Result<()> {
+    if let Some((flag, what)) = side {
+        if rounds < 2 || !rounds.is_multiple_of(2) {
+            crate::refuse!(
+                "--rounds {rounds} is not allowed with {flag} (allowed: an even number 2 ..= 100: the parts alternate without and with {what})"
+            );
+        }
     }
     Ok(())
 }
@@ -487,14 +497,22 @@ fn spread(v: &[u64]) -> [u64; 2] {
 /// The report's `panel` object from each part's wake-up p99, late
 /// commands and (parts with the panel) browsers connected.
 fn panel_report(browser: &str, without: (&[u64], &[u64]), with: (&[u64], &[u64], &[u64])) -> Value {
+    let mut v = side_by_side(without, (with.0, with.1));
+    v["browser"] = json!(browser);
+    v["with"]["clients"] = json!(with.2);
+    v
+}
+
+/// Per-part wake-up p99 and late commands without and with an attachment,
+/// and whether the median with stays within the spread without.
+fn side_by_side(without: (&[u64], &[u64]), with: (&[u64], &[u64])) -> Value {
     let sp = spread(without.0);
     let sl = spread(without.1);
     let mp = median(with.0);
     let ml = median(with.1);
     json!({
-        "browser": browser,
         "without": {"wakeup_p99_us": without.0, "late_commands": without.1},
-        "with": {"wakeup_p99_us": with.0, "late_commands": with.1, "clients": with.2},
+        "with": {"wakeup_p99_us": with.0, "late_commands": with.1},
         "spread_without_p99_us": sp,
         "spread_without_late": sl,
         "median_with_p99_us": mp,
@@ -504,6 +522,41 @@ fn panel_report(browser: &str, without: (&[u64], &[u64]), with: (&[u64], &[u64],
     })
 }
 
+/// A UDP port on 127.0.0.1 free now, for a part's XCP slave.
+fn free_udp_port() -> Result<u16> {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| LaunchError::io("finding a free UDP port for XCP", e))
+}
+
+/// The master of a part with XCP: connects to the part's slave as soon as
+/// it answers, runs one DAQ list of every measurement at the loop tick
+/// until `done`, and returns the samples received (0 if it never
+/// connected).
+fn xcp_daq_master(port: u16, done: &std::sync::atomic::AtomicBool) -> amb_xcp::master::DaqCount {
+    use std::sync::atomic::Ordering;
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    let mut entries = Vec::new();
+    let (base, size) = (amb_hil::xcp::MEAS_BASE, amb_hil::xcp::RECORD_BYTES as u32);
+    let mut at = 0;
+    while at < size {
+        let n = (size - at).min(248);
+        entries.push((base + at, n as u8));
+        at += n;
+    }
+    while !done.load(Ordering::Acquire) {
+        if let Ok(mut m) = amb_xcp::master::UdpMaster::connect(addr, Duration::from_millis(200)) {
+            if m.start_daq(amb_hil::xcp::EVENT_TICK, &entries).is_ok() {
+                let c = m.receive_until(&|| done.load(Ordering::Acquire));
+                return c.unwrap_or_default();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Default::default()
+}
+
 /// Runs the plan; returns the JSON report and the merged plant wake-up and
 /// baseline histograms (for the plot).
 fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
@@ -511,6 +564,10 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
         crate::refuse!("--rounds {} is out of range (allowed 1 ..= 100)", p.rounds);
     }
     check_panel_rounds(p.panel.is_some(), p.rounds)?;
+    check_alternating(
+        p.xcp_daq.then_some(("--xcp-daq", "an XCP DAQ list")),
+        p.rounds,
+    )?;
     let part_s = p.duration_s / p.rounds as f64;
     let interval_us = (1e6 / p.rate_hz).round() as u64;
     let max_us = 10_000;
@@ -524,6 +581,8 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
     // browsers connected.
     let (mut p99_off, mut late_off) = (Vec::new(), Vec::new());
     let (mut p99_on, mut late_on, mut clients_on) = (Vec::new(), Vec::new(), Vec::new());
+    // Parts with XCP: DAQ samples received, records the loop left.
+    let (mut daq_on, mut sent_on, mut records_on) = (Vec::new(), Vec::new(), Vec::new());
     for r in 0..p.rounds {
         let instance = part_instance(std::process::id(), r);
         // Odd parts have the panel; it and the browser stop when `attached`
@@ -532,6 +591,7 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
             Some(browser) if r % 2 == 1 => Some(PanelPart::start(&p.amb, &instance, browser)?),
             _ => None,
         };
+        let xcp_port = (p.xcp_daq && r % 2 == 1).then(free_udp_port).transpose()?;
         let mut hil = Command::new(&p.amb);
         term_with_parent(&mut hil)
             .arg("hil")
@@ -543,7 +603,16 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
                 &part_s.to_string(),
                 "--json",
             ]);
+        if let Some(port) = xcp_port {
+            hil.args(["--xcp", &format!("udp:127.0.0.1:{port}")]);
+        }
+        let xcp_done = std::sync::atomic::AtomicBool::new(false);
+        let mut daq = None;
         let (out, clients) = std::thread::scope(|s| {
+            let master = xcp_port.map(|port| {
+                let done = &xcp_done;
+                s.spawn(move || xcp_daq_master(port, done))
+            });
             // Asks the panel how many browsers it serves half-way through
             // the part (or at its end if it ends sooner).
             let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
@@ -556,6 +625,8 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
             });
             let out = hil.output();
             drop(done_tx);
+            xcp_done.store(true, std::sync::atomic::Ordering::Release);
+            daq = master.map(|h| h.join().unwrap_or_default());
             (out, poll.map(|h| h.join().unwrap_or(0)))
         });
         let out = out.map_err(|e| LaunchError::io("starting amb hil", e))?;
@@ -592,6 +663,25 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
                     p99_on.push(part_p99);
                     late_on.push(part_late);
                     clients_on.push(c);
+                }
+                None => {
+                    p99_off.push(part_p99);
+                    late_off.push(part_late);
+                }
+            }
+        }
+        if p.xcp_daq {
+            let mut w = Bins::default();
+            w.add_json(&v["plant"]["histograms_us"]["wakeup"]);
+            let part_p99 = w.quantile(0.99);
+            match daq {
+                Some(c) => {
+                    p99_on.push(part_p99);
+                    late_on.push(part_late);
+                    daq_on.push(c.samples);
+                    let x = &v["ctrl"]["live"]["xcp"];
+                    sent_on.push(x["daq_samples"].as_u64().unwrap_or(0));
+                    records_on.push(x["records"].as_u64().unwrap_or(0));
                 }
                 None => {
                     p99_off.push(part_p99);
@@ -660,6 +750,13 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
             (&p99_off, &late_off),
             (&p99_on, &late_on, &clients_on),
         );
+    }
+    if p.xcp_daq {
+        let mut x = side_by_side((&p99_off, &late_off), (&p99_on, &late_on));
+        x["with"]["daq_samples_received"] = json!(daq_on);
+        x["with"]["daq_samples_sent"] = json!(sent_on);
+        x["with"]["records"] = json!(records_on);
+        v["xcp"] = x;
     }
     let baseline = if p.cyclictest {
         let bp = base.percentiles();
@@ -747,6 +844,12 @@ pub struct JitterSpec {
     /// --no-sandbox --disable-gpu --user-data-dir=DIR`).
     #[arg(long, value_name = "PROGRAM", default_value = "chromium")]
     pub browser: String,
+    /// Alternate parts without and with an XCP master running a DAQ list
+    /// of every measurement at the loop tick (the controller serving XCP on
+    /// a free UDP port); report each side's per-part wake-up p99 and late
+    /// commands, and the DAQ samples received. Needs an even --rounds.
+    #[arg(long = "xcp-daq")]
+    pub xcp_daq: bool,
 }
 
 /// Runs the jitter test: `rounds` real-time runs of `amb hil` (the `amb`
@@ -754,6 +857,13 @@ pub struct JitterSpec {
 pub fn run(spec: &JitterSpec, amb: &Path) -> Result<Value> {
     let a = spec;
     check_panel_rounds(a.panel, a.rounds)?;
+    check_alternating(
+        a.xcp_daq.then_some(("--xcp-daq", "an XCP DAQ list")),
+        a.rounds,
+    )?;
+    if a.xcp_daq && (a.panel || a.common.xcp.is_some()) {
+        crate::refuse!("--xcp-daq takes neither --panel (one comparison per run) nor --xcp (each part with XCP gets its own port)");
+    }
     if !(a.duration.is_finite() && a.duration > 0.0) {
         crate::refuse!("--duration {} is out of range (allowed > 0 s)", a.duration);
     }
@@ -785,6 +895,7 @@ pub fn run(spec: &JitterSpec, amb: &Path) -> Result<Value> {
         priority: a.common.rt_priority,
         cpu: pcpu,
         panel: a.panel.then(|| a.browser.clone()),
+        xcp_daq: a.xcp_daq,
     };
     let (mut v, plant, base) = run_plan(&plan)?;
     if let Some(p) = &a.plot {

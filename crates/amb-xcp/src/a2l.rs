@@ -31,37 +31,8 @@ pub const MAX_DAQ: u16 = 256;
 pub const TIMEOUTS_MS: [u16; 7] = [1000, 2000, 0, 0, 0, 0, 0];
 
 /// The optional commands (`OPTIONAL_CMD`) the slave implements, by their
-/// A2ML names. The mandatory ones (CONNECT, DISCONNECT, GET_STATUS, SYNCH)
-/// are not listed: the XCP A2ML has no names for them.
-pub const OPTIONAL_CMDS: &[&str] = &[
-    "GET_COMM_MODE_INFO",
-    "GET_ID",
-    "SET_MTA",
-    "UPLOAD",
-    "SHORT_UPLOAD",
-    "DOWNLOAD",
-    "SHORT_DOWNLOAD",
-    "SET_CAL_PAGE",
-    "GET_CAL_PAGE",
-    "GET_PAG_PROCESSOR_INFO",
-    "GET_SEGMENT_INFO",
-    "GET_PAGE_INFO",
-    "COPY_CAL_PAGE",
-    "SET_DAQ_PTR",
-    "WRITE_DAQ",
-    "SET_DAQ_LIST_MODE",
-    "GET_DAQ_LIST_MODE",
-    "START_STOP_DAQ_LIST",
-    "START_STOP_SYNCH",
-    "GET_DAQ_CLOCK",
-    "GET_DAQ_PROCESSOR_INFO",
-    "GET_DAQ_RESOLUTION_INFO",
-    "GET_DAQ_EVENT_INFO",
-    "FREE_DAQ",
-    "ALLOC_DAQ",
-    "ALLOC_ODT",
-    "ALLOC_ODT_ENTRY",
-];
+/// A2ML names ([`crate::proto::OPTIONAL_CMDS`], where their codes are).
+pub const OPTIONAL_CMDS: &[(&str, u8)] = crate::proto::OPTIONAL_CMDS;
 
 /// The name of the calibration segment's `MEMORY_SEGMENT`.
 pub const CAL_SEGMENT_NAME: &str = "calseg";
@@ -455,7 +426,7 @@ fn write_if_data(o: &mut String, d: &Description) {
         "    0x{XCP_VERSION:04X} {t} {} {} BYTE_ORDER_MSB_LAST ADDRESS_GRANULARITY_BYTE",
         d.max_cto, d.max_dto
     );
-    for c in OPTIONAL_CMDS {
+    for (c, _) in OPTIONAL_CMDS {
         let _ = writeln!(o, "    OPTIONAL_CMD {c}");
     }
     let _ = writeln!(o, "  /end PROTOCOL_LAYER");

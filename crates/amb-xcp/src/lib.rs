@@ -7,11 +7,14 @@
 //! - [`slave`]: the protocol layer (commands, dynamic DAQ), over memory
 //!   its owner serves ([`slave::Memory`]);
 //! - [`eth`]: XCP on Ethernet over UDP;
-//! - [`endpoint`]: `udp:ADDR:PORT` or `can:IFACE`.
+//! - [`endpoint`]: `udp:ADDR:PORT` or `can:IFACE`;
+//! - [`master`]: a small UDP master that runs one DAQ list (the jitter
+//!   test's load; the tests' independent master is pyxcp).
 pub mod a2l;
 pub mod desc;
 pub mod endpoint;
 pub mod eth;
+pub mod master;
 pub mod proto;
 pub mod slave;
 

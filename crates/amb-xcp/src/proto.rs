@@ -158,3 +158,36 @@ pub mod ts_unit {
     /// 1 µs.
     pub const UNIT_1US: u8 = 3;
 }
+
+/// The optional commands the slave implements: the A2L's `OPTIONAL_CMD`
+/// names and their codes (the mandatory CONNECT, DISCONNECT, GET_STATUS
+/// and SYNCH are not listed: the XCP A2ML has no names for them).
+pub const OPTIONAL_CMDS: &[(&str, u8)] = &[
+    ("GET_COMM_MODE_INFO", cmd::GET_COMM_MODE_INFO),
+    ("GET_ID", cmd::GET_ID),
+    ("SET_MTA", cmd::SET_MTA),
+    ("UPLOAD", cmd::UPLOAD),
+    ("SHORT_UPLOAD", cmd::SHORT_UPLOAD),
+    ("DOWNLOAD", cmd::DOWNLOAD),
+    ("SHORT_DOWNLOAD", cmd::SHORT_DOWNLOAD),
+    ("SET_CAL_PAGE", cmd::SET_CAL_PAGE),
+    ("GET_CAL_PAGE", cmd::GET_CAL_PAGE),
+    ("GET_PAG_PROCESSOR_INFO", cmd::GET_PAG_PROCESSOR_INFO),
+    ("GET_SEGMENT_INFO", cmd::GET_SEGMENT_INFO),
+    ("GET_PAGE_INFO", cmd::GET_PAGE_INFO),
+    ("COPY_CAL_PAGE", cmd::COPY_CAL_PAGE),
+    ("SET_DAQ_PTR", cmd::SET_DAQ_PTR),
+    ("WRITE_DAQ", cmd::WRITE_DAQ),
+    ("SET_DAQ_LIST_MODE", cmd::SET_DAQ_LIST_MODE),
+    ("GET_DAQ_LIST_MODE", cmd::GET_DAQ_LIST_MODE),
+    ("START_STOP_DAQ_LIST", cmd::START_STOP_DAQ_LIST),
+    ("START_STOP_SYNCH", cmd::START_STOP_SYNCH),
+    ("GET_DAQ_CLOCK", cmd::GET_DAQ_CLOCK),
+    ("GET_DAQ_PROCESSOR_INFO", cmd::GET_DAQ_PROCESSOR_INFO),
+    ("GET_DAQ_RESOLUTION_INFO", cmd::GET_DAQ_RESOLUTION_INFO),
+    ("GET_DAQ_EVENT_INFO", cmd::GET_DAQ_EVENT_INFO),
+    ("FREE_DAQ", cmd::FREE_DAQ),
+    ("ALLOC_DAQ", cmd::ALLOC_DAQ),
+    ("ALLOC_ODT", cmd::ALLOC_ODT),
+    ("ALLOC_ODT_ENTRY", cmd::ALLOC_ODT_ENTRY),
+];

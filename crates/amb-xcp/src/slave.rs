@@ -128,6 +128,7 @@ fn min_len(c: u8) -> usize {
         | cmd::GET_DAQ_EVENT_INFO => 4,
         cmd::SET_CAL_PAGE => 4,
         cmd::GET_CAL_PAGE => 3,
+        cmd::GET_SEGMENT_INFO | cmd::GET_PAGE_INFO => 4,
         cmd::COPY_CAL_PAGE => 5,
         _ => 1,
     }
@@ -332,6 +333,40 @@ impl Slave {
                     return Err(ErrCode::PageNotValid);
                 }
                 self.write_result(mem.restore_reference())?;
+            }
+            cmd::GET_SEGMENT_INFO => {
+                // mode 0: basic info (0 address, 1 length); 1: standard
+                // info (2 pages, extension 0, no mapping, no compression
+                // or encryption). Mapping info (mode 2): none.
+                let (mode, seg, info) = (p[1], p[2], p[3]);
+                if seg != 0 {
+                    return Err(ErrCode::SegmentNotValid);
+                }
+                match (mode, info) {
+                    (0, 0) => {
+                        res.extend_from_slice(&[0, 0, 0]);
+                        res.extend_from_slice(&self.cal.address.to_le_bytes());
+                    }
+                    (0, 1) => {
+                        res.extend_from_slice(&[0, 0, 0]);
+                        res.extend_from_slice(&self.cal.size.to_le_bytes());
+                    }
+                    (1, _) => res.extend_from_slice(&[2, 0, 0, 0, 0]),
+                    _ => return Err(ErrCode::OutOfRange),
+                }
+            }
+            cmd::GET_PAGE_INFO => {
+                // Page 0: the ECU runs on it, XCP reads and writes it;
+                // page 1: XCP reads it only. Init segment 0.
+                if p[2] != 0 {
+                    return Err(ErrCode::SegmentNotValid);
+                }
+                let props = match p[3] {
+                    0 => 0x02 | 0x08 | 0x20,
+                    1 => 0x04,
+                    _ => return Err(ErrCode::PageNotValid),
+                };
+                res.extend_from_slice(&[props, 0]);
             }
             cmd::GET_PAG_PROCESSOR_INFO => {
                 // One segment, no freeze.
@@ -687,6 +722,23 @@ mod tests {
         let r = cmd(&mut s, &mut m, &[cmd::CONNECT, 0]);
         assert_eq!(r, [0xFF, 0x05, 0x80, 16, 20, 0, 1, 1]);
         assert_eq!(cmd(&mut s, &mut m, &[cmd::SYNCH]), [0xFE, 0x00]);
+    }
+
+    #[test]
+    fn every_optional_command_the_a2l_lists_is_answered() {
+        let (mut s, mut m) = (slave(20), Mem([0; 16]));
+        cmd(&mut s, &mut m, &[cmd::CONNECT, 0]);
+        for (name, code) in crate::proto::OPTIONAL_CMDS {
+            let mut p = [0u8; 8];
+            p[0] = *code;
+            let r = cmd(&mut s, &mut m, &p);
+            assert_ne!(r, [0xFE, ErrCode::CmdUnknown as u8], "{name}");
+            assert_ne!(r, [0xFE, ErrCode::CmdSyntax as u8], "{name}");
+        }
+        assert_eq!(
+            cmd(&mut s, &mut m, &[cmd::BUILD_CHECKSUM, 0, 0, 0, 0, 0, 0, 0]),
+            [0xFE, 0x20]
+        );
     }
 
     #[test]

@@ -364,7 +364,7 @@ fn check_common(a2l: &A2lFile, d: &Description) {
         cmds,
         OPTIONAL_CMDS
             .iter()
-            .map(|s| s.to_string())
+            .map(|(s, _)| s.to_string())
             .collect::<Vec<_>>()
     );
     for c in [
