@@ -113,32 +113,7 @@ fn processes_with(needle: &str) -> Vec<String> {
 #[test]
 fn jitter_with_the_panel_attached_side_by_side() {
     let _serial = serial();
-    let child = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
-        .args([
-            "jitter",
-            "--panel",
-            "--rounds",
-            "2",
-            "--duration",
-            "4",
-            "--json",
-        ])
-        .current_dir(amb_integration_tests::root())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn amb jitter");
-    let pid = child.id();
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "amb jitter --panel failed with {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
-        out.status
-    );
-    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
-    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    let (pid, v) = jitter_json(&["--panel", "--rounds", "2", "--duration", "4", "--json"]);
     let p = &v["panel"];
     assert_eq!(p["browser"], "chromium", "{v}");
     let n = |side: &str, k: &str| p[side][k].as_array().map_or(0, |a| a.len());
@@ -229,32 +204,7 @@ fn jitter_panel_with_odd_rounds_is_refused() {
 #[test]
 fn jitter_with_an_xcp_daq_list_side_by_side() {
     let _serial = serial();
-    let child = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
-        .args([
-            "jitter",
-            "--xcp-daq",
-            "--rounds",
-            "2",
-            "--duration",
-            "4",
-            "--json",
-        ])
-        .current_dir(amb_integration_tests::root())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn amb jitter");
-    let pid = child.id();
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "amb jitter --xcp-daq failed with {}\nstdout:\n{stdout}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
-    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    let (pid, v) = jitter_json(&["--xcp-daq", "--rounds", "2", "--duration", "4", "--json"]);
     let x = &v["xcp"];
     let one = |side: &str, k: &str| -> u64 {
         let a = x[side][k]
@@ -293,4 +243,27 @@ fn jitter_with_an_xcp_daq_list_side_by_side() {
         x["with"]["wakeup_p99_us"],
         x["with"]["late_commands"],
     );
+}
+
+/// `amb jitter ARGS`: its process id and JSON report (it must succeed).
+fn jitter_json(args: &[&str]) -> (u32, serde_json::Value) {
+    let child = std::process::Command::new(amb_integration_tests::bin_dir().join("amb"))
+        .arg("jitter")
+        .args(args)
+        .current_dir(amb_integration_tests::root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn amb jitter");
+    let pid = child.id();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "amb jitter {args:?} failed with {}\nstdout:\n{stdout}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
+    (pid, serde_json::from_str(line).unwrap())
 }
