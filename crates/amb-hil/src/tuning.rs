@@ -85,14 +85,21 @@ impl CtrlLiveShared {
         counters: CtrlCounters,
     ) {
         if let Some(q) = &self.xcp {
-            let counters = CtrlCounters {
-                retunes: self.retunes.load(Ordering::Relaxed),
-                ..counters
-            };
+            let counters = self.with_retunes(counters);
             let r = XcpRecord::of(ctrl, tick, counts, rx_ns, compute_ns, counters);
             if q.push(r).is_err() {
                 self.xcp_dropped.fetch_add(1, Ordering::Relaxed);
             }
+        }
+    }
+
+    /// `counters` with the parameter sets applied so far (the loop's
+    /// report does not count them; this does).
+    #[inline]
+    fn with_retunes(&self, counters: CtrlCounters) -> CtrlCounters {
+        CtrlCounters {
+            retunes: self.retunes.load(Ordering::Relaxed),
+            ..counters
         }
     }
 
@@ -122,11 +129,7 @@ impl CtrlLiveShared {
     /// samples a snapshot into the queue (a full queue loses it, counted).
     #[inline]
     pub fn snapshot(&self, ctrl: &Controller, counters: CtrlCounters, tick: u32) {
-        let counters = CtrlCounters {
-            retunes: self.retunes.load(Ordering::Relaxed),
-            ..counters
-        };
-        let s = snapshot_of(ctrl, counters, tick);
+        let s = snapshot_of(ctrl, self.with_retunes(counters), tick);
         if self.snapshots.push(s).is_err() {
             self.snapshots_dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -493,12 +496,19 @@ fn run_thread(
         if let Err(e) = tune.poll(|req| server.answer(req)) {
             server.rep.tap_error = Some(e.to_string());
         }
-        if let (Some(x), Some(q)) = (xcp.as_mut(), shared.xcp.as_ref()) {
+        if let Some(q) = shared.xcp.as_ref() {
             let dropped = shared.xcp_dropped.load(Ordering::Relaxed);
-            if let Err(e) = x.service(q, dropped, &mut server) {
-                server.rep.xcp_error = Some(e.to_string());
-                server.rep.xcp = Some(x.report(dropped));
-                xcp = None;
+            match xcp.as_mut() {
+                Some(x) => {
+                    if let Err(e) = x.service(q, dropped, &mut server) {
+                        server.rep.xcp_error = Some(e.to_string());
+                        server.rep.xcp = Some(x.report(dropped));
+                        xcp = None;
+                    }
+                }
+                // The slave stopped on a socket error: keep the loop's
+                // queue drained so its records are not counted as lost.
+                None => while q.pop().is_some() {},
             }
         }
         std::thread::sleep(Duration::from_millis(1));

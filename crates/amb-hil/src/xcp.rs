@@ -546,20 +546,29 @@ impl XcpSlave {
         dropped: u64,
         server: &mut dyn Calibrator,
     ) -> std::io::Result<()> {
+        // Without DAQ only the newest record is read (UPLOAD): encode that
+        // one alone.
+        let mut newest = None;
         while let Some(mut r) = records.pop() {
             self.records += 1;
             r.records_dropped = dropped;
-            encode(&r, &mut self.record);
-            if self.slave.daq_running() {
-                let mem = RecordMemory(&self.record);
-                let t = &mut self.transport;
-                self.slave
-                    .sample(EVENT_TICK, r.rx_us, &mem, &mut |d| t.send_dto(d));
-                if r.tick.is_multiple_of(DECIMATION) {
-                    self.slave
-                        .sample(EVENT_TICK_10, r.rx_us, &mem, &mut |d| t.send_dto(d));
-                }
+            if !self.slave.daq_running() {
+                newest = Some(r);
+                continue;
             }
+            newest = None;
+            encode(&r, &mut self.record);
+            let mem = RecordMemory(&self.record);
+            let t = &mut self.transport;
+            self.slave
+                .sample(EVENT_TICK, r.rx_us, &mem, &mut |d| t.send_dto(d));
+            if r.tick.is_multiple_of(DECIMATION) {
+                self.slave
+                    .sample(EVENT_TICK_10, r.rx_us, &mem, &mut |d| t.send_dto(d));
+            }
+        }
+        if let Some(r) = newest {
+            encode(&r, &mut self.record);
         }
         self.transport.flush();
         let mut mem = CtrlMemory {

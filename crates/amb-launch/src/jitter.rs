@@ -654,40 +654,28 @@ fn run_plan(p: &JitterPlan) -> Result<(Value, Bins, Option<Bins>)> {
         }
         let part_late = v["late_commands"].as_u64().unwrap_or(0);
         late += part_late;
-        if p.panel.is_some() {
+        // A comparison run (--panel or --xcp-daq): this part's figures go
+        // to the side it ran on.
+        if p.panel.is_some() || p.xcp_daq {
             let mut w = Bins::default();
             w.add_json(&v["plant"]["histograms_us"]["wakeup"]);
             let part_p99 = w.quantile(0.99);
-            match clients {
-                Some(c) => {
-                    p99_on.push(part_p99);
-                    late_on.push(part_late);
-                    clients_on.push(c);
-                }
-                None => {
-                    p99_off.push(part_p99);
-                    late_off.push(part_late);
-                }
-            }
+            let (p99s, lates) = if clients.is_some() || daq.is_some() {
+                (&mut p99_on, &mut late_on)
+            } else {
+                (&mut p99_off, &mut late_off)
+            };
+            p99s.push(part_p99);
+            lates.push(part_late);
         }
-        if p.xcp_daq {
-            let mut w = Bins::default();
-            w.add_json(&v["plant"]["histograms_us"]["wakeup"]);
-            let part_p99 = w.quantile(0.99);
-            match daq {
-                Some(c) => {
-                    p99_on.push(part_p99);
-                    late_on.push(part_late);
-                    daq_on.push(c.samples);
-                    let x = &v["ctrl"]["live"]["xcp"];
-                    sent_on.push(x["daq_samples"].as_u64().unwrap_or(0));
-                    records_on.push(x["records"].as_u64().unwrap_or(0));
-                }
-                None => {
-                    p99_off.push(part_p99);
-                    late_off.push(part_late);
-                }
-            }
+        if let Some(c) = clients {
+            clients_on.push(c);
+        }
+        if let Some(c) = daq {
+            daq_on.push(c.samples);
+            let x = &v["ctrl"]["live"]["xcp"];
+            sent_on.push(x["daq_samples"].as_u64().unwrap_or(0));
+            records_on.push(x["records"].as_u64().unwrap_or(0));
         }
         drop(attached);
         overruns += v["overruns"].as_u64().unwrap_or(0);

@@ -195,19 +195,16 @@ pub fn start_ctrl(
     if args.telemetry_every == 0 && args.xcp.is_none() {
         return Ok(None);
     }
-    let xcp = match &args.xcp {
+    let xcp = match args.xcp.as_ref().map(udp_addr).transpose()? {
         None => None,
-        Some(amb_xcp::Endpoint::Can(iface)) => {
-            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
-        }
-        Some(amb_xcp::Endpoint::Udp(addr)) => {
+        Some(addr) => {
             let desc = amb_hil::xcp::description(
                 ctrl.params(),
                 &rig.name,
                 rig.period_s(),
-                transport_of(*addr),
+                transport_of(addr),
             );
-            let x = amb_hil::xcp::XcpSlave::bind(*addr, &desc, ctrl.params())
+            let x = amb_hil::xcp::XcpSlave::bind(addr, &desc, ctrl.params())
                 .map_err(|e| LaunchError::io(format!("binding the XCP slave to udp:{addr}"), e))?;
             eprintln!("amb-ctrl: XCP on udp:{}", x.local_addr());
             Some(x)
@@ -226,6 +223,16 @@ pub fn start_ctrl(
         shared,
         xcp,
     )))
+}
+
+/// The address of a UDP endpoint; XCP on CAN is refused (not built yet).
+fn udp_addr(e: &amb_xcp::Endpoint) -> Result<std::net::SocketAddr> {
+    match e {
+        amb_xcp::Endpoint::Udp(a) => Ok(*a),
+        amb_xcp::Endpoint::Can(iface) => {
+            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
+        }
+    }
 }
 
 /// The A2L's transport for a slave on `addr` (an unspecified address is
@@ -259,10 +266,7 @@ pub fn a2l(
 ) -> Result<String> {
     let addr = match xcp {
         None => std::net::SocketAddr::from(([127, 0, 0, 1], 5555)),
-        Some(amb_xcp::Endpoint::Udp(a)) => *a,
-        Some(amb_xcp::Endpoint::Can(iface)) => {
-            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
-        }
+        Some(e) => udp_addr(e)?,
     };
     let d = amb_hil::xcp::description(ctrl, &rig.name, rig.period_s(), transport_of(addr));
     Ok(amb_xcp::a2l::write_a2l(&d))

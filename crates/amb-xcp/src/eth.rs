@@ -43,7 +43,6 @@ pub struct UdpTransport {
     master: Option<SocketAddr>,
     ctr: u16,
     out: Vec<u8>,
-    pending: usize,
     last_command: Instant,
     stats: EthStats,
     master_gone: bool,
@@ -64,7 +63,6 @@ impl UdpTransport {
             master: None,
             ctr: 0,
             out: Vec::with_capacity(MAX_DATAGRAM),
-            pending: 0,
             last_command: Instant::now(),
             stats: EthStats::default(),
             master_gone: false,
@@ -158,7 +156,6 @@ impl UdpTransport {
         self.out.extend_from_slice(&self.ctr.to_le_bytes());
         self.out.extend_from_slice(packet);
         self.ctr = self.ctr.wrapping_add(1);
-        self.pending += 1;
     }
 
     /// Sends what is queued. A full socket buffer loses the datagram
@@ -183,7 +180,6 @@ impl UdpTransport {
             }
         }
         self.out.clear();
-        self.pending = 0;
     }
 
     fn lose_master(&mut self, slave: &mut Slave) -> io::Result<()> {
@@ -200,7 +196,6 @@ impl UdpTransport {
             return Ok(());
         }
         self.out.clear();
-        self.pending = 0;
         // An unconnected socket again (std cannot dissolve a connect):
         // close the old one first, then bind its port afresh.
         let placeholder = UdpSocket::bind(SocketAddr::new(self.local.ip(), 0))?;
