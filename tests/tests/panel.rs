@@ -541,15 +541,31 @@ fn a_gain_set_from_the_page_changes_the_step_response_is_logged_and_a_bad_value_
     // Steps with the new gain: one with a clean window.
     let new_steps = clean_steps(addr, &inst, 1, 7);
     let st = state(addr);
-    let changes = st["events"]
-        .as_array()
-        .unwrap()
+    let events = st["events"].as_array().unwrap();
+    // The panel keeps the newest 500 events: a storm of watchdog trips on
+    // a loaded machine pushes the older ones out. Judge the span it holds.
+    let oldest = if events.len() >= 500 {
+        events
+            .iter()
+            .filter_map(|e| e["tick"].as_u64())
+            .min()
+            .unwrap_or(0)
+    } else {
+        0
+    };
+    let changes = events
         .iter()
         .filter(|e| e["kind"] == "param_change")
         .count();
+    let made = file_steps
+        .iter()
+        .chain(&new_steps)
+        .map(|s| s.0)
+        .chain([kp_tick])
+        .filter(|&t| t >= oldest)
+        .count();
     assert_eq!(
-        changes,
-        file_steps.len() + 1 + new_steps.len(),
+        changes, made,
         "each setpoint step and the gain; the refused value is no event: {}",
         st["events"]
     );
