@@ -402,6 +402,48 @@ fn sigterm_and_sigint_to_the_launcher_land_the_rotor_and_leave_nothing_behind() 
     let _ = std::fs::remove_file(&trace);
 }
 
+/// Over inproc the plant and the controller are threads of one process: a
+/// signal is the plant's to act on (it lands the rotor and sends END), and
+/// the controller answers to the end (it once left at the signal, and the
+/// run ended with exit 5, "in-process peer has gone", and no summary).
+#[test]
+fn sigterm_to_an_inproc_run_lands_the_rotor_and_prints_the_summary() {
+    let _serial = serial();
+    let dir = claims("term-inproc");
+    let trace = std::env::temp_dir().join(format!("amb-attack-{}-inproc.csv", std::process::id()));
+    for mode in ["realtime", "lockstep"] {
+        let t = trace.to_str().unwrap();
+        let c = start(
+            &[
+                "--link",
+                "inproc",
+                "--mode",
+                mode,
+                "--duration",
+                "600",
+                "--trace",
+                t,
+            ],
+            &dir,
+        );
+        std::thread::sleep(Duration::from_millis(1500));
+        signal(c.id() as i32, "TERM");
+        let (code, v, err) = finish(c);
+        let dropped = v["plant"]["judged_contact_rows"].as_u64().unwrap_or(0) > 0;
+        assert_eq!(code, Some(dropped as i32), "{mode}: {err}");
+        assert_eq!(v["plant"]["interrupted"], true, "{v}");
+        assert_eq!(v["plant"]["landing_ticks"], 500, "{v}");
+        assert_eq!(v["ctrl"]["ended_cleanly"], true, "{v}");
+        let (rows, off, force) = trace_tail(&trace);
+        assert_eq!(v["plant"]["trace_rows"], rows as u64);
+        assert!(
+            off >= 500 && force > 10.0,
+            "{mode}: {off} rows off, {force} N"
+        );
+    }
+    let _ = std::fs::remove_file(&trace);
+}
+
 #[test]
 fn two_pairs_on_their_own_instances_match_lone_runs_and_a_third_on_a_taken_one_is_refused() {
     let _serial = serial();

@@ -49,6 +49,11 @@ pub struct CtrlLoopConfig {
     /// The live side channel ([`crate::tuning`]): new parameter sets taken
     /// at sample boundaries, snapshots every Nth sample; `None`: off.
     pub live: Option<std::sync::Arc<crate::tuning::CtrlLiveShared>>,
+    /// SIGINT / SIGTERM end the loop (a controller process). `false` where
+    /// the plant runs in the same process and ends the run itself: it lands
+    /// the rotor on the signal and sends END, which the controller must
+    /// still be there to answer (`amb hil --link inproc`).
+    pub stop_on_signal: bool,
 }
 
 impl Default for CtrlLoopConfig {
@@ -64,6 +69,7 @@ impl Default for CtrlLoopConfig {
             heartbeat_interval: amb_signals::can_timing::DEFAULT_STATUS_INTERVAL_PERIODS,
             speed_from_spin: None,
             live: None,
+            stop_on_signal: true,
         }
     }
 }
@@ -298,7 +304,7 @@ pub fn run_with_hook<L: CtrlEnd, H: CommandHook + ?Sized>(
             rep.ended_cleanly = true;
             break;
         }
-        if crate::signal::stop_requested() {
+        if cfg.stop_on_signal && crate::signal::stop_requested() {
             break;
         }
         // A backlog (after a stall) is answered at once; only an empty
@@ -417,7 +423,7 @@ fn next<L: CtrlEnd>(
                 }
             }
         }
-        if crate::signal::stop_requested() {
+        if cfg.stop_on_signal && crate::signal::stop_requested() {
             return Ok(None);
         }
         if now >= deadline {

@@ -61,6 +61,9 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     setup::check_faults(&a.common, a.duration)?;
     pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
     let mut ccfg = setup::ctrl_loop_config(a.mode, &rig, &ctrl);
+    // A signal is the plant's to act on: it lands the rotor and ends the
+    // run with END, which the controller thread answers to the end.
+    ccfg.stop_on_signal = false;
     let sink = TraceSink::new(setup::levitation_check(&rig), a.trace.as_deref())
         .map_err(|e| LaunchError::io("opening the trace", e))?;
     // A fresh instance per run unless one was asked for: two runs never collide.
