@@ -7,7 +7,8 @@ and decodes the DAQ samples.
     xcp_master.py (--udp HOST:PORT | --can IFACE --cmd-id ID --resp-id ID [--fd])
         [--upload NAME=ADDR:TYPE ...] [--download NAME=ADDR:TYPE=VALUE ...]
         [--daq NAME=ADDR:TYPE ... --daq-event N [--daq-prescaler 1] [--daq-s 1.0]]
-        [--vanish-after-s T] [--timeout-s 2] [--can-interface socketcan] [--verbose]
+        [--vanish-after-s T] [--timeout-s 2] [--connect-retry-s 0]
+        [--can-interface socketcan] [--verbose] [--next SESSION ARGS...]...
 
 TYPE is one of u8 i8 u16 i16 u32 i32 u64 i64 f32 f64, little-endian. ADDR,
 ID and integer VALUEs take 0x prefixes; a CAN ID with bit 31 set is an
@@ -40,11 +41,17 @@ sample is ODT 0..n-1 of the list in sequence, a row [timestamp_raw, values
 in --daq order]; a sample with an ODT missing, short or out of sequence is
 counted in "incomplete", not a row.
 
---vanish-after-s T: T s after DAQ started (without --daq: after the
+--next: the arguments after it are another session (all of them again:
+transport, steps), run in the same process after the one before has
+disconnected; one JSON line per session. (Python and pyxcp take tens of
+seconds to start in the emulated guest.) --connect-retry-s T: repeat a
+timed-out CONNECT for up to T s (a slave still starting).
+
+--vanish-after-s T (in the last session only): T s after DAQ started (without --daq: after the
 downloads), print the JSON gathered so far and leave at once with
 os._exit(0): no stop, no DISCONNECT (the slave must survive that).
 
-stdout: one JSON object
+stdout: one JSON object per session, one per line
   {"connect": {"max_cto", "max_dto", "byte_order", "address_granularity",
                "protocol_layer_version", "transport_layer_version",
                "slave_block_mode", "optional_comm_mode", "resource": {...}},
@@ -84,9 +91,14 @@ import socket
 import struct
 import sys
 import threading
+import traceback
 import time
 
 from traitlets.config import Config
+
+# python-can imports asammdf (for its MF4 logger) when it is installed,
+# which costs seconds in the emulated guest; nothing here writes MF4.
+sys.modules.setdefault("asammdf", None)
 
 from pyxcp.config import CustomArgs, General, PyXCP, Transport
 from pyxcp.master import Master
@@ -532,8 +544,24 @@ def run(a):
         if transport == "eth":
             with contextlib.suppress(OSError):
                 x.transport.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        else:
+            # A slow reader (Python in an emulated guest) must not lose
+            # DTOs to a full socket buffer: 8 MiB, past rmem_max as root.
+            sock = getattr(getattr(x.transport.can_interface, "can_interface", None), "socket", None)
+            for opt in (33, socket.SO_RCVBUF):  # 33: SO_RCVBUFFORCE
+                with contextlib.suppress(OSError, AttributeError):
+                    sock.setsockopt(socket.SOL_SOCKET, opt, 8 << 20)
+                    break
         log("CONNECT")
-        out["connect"] = connect_fields(x.connect())
+        until = time.monotonic() + a.connect_retry_s
+        while True:
+            try:
+                out["connect"] = connect_fields(x.connect())
+                break
+            except XcpTimeoutError:
+                if time.monotonic() >= until:
+                    raise
+                time.sleep(0.5)
         log("GET_STATUS")
         out["status"] = plain(x.getStatus())
         log("GET_COMM_MODE_INFO")
@@ -635,28 +663,47 @@ def main():
     ap.add_argument("--daq-s", type=float, default=1.0)
     ap.add_argument("--vanish-after-s", type=float, metavar="T")
     ap.add_argument("--timeout-s", type=float, default=2.0)
+    ap.add_argument("--connect-retry-s", type=float, default=0.0, metavar="T")
     ap.add_argument("--verbose", action="store_true", help="steps and pyxcp's log on stderr")
-    a = ap.parse_args()
+    groups, cur = [], []
+    for w in sys.argv[1:]:
+        if w == "--next":
+            groups.append(cur)
+            cur = []
+        else:
+            cur.append(w)
+    groups.append(cur)
+    sessions = [ap.parse_args(g) for g in groups]
+    for a in sessions[:-1]:
+        if a.vanish_after_s is not None:
+            ap.error("--vanish-after-s ends the process: only in the last session")
+    a = sessions[0]
     VERBOSE = a.verbose
     # pyxcp's log on stderr: warnings, with --verbose its INFO too (its DEBUG
     # prints every frame; PYXCP_DEBUG=1 in the environment turns that on).
     level = logging.DEBUG if os.environ.get("PYXCP_DEBUG") == "1" else logging.INFO if VERBOSE else logging.WARNING
     logging.basicConfig(stream=sys.stderr, level=level, format="%(name)s: %(levelname)s %(message)s")
-    try:
-        # pyxcp (rich) may print; keep stdout for the one JSON object.
-        with contextlib.redirect_stdout(sys.stderr):
-            out = run(a)
-    except CheckError as e:
-        print(f"xcp_master: {e}", file=sys.stderr)
-        return 1
-    except XcpResponseError as e:
-        name, code = xcp_err(e)
-        print(f"xcp_master: XCP error {name} (0x{code:02X})", file=sys.stderr)
-        return 1
-    except Exception as e:  # noqa: BLE001 - any failure is the checker's exit 1
-        print(f"xcp_master: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
-    emit(out)
+    for i, a in enumerate(sessions):
+        if i:
+            # Late frames of the session before (answers, DTOs in flight)
+            # must not meet the next session's new socket.
+            time.sleep(0.5)
+        try:
+            # pyxcp (rich) may print; keep stdout for the JSON objects.
+            with contextlib.redirect_stdout(sys.stderr):
+                out = run(a)
+        except CheckError as e:
+            print(f"xcp_master: {e}", file=sys.stderr)
+            return 1
+        except XcpResponseError as e:
+            name, code = xcp_err(e)
+            print(f"xcp_master: XCP error {name} (0x{code:02X})", file=sys.stderr)
+            traceback.print_exc(file=sys.stderr)
+            return 1
+        except Exception as e:  # noqa: BLE001 - any failure is the checker's exit 1
+            print(f"xcp_master: {type(e).__name__}: {e}", file=sys.stderr)
+            return 1
+        emit(out)
     return 0
 
 

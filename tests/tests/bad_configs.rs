@@ -89,7 +89,7 @@ const ROWS: &[Row] = &[
         edits: &[Edit::Add { after: "extended_ids =", line: "ids_extended = true" }],
         bin: "amb",
         args: &["can-load", "--can-config", "{FILE}"],
-        expected: "amb: error: {FILE}: line {LINE}: unknown key `ids_extended` (unknown field `ids_extended`, expected one of `max_delta_counter`, `extended_ids`, `classic`, `fd`, `nominal_bitrate_bps`, `data_bitrate_bps`, `max_bus_load_percent`)",
+        expected: "amb: error: {FILE}: line {LINE}: unknown key `ids_extended` (unknown field `ids_extended`, expected one of `max_delta_counter`, `extended_ids`, `classic`, `fd`, `nominal_bitrate_bps`, `data_bitrate_bps`, `max_bus_load_percent`, `xcp`)",
     },
     Row {
         what: "unknown key in a motion file",
@@ -138,6 +138,14 @@ const ROWS: &[Row] = &[
         bin: "amb-plant",
         args: &["--link", "can", "--iface", "amb-test-none", "--can-config", "{FILE}"],
         expected: "amb-plant: error: {FILE}: line {LINE}: max_delta_counter: invalid type: string \"one\", expected u8",
+    },
+    Row {
+        what: "XCP id on a loop frame's id in the CAN link file",
+        file: Some(CAN),
+        edits: &[Edit::Set { after: "[xcp]", key: "can_id_master", line: "can_id_master = 0x200" }],
+        bin: "amb",
+        args: &["a2l", "--xcp", "can:vcan0", "--can-config", "{FILE}"],
+        expected: "amb: error: {FILE}: xcp.can_id_master = 0x200 is not above the loop's highest id 0x204 and is a frame of the loop: XCP frames must lose arbitration to every loop frame (allowed 0x205 ..= 0x7ff)",
     },
     Row {
         what: "missing key",

@@ -147,6 +147,113 @@ pub fn check_load(
     Ok(load)
 }
 
+/// A DAQ list of XCP on CAN to count in the load: measurements of the
+/// controller's A2L ([`amb_hil::xcp::measurements`]), in this order,
+/// sampled at one of its events ([`amb_hil::xcp::EVENTS`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct XcpDaqSpec {
+    /// Measurement names, e.g. `sensor_x1_counts`.
+    pub measurements: Vec<String>,
+    /// Event name: `loop_tick` or `loop_tick_10`.
+    pub event: String,
+}
+
+/// The bus load of an XCP DAQ list: its DTO frames at its event's rate, on
+/// the slave's id.
+#[derive(Clone, Debug, PartialEq)]
+pub struct XcpDaqLoad {
+    /// DTO data lengths of one sample as sent, bytes (FD: padded to a
+    /// valid length).
+    pub dto_lens: Vec<usize>,
+    /// Worst-case bits of the sample's frames, all ODTs.
+    pub bits_worst: u32,
+    /// Samples per second (the event's rate), Hz.
+    pub samples_per_s: f64,
+    /// Worst-case wire time of one sample's frames, s.
+    pub wire_time_s: f64,
+    /// `wire_time_s * samples_per_s` (1.0 = saturated).
+    pub load: f64,
+}
+
+/// The load of `spec` on a bus of `layout`'s kind (classic, FD with or
+/// without bit rate switch) with `rates`, the loop at `rate_hz`; `extended`:
+/// 29-bit ids. First-fit ODT layout ([`amb_xcp::slave::dto_lengths`]),
+/// MAX_DTO of the transport, a timestamp in ODT 0. The master's commands
+/// (a few frames while DAQ runs) are not counted.
+pub fn xcp_daq_load(
+    spec: &XcpDaqSpec,
+    layout: &CanLayout,
+    extended: bool,
+    rates: amb_signals::can_timing::Bitrates,
+    rate_hz: f64,
+) -> Result<XcpDaqLoad, BoardError> {
+    let meas = amb_hil::xcp::measurements();
+    let mut sizes = Vec::with_capacity(spec.measurements.len());
+    for n in &spec.measurements {
+        match meas.iter().find(|m| &m.name == n) {
+            Some(m) => sizes.push(m.ty.size()),
+            None => refuse!(
+                "--xcp-daq {n}: no such measurement (the names are the A2L's, `amb a2l`: e.g. tick, sensor_x1_counts, sensor_x1_m)"
+            ),
+        }
+    }
+    let Some(&(_, _, every)) = amb_hil::xcp::EVENTS.iter().find(|e| e.0 == spec.event) else {
+        let names: Vec<&str> = amb_hil::xcp::EVENTS.iter().map(|e| e.0).collect();
+        refuse!(
+            "--xcp-event {}: no such event (allowed {})",
+            spec.event,
+            names.join(", ")
+        );
+    };
+    let transport = amb_xcp::Transport::Can {
+        interface: String::new(),
+        cmd_id: 0,
+        resp_id: 0,
+        baudrate: rates.nominal_bps,
+        fd_data_baudrate: layout.fd.then_some(rates.data_bps),
+    };
+    let max_dto = amb_hil::xcp::packet_sizes(&transport).1 as usize;
+    if let Some((n, size)) = spec
+        .measurements
+        .iter()
+        .zip(&sizes)
+        .find(|(_, &s)| 1 + s > max_dto)
+    {
+        refuse!(
+            "--xcp-daq {n}: its {size} bytes and the PID do not fit a DTO of {max_dto} bytes \
+             (classic CAN: use the i16 counts, e.g. sensor_x1_counts, or CAN FD)"
+        );
+    }
+    let lens = match amb_xcp::slave::dto_lengths(&sizes, max_dto) {
+        Ok(l) => l,
+        Err(e) => refuse!("--xcp-daq: {e}"),
+    };
+    let mut dto_lens = Vec::with_capacity(lens.len());
+    let (mut bits, mut wire) = (0, 0.0);
+    for l in lens {
+        let (sent, b) = if layout.fd {
+            let sent = amb_signals::can_timing::fd_padded_len(l).unwrap_or(64);
+            (
+                sent,
+                amb_signals::can_timing::fd_frame_bits(extended, sent, layout.fd_brs),
+            )
+        } else {
+            (l, amb_signals::can_timing::classic_frame_bits(extended, l))
+        };
+        dto_lens.push(sent);
+        bits += b.worst();
+        wire += b.wire_time_s(rates);
+    }
+    let samples_per_s = rate_hz / every as f64;
+    Ok(XcpDaqLoad {
+        dto_lens,
+        bits_worst: bits,
+        samples_per_s,
+        wire_time_s: wire,
+        load: wire * samples_per_s,
+    })
+}
+
 fn direction_json(d: &DirectionLoad) -> Value {
     json!({
         "frames": d.frames,
@@ -173,12 +280,18 @@ fn direction_json(d: &DirectionLoad) -> Value {
 /// `fits`, `max_rate_hz` (at the limit, one bus), `max_rate_split_hz` (a
 /// bus per direction), `sensor` and `command` (per direction: `frames`,
 /// `frame_len_bytes`, `frame_bits_worst`, ..., `load_percent`), and
-/// `refusal` (the message a real-time run would get, or null).
+/// `refusal` (the message a real-time run would get, or null; with `xcp`,
+/// also when the loop and the DAQ list together are over the limit),
+/// `xcp` (with `xcp`: `event`, `measurements`, `can_id_slave`,
+/// `dto_frames_per_sample`, `dto_len_bytes`, `bits_per_sample_worst`,
+/// `samples_per_s`, `wire_time_per_sample_us`, `load_percent`; else null)
+/// and `total_load_percent` (the loop's and XCP's).
 pub fn load_report(
     link_file: &Path,
     fd: bool,
     rate_hz: f64,
     overrides: &TimingOverrides,
+    xcp: Option<&XcpDaqSpec>,
 ) -> Result<Value, BoardError> {
     if !(rate_hz.is_finite() && (10.0..=1e6).contains(&rate_hz)) {
         refuse!("--rate {rate_hz} is out of range (allowed 10 ..= 1000000 Hz)");
@@ -194,9 +307,41 @@ pub fn load_report(
     } else {
         format!("{origin}: max_bus_load_percent")
     };
-    let refusal = check_load(&layout, &timing, rate_hz, status, &source)
+    let mut refusal = check_load(&layout, &timing, rate_hz, status, &source)
         .err()
         .map(|e| e.to_string());
+    let xcp_load = match xcp {
+        None => None,
+        Some(spec) => {
+            let ids = can_link::parse_xcp_ids(&text, &origin, &layout)?;
+            let x = xcp_daq_load(
+                spec,
+                &layout,
+                ids.slave.is_extended(),
+                timing.bitrates,
+                rate_hz,
+            )?;
+            let total = (load.load() + x.load) * 100.0;
+            if refusal.is_none() && total > timing.max_bus_load_percent {
+                refusal = Some(format!(
+                    "CAN bus load {total:.1} % with the XCP DAQ list is over the limit of {:.1} % ({source}): \
+                     the loop {:.1} %, XCP {:.1} % ({} DTO frame(s) of {:?} B per sample, {} bits worst case, \
+                     at {:.0} Hz on id {}); {:.1} % is left for XCP beside this loop: fewer measurements, \
+                     or the event loop_tick_10",
+                    timing.max_bus_load_percent,
+                    load.load() * 100.0,
+                    x.load * 100.0,
+                    x.dto_lens.len(),
+                    x.dto_lens,
+                    x.bits_worst,
+                    x.samples_per_s,
+                    ids.slave,
+                    (timing.max_bus_load_percent - load.load() * 100.0).max(0.0),
+                ));
+            }
+            Some((x, ids))
+        }
+    };
     let bits = load.bits_per_period();
     Ok(json!({
         "link_file": origin,
@@ -220,6 +365,18 @@ pub fn load_report(
         "sensor": direction_json(&load.sensor),
         "command": direction_json(&load.command),
         "refusal": refusal,
+        "xcp": xcp_load.as_ref().map(|(x, ids)| json!({
+            "event": xcp.map(|s| s.event.clone()),
+            "measurements": xcp.map(|s| s.measurements.clone()),
+            "can_id_slave": ids.slave.to_string(),
+            "dto_frames_per_sample": x.dto_lens.len(),
+            "dto_len_bytes": x.dto_lens,
+            "bits_per_sample_worst": x.bits_worst,
+            "samples_per_s": x.samples_per_s,
+            "wire_time_per_sample_us": x.wire_time_s * 1e6,
+            "load_percent": x.load * 100.0,
+        })),
+        "total_load_percent": (load.load() + xcp_load.as_ref().map_or(0.0, |(x, _)| x.load)) * 100.0,
     }))
 }
 
@@ -280,12 +437,12 @@ mod tests {
         );
         // The JSON report says the same.
         let path = link_file();
-        let r = load_report(&path, true, 5_000.0, &TimingOverrides::default()).unwrap();
+        let r = load_report(&path, true, 5_000.0, &TimingOverrides::default(), None).unwrap();
         assert_eq!(r["fits"], true);
         assert_eq!(r["frames_per_period"], 2);
         assert!((r["load_percent"].as_f64().unwrap() - 63.91875).abs() < 1e-6);
         assert_eq!(r["sensor"]["status_every_periods"], 100);
-        let r = load_report(&path, false, 10_000.0, &TimingOverrides::default()).unwrap();
+        let r = load_report(&path, false, 10_000.0, &TimingOverrides::default(), None).unwrap();
         assert_eq!(r["fits"], false);
         assert_eq!(r["bits_per_period_worst"], 810);
         assert!(r["refusal"].as_str().unwrap().contains("812.7 %"));
@@ -295,7 +452,103 @@ mod tests {
             nominal_bitrate_bps: None,
             data_bitrate_bps: Some(8_000_000),
         };
-        let r = load_report(&path, true, 7_000.0, &o).unwrap();
+        let r = load_report(&path, true, 7_000.0, &o, None).unwrap();
         assert_eq!(r["fits"], true, "{r}");
+    }
+
+    /// Worst-case bits of a classic frame of `n` data bytes with an 11-bit
+    /// id, in the closed form of Davis, Burns, Bril and Lukkien (2007):
+    /// 47 + 8n fixed bits and floor((34 + 8n - 1) / 4) stuff bits.
+    fn classic_worst_bits(n: u32) -> u32 {
+        47 + 8 * n + (34 + 8 * n - 1) / 4
+    }
+
+    fn spec(names: &[&str], event: &str) -> XcpDaqSpec {
+        XcpDaqSpec {
+            measurements: names.iter().map(|n| n.to_string()).collect(),
+            event: event.into(),
+        }
+    }
+
+    #[test]
+    fn an_xcp_daq_list_adds_its_dto_frames_to_the_load() {
+        let path = link_file();
+        let none = TimingOverrides::default();
+        // Classic at 500 Hz: the loop's load, and a DAQ list of the tick
+        // (u32) and two counts (i16): ODT 0 = PID, timestamp, x1 counts
+        // (7 B); ODT 1 = PID, tick, y1 counts (7 B).
+        let list = spec(
+            &["tick", "sensor_x1_counts", "sensor_y1_counts"],
+            "loop_tick",
+        );
+        let r = load_report(&path, false, 500.0, &none, Some(&list)).unwrap();
+        let x = &r["xcp"];
+        assert_eq!(x["dto_len_bytes"], json!([7, 7]), "{x}");
+        assert_eq!(x["bits_per_sample_worst"], 2 * classic_worst_bits(7));
+        let xcp_pct = 2.0 * classic_worst_bits(7) as f64 * 1e-6 * 500.0 * 100.0;
+        assert!(
+            (x["load_percent"].as_f64().unwrap() - xcp_pct).abs() < 1e-9,
+            "{x}"
+        );
+        let loop_pct = r["load_percent"].as_f64().unwrap();
+        let total = r["total_load_percent"].as_f64().unwrap();
+        assert!((total - loop_pct - xcp_pct).abs() < 1e-9);
+        assert_eq!(r["fits"], true);
+        assert_eq!(x["can_id_slave"], "0x7F1");
+        // At 800 Hz the loop alone fits (65 %), with the list not: refused,
+        // naming both shares; the decimated event fits.
+        let r = load_report(&path, false, 800.0, &none, Some(&list)).unwrap();
+        assert!(r["load_percent"].as_f64().unwrap() < 80.0);
+        assert_eq!(r["fits"], false, "{r}");
+        let m = r["refusal"].as_str().unwrap();
+        assert!(
+            m.contains("with the XCP DAQ list") && m.contains("loop_tick_10"),
+            "{m}"
+        );
+        let list10 = spec(
+            &["tick", "sensor_x1_counts", "sensor_y1_counts"],
+            "loop_tick_10",
+        );
+        let r = load_report(&path, false, 800.0, &none, Some(&list10)).unwrap();
+        assert_eq!(r["fits"], true, "{r}");
+        assert_eq!(r["xcp"]["samples_per_s"], 80.0);
+        // CAN FD: one DTO of 4 + 5 * 8 bytes after PID and timestamp: 49 B
+        // sent as 64 (the next valid FD length).
+        let fd = spec(
+            &[
+                "tick",
+                "sensor_x1_m",
+                "sensor_y1_m",
+                "sensor_x2_m",
+                "sensor_y2_m",
+                "p_x1_a",
+            ],
+            "loop_tick",
+        );
+        let r = load_report(&path, true, 1_000.0, &none, Some(&fd)).unwrap();
+        assert_eq!(r["xcp"]["dto_len_bytes"], json!([64]), "{r}");
+        // Refusals name what is wrong.
+        for (s, fd, want) in [
+            (
+                spec(&["sensor_x1_m"], "loop_tick"),
+                false,
+                "sensor_x1_m: its 8 bytes",
+            ),
+            (
+                spec(&["nope"], "loop_tick"),
+                true,
+                "nope: no such measurement",
+            ),
+            (
+                spec(&["tick"], "sometimes"),
+                true,
+                "no such event (allowed loop_tick, loop_tick_10)",
+            ),
+        ] {
+            let e = load_report(&path, fd, 1_000.0, &none, Some(&s))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{e}");
+        }
     }
 }

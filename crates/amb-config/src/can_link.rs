@@ -39,6 +39,125 @@ struct RawCanFile {
     data_bitrate_bps: Option<u32>,
     #[serde(default)]
     max_bus_load_percent: Option<f64>,
+    #[serde(default)]
+    xcp: Option<RawXcp>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct RawXcp {
+    can_id_master: u32,
+    can_id_slave: u32,
+}
+
+/// The XCP-on-CAN ids of the link file's `[xcp]` table (ASAM's
+/// `CAN_ID_MASTER` and `CAN_ID_SLAVE`), standard or extended as the file's
+/// `extended_ids`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct XcpCanIds {
+    /// The master's commands (CMD, STIM); default 0x7F0.
+    pub master: CanId,
+    /// The slave's answers, events and DTOs (RES, ERR, EV, DAQ); default
+    /// 0x7F1.
+    pub slave: CanId,
+}
+
+impl XcpCanIds {
+    /// The shipped ids: 0x7F0 and 0x7F1, the two lowest-priority standard
+    /// ids but the last, after every loop frame.
+    pub const DEFAULT: Self = Self {
+        master: CanId::Standard(0x7F0),
+        slave: CanId::Standard(0x7F1),
+    };
+}
+
+/// Parses the `[xcp]` table of a CAN link file and checks it against the
+/// loop's `layout` (the file's own, or a board profile's): the two ids
+/// must differ, be of the file's id kind and in range, be used by no frame
+/// of the loop, and be numerically above every loop id so that XCP frames
+/// lose arbitration to the loop's. Without the table: [`XcpCanIds::DEFAULT`]
+/// (checked the same way).
+pub fn parse_xcp_ids(
+    text: &str,
+    origin: &str,
+    layout: &CanLayout,
+) -> Result<XcpCanIds, ConfigError> {
+    let raw: RawCanFile = crate::parse_toml(text, origin)?;
+    let Some(x) = raw.xcp else {
+        return check_xcp_ids(XcpCanIds::DEFAULT, origin, layout, raw.extended_ids);
+    };
+    let max = if raw.extended_ids { 0x1FFF_FFFF } else { 0x7FF };
+    let id = |key: &str, v: u32| -> Result<CanId, ConfigError> {
+        if v > max {
+            return Err(refusal(origin, &format!("xcp.{key}"), format!(
+                "xcp.{key} = {v:#x} is out of range (allowed 0x0 ..= {max:#x} with extended_ids = {})",
+                raw.extended_ids
+            )));
+        }
+        Ok(if raw.extended_ids {
+            CanId::Extended(v)
+        } else {
+            CanId::Standard(v as u16)
+        })
+    };
+    let ids = XcpCanIds {
+        master: id("can_id_master", x.can_id_master)?,
+        slave: id("can_id_slave", x.can_id_slave)?,
+    };
+    check_xcp_ids(ids, origin, layout, raw.extended_ids)
+}
+
+fn check_xcp_ids(
+    ids: XcpCanIds,
+    origin: &str,
+    layout: &CanLayout,
+    extended: bool,
+) -> Result<XcpCanIds, ConfigError> {
+    use amb_signals::can::MessageKind;
+    if ids.master == ids.slave {
+        return Err(refusal(
+            origin,
+            "xcp.can_id_slave",
+            format!(
+                "xcp.can_id_slave = {} is the master's id too (XCP on CAN needs two ids)",
+                ids.slave
+            ),
+        ));
+    }
+    let mut loop_ids = Vec::new();
+    for kind in [MessageKind::Sensor, MessageKind::Command] {
+        loop_ids.extend((0..layout.frames(kind)).map(|k| layout.frame_id(kind, k)));
+        loop_ids.push(layout.status_id(kind));
+    }
+    let highest = loop_ids.iter().map(|i| i.raw()).max().unwrap_or(0);
+    for (key, id) in [("can_id_master", ids.master), ("can_id_slave", ids.slave)] {
+        if id.is_extended() != extended || loop_ids.iter().any(|l| l.is_extended() != extended) {
+            return Err(refusal(
+                origin,
+                &format!("xcp.{key}"),
+                format!(
+                    "xcp.{key} = {id} and the loop's frames must be of one id kind (extended_ids = {extended})"
+                ),
+            ));
+        }
+        if id.raw() <= highest {
+            let clash = if loop_ids.contains(&id) {
+                " and is a frame of the loop"
+            } else {
+                ""
+            };
+            return Err(refusal(
+                origin,
+                &format!("xcp.{key}"),
+                format!(
+                    "xcp.{key} = {id} is not above the loop's highest id {highest:#x}{clash}: XCP frames must lose arbitration to every loop frame (allowed {:#x} ..= {:#x})",
+                    highest + 1,
+                    if extended { 0x1FFF_FFFF } else { 0x7FF }
+                ),
+            ));
+        }
+    }
+    Ok(ids)
 }
 
 /// Allowed nominal bit rates, bit/s (ISO 11898-2: up to 1 Mbit/s).
@@ -299,6 +418,44 @@ mod tests {
         // Overlapping ids are the codec's own check.
         let t = shipped().replace("command_base_id = 0x200", "command_base_id = 0x101");
         assert!(parse_layout(&t, "x.toml", false).is_err());
+    }
+
+    #[test]
+    fn xcp_ids_default_and_bad_ones_name_the_key() {
+        for fd in [false, true] {
+            let l = parse_layout(&shipped(), "can.toml", fd).unwrap();
+            assert_eq!(
+                parse_xcp_ids(&shipped(), "can.toml", &l).unwrap(),
+                XcpCanIds::DEFAULT
+            );
+        }
+        let l = CanLayout::CLASSIC;
+        let t = shipped().replace("can_id_master = 0x7F0", "can_id_master = 0x200");
+        let e = parse_xcp_ids(&t, "x.toml", &l).unwrap_err().to_string();
+        assert!(
+            e.contains("x.toml")
+                && e.contains("xcp.can_id_master")
+                && e.contains("0x200")
+                && e.contains("is a frame of the loop")
+                && e.contains("0x205 ..= 0x7ff"),
+            "{e}"
+        );
+        // Below the loop's ids without being one of them: still refused.
+        let t = shipped().replace("can_id_slave = 0x7F1", "can_id_slave = 0x50");
+        let e = parse_xcp_ids(&t, "x.toml", &l).unwrap_err().to_string();
+        assert!(
+            e.contains("xcp.can_id_slave") && !e.contains("is a frame"),
+            "{e}"
+        );
+        let t = shipped().replace("can_id_slave = 0x7F1", "can_id_slave = 0x7F0");
+        let e = parse_xcp_ids(&t, "x.toml", &l).unwrap_err().to_string();
+        assert!(e.contains("two ids"), "{e}");
+        let t = shipped().replace("can_id_slave = 0x7F1", "can_id_slave = 0x800");
+        let e = parse_xcp_ids(&t, "x.toml", &l).unwrap_err().to_string();
+        assert!(e.contains("0x800") && e.contains("0x0 ..= 0x7ff"), "{e}");
+        let t = shipped().replace("can_id_slave = 0x7F1", "can_id_slave = 0x7F1\nbogus = 2");
+        let e = parse_xcp_ids(&t, "x.toml", &l).unwrap_err().to_string();
+        assert!(e.contains("bogus"), "{e}");
     }
 
     #[test]

@@ -38,6 +38,25 @@ pub const EVENT_TICK: u16 = 0;
 pub const EVENT_TICK_10: u16 = 1;
 /// Ticks between two `loop_tick_10` events.
 pub const DECIMATION: u32 = 10;
+/// The DAQ events: (name, channel, loop ticks per event).
+pub const EVENTS: [(&str, u16, u32); 2] = [
+    ("loop_tick", EVENT_TICK, 1),
+    ("loop_tick_10", EVENT_TICK_10, DECIMATION),
+];
+
+/// The largest command and data packets, bytes (MAX_CTO, MAX_DTO) on
+/// `transport`: UDP 255 and 1400 (a DTO stays in one Ethernet frame),
+/// CAN FD 64, classic CAN 8.
+pub fn packet_sizes(transport: &Transport) -> (u8, u16) {
+    match transport {
+        Transport::Udp { .. } => (255, 1400),
+        Transport::Can {
+            fd_data_baudrate: Some(_),
+            ..
+        } => (64, 64),
+        Transport::Can { .. } => (8, 8),
+    }
+}
 
 /// What the loop leaves for XCP at every sample it answers.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -281,6 +300,8 @@ pub fn measurements() -> Vec<Measurement> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct CalMap {
     params: Vec<(Param, (f64, f64))>,
+    /// Bytes written so far of each characteristic (mask, bytes).
+    pending: Vec<(u8, [u8; 8])>,
 }
 
 impl CalMap {
@@ -291,7 +312,8 @@ impl CalMap {
             let range = q.static_range(p).unwrap_or((f64::MIN, f64::MAX));
             params.push((q, range));
         });
-        Self { params }
+        let pending = vec![(0, [0; 8]); params.len()];
+        Self { params, pending }
     }
 
     /// The segment.
@@ -332,24 +354,39 @@ impl CalMap {
         Ok(())
     }
 
-    /// The changes a write of `data` at `addr` asks for: whole
-    /// characteristics only, each inside its limits.
-    fn changes(&self, addr: u32, data: &[u8]) -> Result<Vec<(Param, f64)>, ErrCode> {
-        let off = addr.wrapping_sub(CAL_BASE) as usize;
-        if !self.segment().holds(addr, data.len())
-            || !off.is_multiple_of(8)
-            || !data.len().is_multiple_of(8)
-        {
+    /// The changes a write of `data` at `addr` asks for. A
+    /// characteristic written in pieces (classic CAN carries at most 6
+    /// bytes per DOWNLOAD) is staged until all its 8 bytes are in; then it
+    /// is checked against its limits (a refusal discards it). Returns the
+    /// completed characteristics' values, none if nothing completed.
+    fn changes(&mut self, addr: u32, data: &[u8]) -> Result<Vec<(Param, f64)>, ErrCode> {
+        if !self.segment().holds(addr, data.len()) {
             return Err(ErrCode::AccessDenied);
         }
+        let off = (addr - CAL_BASE) as usize;
+        for (j, &b) in data.iter().enumerate() {
+            let (i, k) = ((off + j) / 8, (off + j) % 8);
+            self.pending[i].1[k] = b;
+            self.pending[i].0 |= 1 << k;
+        }
+        let (first, last) = (off / 8, (off + data.len() - 1) / 8);
         let mut v = Vec::new();
-        for (k, chunk) in data.chunks_exact(8).enumerate() {
-            let x = f64::from_le_bytes(chunk.try_into().expect("8 bytes"));
-            let (q, (min, max)) = self.params[off / 8 + k];
-            if !(x >= min && x <= max) {
-                return Err(ErrCode::OutOfRange);
+        let mut refused = false;
+        for i in first..=last {
+            if self.pending[i].0 != 0xFF {
+                continue;
             }
-            v.push((q, x));
+            let x = f64::from_le_bytes(self.pending[i].1);
+            self.pending[i] = (0, [0; 8]);
+            let (q, (min, max)) = self.params[i];
+            if x >= min && x <= max {
+                v.push((q, x));
+            } else {
+                refused = true;
+            }
+        }
+        if refused {
+            return Err(ErrCode::OutOfRange);
         }
         Ok(v)
     }
@@ -376,11 +413,7 @@ pub fn description(
     transport: Transport,
 ) -> Description {
     let map = CalMap::of(p);
-    let (max_cto, max_dto) = match &transport {
-        Transport::Udp { .. } => (255, 1400),
-        Transport::Can { fd: true, .. } => (64, 64),
-        Transport::Can { .. } => (8, 8),
-    };
+    let (max_cto, max_dto) = packet_sizes(&transport);
     let period_ns = (period_s * 1e9).round() as u64;
     Description {
         module: ident(rig_name),
@@ -388,20 +421,15 @@ pub fn description(
         ident: ident(rig_name),
         measurements: measurements(),
         characteristics: map.characteristics(),
-        events: vec![
-            Event {
-                name: "loop_tick".into(),
-                short_name: "tick".into(),
-                channel: EVENT_TICK,
-                cycle_ns: period_ns,
-            },
-            Event {
-                name: "loop_tick_10".into(),
-                short_name: "tick10".into(),
-                channel: EVENT_TICK_10,
-                cycle_ns: period_ns * DECIMATION as u64,
-            },
-        ],
+        events: EVENTS
+            .iter()
+            .map(|&(name, channel, every)| Event {
+                name: name.into(),
+                short_name: name.replace("loop_", "").replace('_', ""),
+                channel,
+                cycle_ns: period_ns * every as u64,
+            })
+            .collect(),
         cal_segment: map.segment(),
         transport,
         max_cto,
@@ -426,7 +454,7 @@ pub trait Calibrator {
 /// sets (through the tuning server, which applies writes).
 pub(crate) struct CtrlMemory<'a> {
     pub(crate) record: &'a [u8; RECORD_BYTES],
-    pub(crate) map: &'a CalMap,
+    pub(crate) map: &'a mut CalMap,
     pub(crate) server: &'a mut dyn Calibrator,
 }
 
@@ -471,6 +499,9 @@ impl amb_xcp::Memory for CtrlMemory<'_> {
 
     fn write(&mut self, addr: u32, data: &[u8]) -> Result<(), ErrCode> {
         let changes = self.map.changes(addr, data)?;
+        if changes.is_empty() {
+            return Ok(());
+        }
         self.server.apply(&changes)
     }
 
@@ -495,23 +526,54 @@ impl amb_xcp::Memory for CtrlMemory<'_> {
 /// What the controller's XCP slave did.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct XcpReport {
-    /// Where it listened, as `udp:ADDR:PORT`.
+    /// Where it listened: `udp:ADDR:PORT` or `can:IFACE`.
     pub endpoint: String,
     /// The protocol layer's counts.
     pub slave: SlaveStats,
-    /// The transport's counts.
+    /// The UDP transport's counts (zero on CAN).
     pub eth: EthStats,
+    /// The CAN transport's counts, on CAN.
+    pub can: Option<amb_xcp::can::CanStats>,
     /// Records the loop left.
     pub records: u64,
     /// Records lost to a full queue (the live thread fell behind).
     pub records_dropped: u64,
 }
 
+/// The transport under a slave.
+enum Link {
+    Udp(UdpTransport),
+    Can(amb_xcp::can::CanTransport),
+}
+
+impl Link {
+    fn send_dto(&mut self, d: &[u8]) {
+        match self {
+            Link::Udp(t) => t.send_dto(d),
+            Link::Can(t) => t.send_dto(d),
+        }
+    }
+
+    fn flush(&mut self) {
+        match self {
+            Link::Udp(t) => t.flush(),
+            Link::Can(t) => t.flush(),
+        }
+    }
+
+    fn poll(&mut self, s: &mut Slave, m: &mut dyn amb_xcp::Memory) -> std::io::Result<usize> {
+        match self {
+            Link::Udp(t) => t.poll(s, m),
+            Link::Can(t) => t.poll(s, m),
+        }
+    }
+}
+
 /// The controller's XCP slave: bound before the loop starts, served from
 /// the live thread ([`crate::tuning::CtrlLive`]).
 pub struct XcpSlave {
     slave: Slave,
-    transport: UdpTransport,
+    transport: Link,
     map: CalMap,
     record: Box<[u8; RECORD_BYTES]>,
     records: u64,
@@ -524,18 +586,39 @@ impl XcpSlave {
         desc: &Description,
         p: &ControllerParams,
     ) -> std::io::Result<Self> {
-        Ok(Self {
+        Ok(Self::on(Link::Udp(UdpTransport::bind(addr)?), desc, p))
+    }
+
+    /// The slave of `desc` on CAN interface `iface`: commands on `cmd_id`,
+    /// answers and DTOs on `resp_id`, in `frames`.
+    pub fn open_can(
+        iface: &str,
+        cmd_id: u32,
+        resp_id: u32,
+        frames: amb_xcp::can::CanFrames,
+        desc: &Description,
+        p: &ControllerParams,
+    ) -> std::io::Result<Self> {
+        let t = amb_xcp::can::CanTransport::open(iface, cmd_id, resp_id, frames)?;
+        Ok(Self::on(Link::Can(t), desc, p))
+    }
+
+    fn on(transport: Link, desc: &Description, p: &ControllerParams) -> Self {
+        Self {
             slave: Slave::new(desc),
-            transport: UdpTransport::bind(addr)?,
+            transport,
             map: CalMap::of(p),
             record: Box::new([0; RECORD_BYTES]),
             records: 0,
-        })
+        }
     }
 
-    /// The address it listens on.
-    pub fn local_addr(&self) -> SocketAddr {
-        self.transport.local_addr()
+    /// Where it listens: `udp:ADDR:PORT` or `can:IFACE`.
+    pub fn endpoint(&self) -> String {
+        match &self.transport {
+            Link::Udp(t) => format!("udp:{}", t.local_addr()),
+            Link::Can(t) => format!("can:{}", t.iface()),
+        }
     }
 
     /// Samples the DAQ lists with every record the loop left (its tick's
@@ -573,7 +656,7 @@ impl XcpSlave {
         self.transport.flush();
         let mut mem = CtrlMemory {
             record: &self.record,
-            map: &self.map,
+            map: &mut self.map,
             server,
         };
         self.transport.poll(&mut self.slave, &mut mem)?;
@@ -583,9 +666,16 @@ impl XcpSlave {
     /// What it did.
     pub fn report(&self, dropped: u64) -> XcpReport {
         XcpReport {
-            endpoint: format!("udp:{}", self.local_addr()),
+            endpoint: self.endpoint(),
             slave: self.slave.stats(),
-            eth: self.transport.stats(),
+            eth: match &self.transport {
+                Link::Udp(t) => t.stats(),
+                Link::Can(_) => EthStats::default(),
+            },
+            can: match &self.transport {
+                Link::Can(t) => Some(t.stats()),
+                Link::Udp(_) => None,
+            },
             records: self.records,
             records_dropped: dropped,
         }

@@ -106,8 +106,10 @@ pub struct CommonArgs {
     #[arg(long = "telemetry-every", value_name = "N", default_value_t = 10)]
     pub telemetry_every: u64,
     /// Serve XCP (measurement and calibration, for CANape, INCA, pyxcp) in
-    /// the controller process: `udp:ADDR:PORT`. Its A2L: `amb a2l`.
-    #[arg(long, value_name = "udp:ADDR:PORT")]
+    /// the controller process: `udp:ADDR:PORT`, or `can:IFACE` (XCP on
+    /// CAN, CAN FD with `--can-fd`, the ids of the link file's `[xcp]`).
+    /// Its A2L: `amb a2l`.
+    #[arg(long, value_name = "udp:ADDR:PORT | can:IFACE")]
     pub xcp: Option<amb_xcp::Endpoint>,
 }
 

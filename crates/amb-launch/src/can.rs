@@ -1,6 +1,6 @@
 //! The CAN side of a run: its layout (from the board profile or the link
 //! file) and the bus-load check of a real-time run.
-use amb_config::can_link::CanTiming;
+use amb_config::can_link::{CanTiming, XcpCanIds};
 use amb_hil::Mode;
 use amb_signals::can::CanLayout;
 
@@ -19,6 +19,18 @@ pub fn layout(args: &CommonArgs) -> Result<CanLayout> {
         &origin,
         args.can_fd,
     )?)
+}
+
+/// The XCP-on-CAN ids of the run (the link file's `[xcp]`, checked
+/// against the run's loop layout: the board profile's or the file's), the
+/// link file's bus timing and the loop layout (XCP sends frames of its
+/// kind: classic, or FD with its bit rate switch).
+pub fn xcp_ids(args: &CommonArgs) -> Result<(XcpCanIds, CanTiming, CanLayout)> {
+    let loop_layout = layout(args)?;
+    let (text, origin) = amb_config::can_link::read_link_file(&args.can_config)?;
+    let ids = amb_config::can_link::parse_xcp_ids(&text, &origin, &loop_layout)?;
+    let timing = amb_config::can_link::parse_timing(&text, &origin)?;
+    Ok((ids, timing, loop_layout))
 }
 
 /// The bus-load check of a run: a real-time run over CAN whose worst-case

@@ -195,18 +195,40 @@ pub fn start_ctrl(
     if args.telemetry_every == 0 && args.xcp.is_none() {
         return Ok(None);
     }
-    let xcp = match args.xcp.as_ref().map(udp_addr).transpose()? {
+    let xcp = match &args.xcp {
         None => None,
-        Some(addr) => {
-            let desc = amb_hil::xcp::description(
-                ctrl.params(),
-                &rig.name,
-                rig.period_s(),
-                transport_of(addr),
-            );
-            let x = amb_hil::xcp::XcpSlave::bind(addr, &desc, ctrl.params())
-                .map_err(|e| LaunchError::io(format!("binding the XCP slave to udp:{addr}"), e))?;
-            eprintln!("amb-ctrl: XCP on udp:{}", x.local_addr());
+        Some(e) => {
+            let transport = xcp_transport(args, e)?;
+            let desc =
+                amb_hil::xcp::description(ctrl.params(), &rig.name, rig.period_s(), transport);
+            let x = match (e, &desc.transport) {
+                (
+                    amb_xcp::Endpoint::Can(iface),
+                    amb_xcp::Transport::Can {
+                        cmd_id, resp_id, ..
+                    },
+                ) => amb_hil::xcp::XcpSlave::open_can(
+                    iface,
+                    *cmd_id,
+                    *resp_id,
+                    match crate::can::xcp_ids(args)?.2 {
+                        l if l.fd => amb_xcp::can::CanFrames::Fd { brs: l.fd_brs },
+                        _ => amb_xcp::can::CanFrames::Classic,
+                    },
+                    &desc,
+                    ctrl.params(),
+                )
+                .map_err(|err| {
+                    LaunchError::io(format!("opening the XCP slave on CAN {iface}"), err)
+                })?,
+                (amb_xcp::Endpoint::Udp(addr), _) => {
+                    amb_hil::xcp::XcpSlave::bind(*addr, &desc, ctrl.params()).map_err(|err| {
+                        LaunchError::io(format!("binding the XCP slave to udp:{addr}"), err)
+                    })?
+                }
+                _ => unreachable!("the transport is the endpoint's"),
+            };
+            eprintln!("amb-ctrl: XCP on {}", x.endpoint());
             Some(x)
         }
     };
@@ -225,50 +247,49 @@ pub fn start_ctrl(
     )))
 }
 
-/// The address of a UDP endpoint; XCP on CAN is refused (not built yet).
-fn udp_addr(e: &amb_xcp::Endpoint) -> Result<std::net::SocketAddr> {
-    match e {
-        amb_xcp::Endpoint::Udp(a) => Ok(*a),
-        amb_xcp::Endpoint::Can(iface) => {
-            refuse!("--xcp can:{iface}: XCP on CAN is not built yet; use udp:ADDR:PORT")
+/// The A2L's transport for the slave on `e`. UDP: an unspecified address
+/// is written as 127.0.0.1 (the tool must be told the host's address).
+/// CAN: the link file's `[xcp]` ids (checked against the run's loop
+/// layout), its nominal bit rate and, on CAN FD, its data bit rate.
+fn xcp_transport(args: &CommonArgs, e: &amb_xcp::Endpoint) -> Result<amb_xcp::Transport> {
+    Ok(match e {
+        amb_xcp::Endpoint::Udp(addr) => {
+            let host = match addr.ip() {
+                std::net::IpAddr::V4(h) if !h.is_unspecified() => h,
+                _ => std::net::Ipv4Addr::LOCALHOST,
+            };
+            amb_xcp::Transport::Udp {
+                host,
+                port: addr.port(),
+            }
         }
-    }
+        amb_xcp::Endpoint::Can(iface) => {
+            let (ids, timing, layout) = crate::can::xcp_ids(args)?;
+            // The A2L's convention: bit 31 marks a 29-bit identifier.
+            let a2l_id = |id: amb_signals::can::CanId| match id {
+                amb_signals::can::CanId::Standard(v) => v as u32,
+                amb_signals::can::CanId::Extended(v) => v | 0x8000_0000,
+            };
+            amb_xcp::Transport::Can {
+                interface: iface.clone(),
+                cmd_id: a2l_id(ids.master),
+                resp_id: a2l_id(ids.slave),
+                baudrate: timing.bitrates.nominal_bps,
+                fd_data_baudrate: layout.fd.then_some(timing.bitrates.data_bps),
+            }
+        }
+    })
 }
 
-/// The A2L's transport for a slave on `addr` (an unspecified address is
-/// written as 127.0.0.1: the tool must be told the host's address).
-fn transport_of(addr: std::net::SocketAddr) -> amb_xcp::Transport {
-    let host = match addr.ip() {
-        std::net::IpAddr::V4(h) if !h.is_unspecified() => h,
-        _ => std::net::Ipv4Addr::LOCALHOST,
-    };
-    amb_xcp::Transport::Udp {
-        host,
-        port: addr.port(),
-    }
-}
-
-/// `amb a2l --rig R --ctrl C [--xcp udp:ADDR:PORT] [--rate HZ]`: the A2L
-/// of that controller served on `--xcp` (default `udp:127.0.0.1:5555`),
-/// from the same tables the running slave serves.
-pub fn a2l_of(args: &crate::args::CommonArgs) -> Result<String> {
+/// `amb a2l --rig R --ctrl C [--xcp udp:ADDR:PORT | can:IFACE [--can-fd]]
+/// [--rate HZ]`: the A2L of that controller served on `--xcp` (default
+/// `udp:127.0.0.1:5555`), from the same tables the running slave serves.
+pub fn a2l_of(args: &CommonArgs) -> Result<String> {
     let rig = crate::setup::load_rig(args)?;
     let ctrl = crate::setup::load_ctrl(args, &rig)?;
-    a2l(&rig, ctrl.params(), args.xcp.as_ref())
-}
-
-/// The A2L of the controller of `rig` with `ctrl` served on `xcp`
-/// (default `udp:127.0.0.1:5555`).
-pub fn a2l(
-    rig: &RigParams,
-    ctrl: &amb_control::ControllerParams,
-    xcp: Option<&amb_xcp::Endpoint>,
-) -> Result<String> {
-    let addr = match xcp {
-        None => std::net::SocketAddr::from(([127, 0, 0, 1], 5555)),
-        Some(e) => udp_addr(e)?,
-    };
-    let d = amb_hil::xcp::description(ctrl, &rig.name, rig.period_s(), transport_of(addr));
+    let default = amb_xcp::Endpoint::Udp(std::net::SocketAddr::from(([127, 0, 0, 1], 5555)));
+    let transport = xcp_transport(args, args.xcp.as_ref().unwrap_or(&default))?;
+    let d = amb_hil::xcp::description(ctrl.params(), &rig.name, rig.period_s(), transport);
     Ok(amb_xcp::a2l::write_a2l(&d))
 }
 
@@ -293,8 +314,14 @@ pub fn ctrl_json(r: &CtrlLiveReport) -> Value {
             "datagrams_in": x.eth.datagrams_in,
             "datagrams_out": x.eth.datagrams_out,
             "malformed": x.eth.malformed,
-            "masters_lost": x.eth.masters_lost,
+            "masters_lost": x.eth.masters_lost + x.can.map_or(0, |c| c.masters_lost),
             "dto_bytes_dropped": x.eth.dto_bytes_dropped,
+            "can": x.can.map(|c| json!({
+                "frames_in": c.frames_in,
+                "frames_out": c.frames_out,
+                "foreign_frames": c.foreign,
+                "dtos_dropped": c.dtos_dropped,
+            })),
             "records": x.records,
             "records_dropped": x.records_dropped,
         })),

@@ -457,7 +457,7 @@ fn write_if_data(o: &mut String, d: &Description) {
             cmd_id,
             resp_id,
             baudrate,
-            fd,
+            fd_data_baudrate,
             ..
         } => {
             let _ = writeln!(o, "  /begin XCP_ON_CAN");
@@ -465,8 +465,11 @@ fn write_if_data(o: &mut String, d: &Description) {
             let _ = writeln!(o, "    CAN_ID_MASTER 0x{cmd_id:X}");
             let _ = writeln!(o, "    CAN_ID_SLAVE 0x{resp_id:X}");
             let _ = writeln!(o, "    BAUDRATE {baudrate}");
-            if *fd {
-                let _ = writeln!(o, "    /begin CAN_FD MAX_DLC 64 /end CAN_FD");
+            if let Some(data) = fd_data_baudrate {
+                let _ = writeln!(
+                    o,
+                    "    /begin CAN_FD MAX_DLC 64 CAN_FD_DATA_TRANSFER_BAUDRATE {data} /end CAN_FD"
+                );
             }
             let _ = writeln!(o, "  /end XCP_ON_CAN");
         }

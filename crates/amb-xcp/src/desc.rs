@@ -175,8 +175,9 @@ pub enum Transport {
         resp_id: u32,
         /// Nominal bit rate, bit/s.
         baudrate: u32,
-        /// CAN FD: data field up to 64 bytes.
-        fd: bool,
+        /// CAN FD (data field up to 64 bytes) with this data-phase bit
+        /// rate, bit/s; `None`: classic CAN.
+        fd_data_baudrate: Option<u32>,
     },
 }
 

@@ -11,6 +11,7 @@
 //! - [`master`]: a small UDP master that runs one DAQ list (the jitter
 //!   test's load; the tests' independent master is pyxcp).
 pub mod a2l;
+pub mod can;
 pub mod desc;
 pub mod endpoint;
 pub mod eth;

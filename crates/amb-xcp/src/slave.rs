@@ -651,6 +651,43 @@ fn check_fits(l: &DaqList, max_dto: usize) -> Res {
     Ok(())
 }
 
+/// The DTO lengths, bytes, of one sample of a DAQ list holding entries of
+/// `sizes` bytes (in that order) with a timestamp in the first ODT, as a
+/// master lays them out first fit: each entry into the first ODT with
+/// room, a new ODT when none has; a DTO is the 1-byte PID, in ODT 0 the
+/// 4-byte timestamp, then its entries, at most `max_dto` bytes. (XCP
+/// does not split an entry across ODTs.) `Err` names the entry that fits
+/// no ODT; at most [`MAX_ODTS`] ODTs.
+pub fn dto_lengths(sizes: &[usize], max_dto: usize) -> Result<Vec<usize>, String> {
+    let mut room: Vec<usize> = Vec::new();
+    for (i, &n) in sizes.iter().enumerate() {
+        if n == 0 || 1 + n > max_dto {
+            return Err(format!(
+                "entry {i} of {n} bytes does not fit a DTO of {max_dto} bytes with its PID"
+            ));
+        }
+        match room.iter_mut().find(|r| **r >= n) {
+            Some(r) => *r -= n,
+            None => {
+                if room.is_empty() {
+                    // ODT 0 holds the timestamp; an entry too big for it
+                    // opens ODT 1 and leaves ODT 0 to smaller ones.
+                    room.push(max_dto.saturating_sub(1 + 4));
+                    if room[0] >= n {
+                        room[0] -= n;
+                        continue;
+                    }
+                }
+                room.push(max_dto - 1 - n);
+            }
+        }
+    }
+    if room.len() > MAX_ODTS {
+        return Err(format!("{} ODTs (at most {MAX_ODTS})", room.len()));
+    }
+    Ok(room.iter().map(|r| max_dto - r).collect())
+}
+
 /// The slave's clock: the process's monotonic clock
 /// ([`amb_rt::monotonic_ns`]) in µs, wrapping at 2^32.
 pub fn clock_us() -> u32 {
@@ -767,6 +804,21 @@ mod tests {
         assert_eq!(r, [0xFF]);
         assert_eq!(m.0[8], 9);
         assert_eq!(s.stats().writes_refused, 2);
+    }
+
+    #[test]
+    fn dto_lengths_pack_first_fit_with_the_timestamp_in_odt_0() {
+        // Classic CAN: ODT 0 has 3 bytes after PID and timestamp.
+        assert_eq!(dto_lengths(&[4, 2, 2], 8), Ok(vec![7, 7]));
+        assert_eq!(dto_lengths(&[2, 4, 4], 8), Ok(vec![7, 5, 5]));
+        assert_eq!(
+            dto_lengths(&[8], 8).unwrap_err(),
+            "entry 0 of 8 bytes does not fit a DTO of 8 bytes with its PID"
+        );
+        // CAN FD: 59 bytes in ODT 0, 63 in the others.
+        assert_eq!(dto_lengths(&[8; 7], 64), Ok(vec![61]));
+        assert_eq!(dto_lengths(&[8; 8], 64), Ok(vec![61, 9]));
+        assert_eq!(dto_lengths(&[], 64), Ok(vec![]));
     }
 
     #[test]

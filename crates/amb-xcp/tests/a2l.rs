@@ -541,12 +541,12 @@ fn udp_a2l_parses_and_holds_the_description() {
 
 #[test]
 fn can_fd_a2l_parses_and_holds_the_description() {
-    let can = |fd| Transport::Can {
+    let can = |fd: bool| Transport::Can {
         interface: "vcan0".into(),
         cmd_id: 0x7E1,
         resp_id: 0x8001_2345, // 29 bit: bit 31 set
         baudrate: 500_000,
-        fd,
+        fd_data_baudrate: fd.then_some(4_000_000),
     };
     let mut d = description(can(true), "µm");
     d.max_cto = 64;
@@ -568,6 +568,10 @@ fn can_fd_a2l_parses_and_holds_the_description() {
     assert_eq!(module_tag(m, "BAUDRATE"), vec![vec!["500000"]]);
     assert_eq!(module_tag(m, "CAN_FD").len(), 1);
     assert_eq!(module_tag(m, "MAX_DLC"), vec![vec!["64"]]);
+    assert_eq!(
+        module_tag(m, "CAN_FD_DATA_TRANSFER_BAUDRATE"),
+        vec![vec!["4000000"]]
+    );
     assert!(module_tag(m, "XCP_ON_UDP_IP").is_empty());
     assert_eq!(max_odt_entry_size(&d), 62);
     let gap = m.measurement.get("gap_um").unwrap();

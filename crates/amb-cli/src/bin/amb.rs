@@ -98,6 +98,14 @@ struct CanLoadArgs {
     can_config: PathBuf,
     #[command(flatten)]
     timing: amb_cli::can::TimingOverrides,
+    /// Also count an XCP DAQ list of these measurements (the A2L's names,
+    /// comma-separated, e.g. `tick,sensor_x1_counts,sensor_y1_counts`) on
+    /// the link file's `[xcp]` slave id.
+    #[arg(long = "xcp-daq", value_name = "NAME,...", value_delimiter = ',')]
+    xcp_daq: Vec<String>,
+    /// The DAQ list's event: `loop_tick` (every sample) or `loop_tick_10`.
+    #[arg(long = "xcp-event", default_value = "loop_tick", requires = "xcp_daq")]
+    xcp_event: String,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -250,7 +258,17 @@ fn main() -> ExitCode {
 
 fn can_load(a: CanLoadArgs) -> ExitCode {
     let file = amb_cli::resolve(&a.can_config);
-    let v = match amb_board::bus_load::load_report(&file, a.can_fd, a.rate, &a.timing.plain()) {
+    let xcp = (!a.xcp_daq.is_empty()).then(|| amb_board::bus_load::XcpDaqSpec {
+        measurements: a.xcp_daq.clone(),
+        event: a.xcp_event.clone(),
+    });
+    let v = match amb_board::bus_load::load_report(
+        &file,
+        a.can_fd,
+        a.rate,
+        &a.timing.plain(),
+        xcp.as_ref(),
+    ) {
         Ok(v) => v,
         Err(e) => {
             eprintln!("amb: error: {e}");
@@ -258,12 +276,32 @@ fn can_load(a: CanLoadArgs) -> ExitCode {
         }
     };
     report(&v, a.json, |v| {
-        println!(
-            "load {:.1} % (fits: {}), max rate {:.0} Hz",
-            v["load_percent"].as_f64().unwrap_or(f64::NAN),
-            v["fits"],
-            v["max_rate_hz"].as_f64().unwrap_or(f64::NAN)
-        )
+        let pct = |k: &Value| k.as_f64().unwrap_or(f64::NAN);
+        if v["xcp"].is_null() {
+            println!(
+                "load {:.1} % (fits: {}), max rate {:.0} Hz",
+                pct(&v["load_percent"]),
+                v["fits"],
+                pct(&v["max_rate_hz"])
+            );
+        } else {
+            println!(
+                "loop load {:.1} %, max rate {:.0} Hz without XCP",
+                pct(&v["load_percent"]),
+                pct(&v["max_rate_hz"])
+            );
+            println!(
+                "with the XCP DAQ list: {} DTO frame(s) per sample at {:.0} Hz, XCP {:.1} %, total {:.1} % (fits: {})",
+                v["xcp"]["dto_frames_per_sample"],
+                pct(&v["xcp"]["samples_per_s"]),
+                pct(&v["xcp"]["load_percent"]),
+                pct(&v["total_load_percent"]),
+                v["fits"]
+            );
+        }
+        if let Some(r) = v["refusal"].as_str() {
+            println!("a real-time run is refused: {r}");
+        }
     });
     ExitCode::SUCCESS
 }
