@@ -460,6 +460,12 @@ fn run_thread(
     let (mut tune, mut telemetry, events) = match opened {
         Ok(x) => x,
         Err(e) => {
+            // Said at once (this is the helper thread, not the loop): the
+            // summary's `tap_error` comes only at the end of the run.
+            eprintln!(
+                "amb-ctrl: the live side channel cannot open ({e}): no telemetry, no amb tune{}",
+                if shared.xcp.is_some() { ", no XCP" } else { "" }
+            );
             // Keep the loop's queues drained so nothing piles up.
             while !done.load(Ordering::Acquire) {
                 while shared.snapshots.pop().is_some() {}
