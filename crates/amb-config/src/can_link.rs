@@ -71,6 +71,25 @@ impl XcpCanIds {
     };
 }
 
+/// The id `v` of `origin`'s key `key` (e.g. `classic.sensor_base_id`):
+/// 11-bit, or 29-bit with `extended`; out of range is refused naming the
+/// key, the value and the range.
+fn file_id(origin: &str, key: &str, v: u32, extended: bool) -> Result<CanId, ConfigError> {
+    let max = if extended { 0x1FFF_FFFF } else { 0x7FF };
+    if v > max {
+        return Err(refusal(
+            origin,
+            key,
+            format!("{key} = {v:#x} is out of range (allowed 0x0 ..= {max:#x} with extended_ids = {extended})"),
+        ));
+    }
+    Ok(if extended {
+        CanId::Extended(v)
+    } else {
+        CanId::Standard(v as u16)
+    })
+}
+
 /// Parses the `[xcp]` table of a CAN link file and checks it against the
 /// loop's `layout` (the file's own, or a board profile's): the two ids
 /// must differ, be of the file's id kind and in range, be used by no frame
@@ -86,20 +105,7 @@ pub fn parse_xcp_ids(
     let Some(x) = raw.xcp else {
         return check_xcp_ids(XcpCanIds::DEFAULT, origin, layout, raw.extended_ids);
     };
-    let max = if raw.extended_ids { 0x1FFF_FFFF } else { 0x7FF };
-    let id = |key: &str, v: u32| -> Result<CanId, ConfigError> {
-        if v > max {
-            return Err(refusal(origin, &format!("xcp.{key}"), format!(
-                "xcp.{key} = {v:#x} is out of range (allowed 0x0 ..= {max:#x} with extended_ids = {})",
-                raw.extended_ids
-            )));
-        }
-        Ok(if raw.extended_ids {
-            CanId::Extended(v)
-        } else {
-            CanId::Standard(v as u16)
-        })
-    };
+    let id = |key: &str, v: u32| file_id(origin, &format!("xcp.{key}"), v, raw.extended_ids);
     let ids = XcpCanIds {
         master: id("can_id_master", x.can_id_master)?,
         slave: id("can_id_slave", x.can_id_slave)?,
@@ -328,20 +334,7 @@ pub fn parse_layout(text: &str, origin: &str, fd: bool) -> Result<CanLayout, Con
     } else {
         ("classic", &raw.classic)
     };
-    let max = if raw.extended_ids { 0x1FFF_FFFF } else { 0x7FF };
-    let id = |key: &str, v: u32| -> Result<CanId, ConfigError> {
-        if v > max {
-            return Err(refusal(origin, &format!("{section}.{key}"), format!(
-                "{section}.{key} = {v:#x} is out of range (allowed 0x0 ..= {max:#x} with extended_ids = {})",
-                raw.extended_ids
-            )));
-        }
-        Ok(if raw.extended_ids {
-            CanId::Extended(v)
-        } else {
-            CanId::Standard(v as u16)
-        })
-    };
+    let id = |key: &str, v: u32| file_id(origin, &format!("{section}.{key}"), v, raw.extended_ids);
     if !fd && ids.bit_rate_switch.is_some() {
         return Err(refusal(
             origin,

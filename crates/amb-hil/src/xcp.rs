@@ -589,17 +589,27 @@ impl XcpSlave {
         Ok(Self::on(Link::Udp(UdpTransport::bind(addr)?), desc, p))
     }
 
-    /// The slave of `desc` on CAN interface `iface`: commands on `cmd_id`,
-    /// answers and DTOs on `resp_id`, in `frames`.
+    /// The slave of `desc` on the CAN interface, ids and bit rates of its
+    /// transport (an `InvalidInput` error if that is not CAN), sending
+    /// `frames`.
     pub fn open_can(
-        iface: &str,
-        cmd_id: u32,
-        resp_id: u32,
-        frames: amb_xcp::can::CanFrames,
         desc: &Description,
+        frames: amb_xcp::can::CanFrames,
         p: &ControllerParams,
     ) -> std::io::Result<Self> {
-        let t = amb_xcp::can::CanTransport::open(iface, cmd_id, resp_id, frames)?;
+        let Transport::Can {
+            interface,
+            cmd_id,
+            resp_id,
+            ..
+        } = &desc.transport
+        else {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "the description's transport is not CAN",
+            ));
+        };
+        let t = amb_xcp::can::CanTransport::open(interface, *cmd_id, *resp_id, frames)?;
         Ok(Self::on(Link::Can(t), desc, p))
     }
 

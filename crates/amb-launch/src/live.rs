@@ -198,35 +198,20 @@ pub fn start_ctrl(
     let xcp = match &args.xcp {
         None => None,
         Some(e) => {
-            let transport = xcp_transport(args, e)?;
+            let (transport, frames) = xcp_transport(args, e)?;
             let desc =
                 amb_hil::xcp::description(ctrl.params(), &rig.name, rig.period_s(), transport);
-            let x = match (e, &desc.transport) {
-                (
-                    amb_xcp::Endpoint::Can(iface),
-                    amb_xcp::Transport::Can {
-                        cmd_id, resp_id, ..
-                    },
-                ) => amb_hil::xcp::XcpSlave::open_can(
-                    iface,
-                    *cmd_id,
-                    *resp_id,
-                    match crate::can::xcp_ids(args)?.2 {
-                        l if l.fd => amb_xcp::can::CanFrames::Fd { brs: l.fd_brs },
-                        _ => amb_xcp::can::CanFrames::Classic,
-                    },
-                    &desc,
-                    ctrl.params(),
-                )
-                .map_err(|err| {
-                    LaunchError::io(format!("opening the XCP slave on CAN {iface}"), err)
-                })?,
-                (amb_xcp::Endpoint::Udp(addr), _) => {
+            let x = match e {
+                amb_xcp::Endpoint::Can(iface) => {
+                    amb_hil::xcp::XcpSlave::open_can(&desc, frames, ctrl.params()).map_err(
+                        |err| LaunchError::io(format!("opening the XCP slave on CAN {iface}"), err),
+                    )?
+                }
+                amb_xcp::Endpoint::Udp(addr) => {
                     amb_hil::xcp::XcpSlave::bind(*addr, &desc, ctrl.params()).map_err(|err| {
                         LaunchError::io(format!("binding the XCP slave to udp:{addr}"), err)
                     })?
                 }
-                _ => unreachable!("the transport is the endpoint's"),
             };
             eprintln!("amb-ctrl: XCP on {}", x.endpoint());
             Some(x)
@@ -250,18 +235,24 @@ pub fn start_ctrl(
 /// The A2L's transport for the slave on `e`. UDP: an unspecified address
 /// is written as 127.0.0.1 (the tool must be told the host's address).
 /// CAN: the link file's `[xcp]` ids (checked against the run's loop
-/// layout), its nominal bit rate and, on CAN FD, its data bit rate.
-fn xcp_transport(args: &CommonArgs, e: &amb_xcp::Endpoint) -> Result<amb_xcp::Transport> {
+/// layout), its nominal bit rate and, on CAN FD, its data bit rate. With
+/// it, the frames the slave sends on CAN: the loop's kind (classic when
+/// on UDP, where it is unused).
+fn xcp_transport(
+    args: &CommonArgs,
+    e: &amb_xcp::Endpoint,
+) -> Result<(amb_xcp::Transport, amb_xcp::can::CanFrames)> {
     Ok(match e {
         amb_xcp::Endpoint::Udp(addr) => {
             let host = match addr.ip() {
                 std::net::IpAddr::V4(h) if !h.is_unspecified() => h,
                 _ => std::net::Ipv4Addr::LOCALHOST,
             };
-            amb_xcp::Transport::Udp {
+            let t = amb_xcp::Transport::Udp {
                 host,
                 port: addr.port(),
-            }
+            };
+            (t, amb_xcp::can::CanFrames::Classic)
         }
         amb_xcp::Endpoint::Can(iface) => {
             let (ids, timing, layout) = crate::can::xcp_ids(args)?;
@@ -270,13 +261,19 @@ fn xcp_transport(args: &CommonArgs, e: &amb_xcp::Endpoint) -> Result<amb_xcp::Tr
                 amb_signals::can::CanId::Standard(v) => v as u32,
                 amb_signals::can::CanId::Extended(v) => v | 0x8000_0000,
             };
-            amb_xcp::Transport::Can {
+            let t = amb_xcp::Transport::Can {
                 interface: iface.clone(),
                 cmd_id: a2l_id(ids.master),
                 resp_id: a2l_id(ids.slave),
                 baudrate: timing.bitrates.nominal_bps,
                 fd_data_baudrate: layout.fd.then_some(timing.bitrates.data_bps),
-            }
+            };
+            let frames = if layout.fd {
+                amb_xcp::can::CanFrames::Fd { brs: layout.fd_brs }
+            } else {
+                amb_xcp::can::CanFrames::Classic
+            };
+            (t, frames)
         }
     })
 }
@@ -288,7 +285,7 @@ pub fn a2l_of(args: &CommonArgs) -> Result<String> {
     let rig = crate::setup::load_rig(args)?;
     let ctrl = crate::setup::load_ctrl(args, &rig)?;
     let default = amb_xcp::Endpoint::Udp(std::net::SocketAddr::from(([127, 0, 0, 1], 5555)));
-    let transport = xcp_transport(args, args.xcp.as_ref().unwrap_or(&default))?;
+    let (transport, _) = xcp_transport(args, args.xcp.as_ref().unwrap_or(&default))?;
     let d = amb_hil::xcp::description(ctrl.params(), &rig.name, rig.period_s(), transport);
     Ok(amb_xcp::a2l::write_a2l(&d))
 }
