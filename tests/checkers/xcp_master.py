@@ -552,6 +552,13 @@ def run(a):
                 with contextlib.suppress(OSError, AttributeError):
                     sock.setsockopt(socket.SOL_SOCKET, opt, 8 << 20)
                     break
+            # python-can sets the id filter after the socket is bound, so
+            # loop frames of that moment are queued, and pyxcp (no software
+            # filter then) would take one whose first byte (an E2E CRC) is
+            # 0xFE or 0xFF for the answer to CONNECT: drop them first.
+            time.sleep(0.3)
+            with x.transport.resQueue_condition:
+                x.transport.resQueue.clear()
         log("CONNECT")
         until = time.monotonic() + a.connect_retry_s
         while True:

@@ -409,11 +409,8 @@ fn judge(o: &Outcome, list: &[(&str, &str)], min_rows: usize, ident: &str) {
     }
 }
 
-/// pyxcp over UDP, then over CAN and CAN FD in the guest, in this order in
-/// one test: the real-time UDP run failed twice when it came right after
-/// the 5 minutes of the emulated guest (once its slave was never reached,
-/// once its loop was in Fault after the vanished master), and passed every
-/// time on its own; the cause is not found (docs/xcp.md).
+/// pyxcp over UDP, then over CAN and CAN FD in the guest, in one test (the
+/// real-time UDP half first, the long guest half after it).
 #[test]
 fn pyxcp_drives_the_running_controller_over_udp_then_over_can_in_the_guest() {
     let _g = serial();
@@ -427,7 +424,7 @@ fn over_udp() {
     let addr = a2l_addresses(&format!("udp:127.0.0.1:{port}"), &FE_FILES);
     let trace = tmp("xcp.csv");
     let inst = format!("xcp-udp-{}", std::process::id());
-    let mut hil = run(&inst, port, "12", &trace);
+    let mut hil = run(&inst, port, "30", &trace);
     let [first, second, gone, after] = sessions(&DAQ_FULL, &addr, "0").map(|a| {
         let v = master(port, &a, &mut hil);
         if v["vanished"] == true {
