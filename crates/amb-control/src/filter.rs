@@ -52,6 +52,7 @@ use core::f64::consts::PI;
 /// exactly the prototype's response there (the notch's null lands on the
 /// mode, the lead-lag's phase peak on its centre).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Filter {
     /// No filter (a pass-through slot).
     #[default]

@@ -200,6 +200,7 @@ pub const MAX_SCHEDULE_POINTS: usize = 8;
 
 /// Tuning and limits of one axis. Units in every name.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct AxisParams {
     /// Proportional gain, A/m (control current per metre of error); 0..=1e7.
     pub kp_a_per_m: f64,
@@ -231,6 +232,7 @@ pub struct AxisParams {
 /// translation at the COG, or the tilt as displacement at the lever
 /// `h = (s2 - s1)/2`), the output a current in amperes.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PidGains {
     /// Proportional gain, A/m; 0..=1e7.
     pub kp_a_per_m: f64,
@@ -258,6 +260,7 @@ impl PidGains {
 /// docs). Positions along the rotor axis `z` in the rig's frame, m,
 /// -20..=20 (amb-config takes them from the rig file).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct CogParams {
     /// Sensor planes of x1/y1 and x2/y2, m; at least 1 mm apart.
     pub sensor_z_m: [f64; 2],
@@ -274,6 +277,7 @@ pub struct CogParams {
 
 /// Which coordinates the radial axes are controlled in.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Coordinates {
     /// Per bearing axis x1, y1, x2, y2 (decentralised).
     #[default]
@@ -284,6 +288,7 @@ pub enum Coordinates {
 
 /// Multipliers of a group's gains at one speed; dimensionless, 0..=10.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct GainScale {
     /// Multiplier of `kp`.
     pub kp: f64,
@@ -319,6 +324,7 @@ impl Default for GainScale {
 
 /// One point of a [`GainSchedule`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SchedulePoint {
     /// Spin speed, r/min; 0..=1e6, strictly increasing along the schedule.
     pub speed_rpm: f64,
@@ -340,6 +346,7 @@ impl SchedulePoint {
 /// Gains against spin speed: the first `len` of `points` (see the crate
 /// docs). `len = 0`: no schedule (the gains as given at every speed).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct GainSchedule {
     /// The points, by increasing speed; slots from `len` on are unused.
     pub points: [SchedulePoint; MAX_SCHEDULE_POINTS],
@@ -395,6 +402,7 @@ impl Default for GainSchedule {
 /// Everything the controller needs. `period_s` and `scaling` come from the
 /// rig (its exchange rate and interface resolution).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ControllerParams {
     /// Exchange period T, s; 1e-6..=0.1.
     pub period_s: f64,
@@ -420,6 +428,7 @@ pub struct ControllerParams {
 /// The supervisor state a controller starts in (and returns to on
 /// [`Controller::reset`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum StartMode {
     /// `Idle`: zero currents until [`Controller::levitate`] or
     /// [`Controller::enable`].
@@ -464,6 +473,7 @@ pub enum StartMode {
 ///   minus the radial TDB clearance; amb-config defaults it from the rig
 ///   file); it is used only for a landing without a recorded levitation.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct LevitationParams {
     /// Velocity limit of the lift and landing ramps, m/s; 1e-6..=1.
     /// Default 2e-3.

@@ -6,7 +6,7 @@
 //!   digest must equal theirs.
 //! - [`run_inproc`]: the real plant loop and controller loop on two threads
 //!   over the crossbeam link (`amb hil --link inproc`).
-use amb_control::Controller;
+use amb_control::{Controller, ControllerOf, Real};
 use amb_plant::PlantModel;
 use amb_signals::{sample_flags, CurrentCommand, SensorSample};
 
@@ -16,9 +16,9 @@ use crate::trace::{RecordTx, TraceRow, TraceSink};
 
 /// Runs `steps` ticks of plant and controller in one thread, feeding every
 /// row to `sink` (not real-time: nothing is ever dropped).
-pub fn run_direct<P: PlantModel>(
+pub fn run_direct<P: PlantModel, R: Real>(
     plant: &mut P,
-    ctrl: &mut Controller,
+    ctrl: &mut ControllerOf<R>,
     steps: u64,
     sink: &mut TraceSink,
 ) -> std::io::Result<()> {
@@ -26,9 +26,9 @@ pub fn run_direct<P: PlantModel>(
 }
 
 /// [`run_direct`], also handing every row to `on_row` (offline analysis).
-pub fn run_direct_with<P: PlantModel>(
+pub fn run_direct_with<P: PlantModel, R: Real>(
     plant: &mut P,
-    ctrl: &mut Controller,
+    ctrl: &mut ControllerOf<R>,
     steps: u64,
     sink: &mut TraceSink,
     on_row: impl FnMut(&TraceRow),
@@ -38,14 +38,15 @@ pub fn run_direct_with<P: PlantModel>(
 
 /// [`run_direct_with`], calling `before(tick, ctrl)` before the controller
 /// answers each sample: a scenario acts on the controller there (switch the
-/// amplifiers off, levitate, land) at exact ticks.
-pub fn run_direct_scripted<P: PlantModel>(
+/// amplifiers off, levitate, land) at exact ticks. The controller may be
+/// the `f64` one or the firmware's `f32` core (`Controller::<f32>`).
+pub fn run_direct_scripted<P: PlantModel, R: Real>(
     plant: &mut P,
-    ctrl: &mut Controller,
+    ctrl: &mut ControllerOf<R>,
     steps: u64,
     sink: &mut TraceSink,
     mut on_row: impl FnMut(&TraceRow),
-    mut before: impl FnMut(u64, &mut Controller),
+    mut before: impl FnMut(u64, &mut ControllerOf<R>),
 ) -> std::io::Result<()> {
     let mut applied = CurrentCommand {
         answers_tick: u32::MAX,

@@ -18,6 +18,10 @@ pub enum LinkKind {
     Iceoryx2,
     /// SocketCAN (classic, or FD with --can-fd).
     Can,
+    /// Processor in the loop: the controller firmware (`--firmware IMAGE`)
+    /// in QEMU's mps2-an386, over its emulated UART; `amb hil` only,
+    /// lockstep.
+    Pil,
 }
 
 impl LinkKind {
@@ -27,6 +31,7 @@ impl LinkKind {
             LinkKind::Inproc => "inproc",
             LinkKind::Iceoryx2 => "iceoryx2",
             LinkKind::Can => "can",
+            LinkKind::Pil => "pil",
         }
     }
 }
@@ -140,6 +145,11 @@ pub struct PlantArgs {
     /// Seconds to wait for the controller's READY before giving up.
     #[arg(long = "handshake-timeout", default_value_t = 60.0)]
     pub handshake_timeout_s: f64,
+    /// The controller firmware image for `--link pil` (an ELF for
+    /// thumbv7em-none-eabihf: crates/amb-firmware, `cargo build
+    /// --release`).
+    #[arg(long, value_name = "IMAGE")]
+    pub firmware: Option<PathBuf>,
     /// Record every trace column at full rate, with units and the events,
     /// to this MDF4 file (read by asammdf, CANape; `amb panel --file`).
     #[arg(long, value_name = "FILE.mf4")]

@@ -74,7 +74,7 @@ pub fn check_instance(name: &str) -> Result<()> {
 /// (`None` for the in-process link, which shares nothing).
 pub fn key(args: &CommonArgs, instance: &str) -> Option<String> {
     match args.link {
-        LinkKind::Inproc => None,
+        LinkKind::Inproc | LinkKind::Pil => None,
         LinkKind::Iceoryx2 => Some(format!("iox-{instance}")),
         LinkKind::Can => Some(format!("can-{}", args.iface)),
     }

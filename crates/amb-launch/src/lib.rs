@@ -10,6 +10,7 @@
 //! - [`pair`]: starting, supervising and stopping the pair (two threads
 //!   over inproc, two processes over iceoryx2 or CAN), with process faults
 //!   and signals;
+//! - [`pil`]: processor in the loop: the plant here, the firmware in QEMU;
 //! - [`claim`]: one rig per instance and per CAN interface;
 //! - [`parent`]: the children die with their launcher;
 //! - [`sim`]: the one-thread run of `amb sim`;
@@ -25,6 +26,7 @@ pub mod jitter;
 pub mod live;
 pub mod pair;
 pub mod parent;
+pub mod pil;
 pub mod process;
 pub mod setup;
 pub mod sim;

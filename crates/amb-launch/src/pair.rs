@@ -35,6 +35,7 @@ pub struct PairSpec {
 pub fn run(spec: &PairSpec) -> Result<Value> {
     match spec.run.common.link {
         LinkKind::Inproc => run_inproc(&spec.run),
+        LinkKind::Pil => crate::pil::run(&spec.run),
         _ => run_two_processes(spec),
     }
 }

@@ -74,9 +74,20 @@ pub fn build_plant(args: &CommonArgs, rig: &RigParams) -> Result<amb_plant::Plan
 
 /// Loads the controller for `rig`.
 pub fn load_ctrl(args: &CommonArgs, rig: &RigParams) -> Result<amb_control::Controller> {
-    let p = amb_config::load_controller(&resolve(&args.files.ctrl), rig)?;
-    amb_control::Controller::new(&p)
+    amb_control::Controller::new(&load_ctrl_params(args, rig)?)
         .map_err(|e| LaunchError::Refused(format!("{}: {e}", args.files.ctrl.display())))
+}
+
+/// The controller file's parameters for `rig` (what [`load_ctrl`] builds
+/// the controller from, and what a PIL run downloads to the firmware).
+pub fn load_ctrl_params(
+    args: &CommonArgs,
+    rig: &RigParams,
+) -> Result<amb_control::ControllerParams> {
+    Ok(amb_config::load_controller(
+        &resolve(&args.files.ctrl),
+        rig,
+    )?)
 }
 
 /// The levitation band of each sensor axis: half the touchdown clearance
@@ -108,6 +119,8 @@ fn iox_settings(args: &CommonArgs) -> amb_link::iox::IoxSettings {
     }
 }
 
+const PIL_IS_AMB_HIL: &str = "the pil link joins this process's plant to the firmware in QEMU: use `amb hil --link pil --firmware IMAGE`";
+
 const INPROC_IS_ONE_PROCESS: &str =
     "the inproc link joins two threads of one process: use `amb hil --link inproc` or `amb sim`";
 
@@ -122,6 +135,7 @@ fn open_link<T: Copy + 'static, R: Copy + 'static>(
         LinkKind::Inproc => refuse!("{INPROC_IS_ONE_PROCESS}"),
         LinkKind::Iceoryx2 => iox(&iox_settings(args))?,
         LinkKind::Can => can(&args.iface, &crate::can::layout(args)?)?,
+        LinkKind::Pil => refuse!("{PIL_IS_AMB_HIL}"),
     })
 }
 

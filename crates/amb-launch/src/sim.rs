@@ -4,7 +4,9 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
+
+use amb_control::{ControllerOf, Real};
 use serde_json::{json, Value};
 
 use amb_hil::series::{Series, SeriesError};
@@ -57,6 +59,20 @@ pub struct SimSpec {
     /// Constant spin speed, r/min; overrides the rig file's `[spin]`.
     #[arg(long = "speed-rpm")]
     pub speed_rpm: Option<f64>,
+    /// The controller's arithmetic: `f64` (the host's), or `f32`, the
+    /// single-precision core the firmware runs (`amb hil --link pil` gives
+    /// the same trace digest as `--ctrl-float f32`).
+    #[arg(long = "ctrl-float", value_enum, default_value_t = CtrlFloat::F64)]
+    pub ctrl_float: CtrlFloat,
+}
+
+/// The float type of the controller's per-sample arithmetic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CtrlFloat {
+    /// Double precision (the host controller).
+    F64,
+    /// Single precision (the firmware's core on a Cortex-M4F/M7 FPU).
+    F32,
 }
 
 impl SimSpec {
@@ -137,10 +153,37 @@ pub fn run(spec: &SimSpec) -> Result<Value> {
             );
         }
     }
-    let mut ctrl = setup::load_ctrl(&common, &rig)?;
-    let mut plant = setup::build_plant(&common, &rig)?;
-    let steps = setup::plant_loop_config(Mode::Lockstep, &rig, spec.duration, 0)?.steps;
-    let mut sink = TraceSink::new(setup::levitation_check(&rig), spec.out.as_deref())
+    let params = setup::load_ctrl_params(&common, &rig)?;
+    let refused = |e| LaunchError::Refused(format!("{}: {e}", spec.files.ctrl.display()));
+    match spec.ctrl_float {
+        CtrlFloat::F64 => simulate(
+            spec,
+            &common,
+            &rig,
+            from_s,
+            ControllerOf::<f64>::build(&params).map_err(refused)?,
+        ),
+        CtrlFloat::F32 => simulate(
+            spec,
+            &common,
+            &rig,
+            from_s,
+            ControllerOf::<f32>::build(&params).map_err(refused)?,
+        ),
+    }
+}
+
+/// [`run`] with the controller built.
+fn simulate<R: Real>(
+    spec: &SimSpec,
+    common: &CommonArgs,
+    rig: &amb_plant::RigParams,
+    from_s: f64,
+    mut ctrl: ControllerOf<R>,
+) -> Result<Value> {
+    let mut plant = setup::build_plant(common, rig)?;
+    let steps = setup::plant_loop_config(Mode::Lockstep, rig, spec.duration, 0)?.steps;
+    let mut sink = TraceSink::new(setup::levitation_check(rig), spec.out.as_deref())
         .map_err(|e| LaunchError::io("opening the trace", e))?;
     let mut series = Series::with_capacity(steps as usize);
     let tick_of = |t: Option<f64>| t.map(|t| (t * rig.exchange_rate_hz).round() as u64);
@@ -168,11 +211,11 @@ pub fn run(spec: &SimSpec) -> Result<Value> {
     )
     .map_err(|e| LaunchError::io("writing the trace", e))?;
     let wall = t0.elapsed().as_secs_f64();
-    let touchdown = summary::touchdown(&rig, &plant.touchdown());
+    let touchdown = summary::touchdown(rig, &plant.touchdown());
     // Levitated again: back in Run and, over the last 0.1 s, within the
     // levitation band (half the TDB clearances) on every axis.
     let relevitated = spec.liftoff_at_s.map(|_| {
-        let band = setup::levitation_check(&rig).band_m;
+        let band = setup::levitation_check(rig).band_m;
         let tail = ((0.1 * rig.exchange_rate_hz) as usize).min(series.t_s.len());
         ctrl.state() == amb_control::SupervisorState::Run
             && (0..amb_signals::AXES).all(|k| {
@@ -210,6 +253,7 @@ pub fn run(spec: &SimSpec) -> Result<Value> {
         "touchdown": touchdown,
         "relevitated": relevitated,
         "controller_state": format!("{:?}", ctrl.state()),
+        "ctrl_float": format!("{:?}", spec.ctrl_float).to_lowercase(),
         "wall_s": wall,
         "realtime_factor": steps as f64 / rig.exchange_rate_hz / wall,
     }))

@@ -19,7 +19,8 @@
 //!
 //! Implementations: [`inproc`] (crossbeam channels, one process),
 //! [`iox`] (iceoryx2 publish-subscribe, shared memory), [`can`] (SocketCAN,
-//! classic CAN or CAN FD, E2E-protected frames).
+//! classic CAN or CAN FD, E2E-protected frames), [`serial`] (the CAN FD
+//! frames over a byte stream: the firmware's UART in QEMU).
 use std::time::{Duration, Instant};
 
 use amb_signals::can::Status;
@@ -33,6 +34,7 @@ pub mod faults;
 pub mod inproc;
 #[cfg(feature = "iceoryx2")]
 pub mod iox;
+pub mod serial;
 
 /// Counters every link keeps. All counts since the link was opened.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

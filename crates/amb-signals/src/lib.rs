@@ -22,6 +22,7 @@
 pub mod can;
 pub mod can_timing;
 pub mod e2e;
+pub mod serial;
 pub mod shm;
 
 /// Number of measured axes: `x1, y1, x2, y2, z`.
@@ -104,6 +105,7 @@ impl CurrentCommand {
 /// resolution. Shared by plant and controller (from the rig file or the board
 /// profile), never by transports.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Scaling {
     /// Displacement per sensor ADC count, m/count; typical 1e-8..1e-6.
     pub sensor_m_per_count: f64,

@@ -1,0 +1,226 @@
+//! Processor-in-the-loop: the controller as firmware (`crates/amb-firmware`)
+//! in QEMU's `mps2-an386` (a Cortex-M4 with FPU), the plant in this
+//! process, the two joined by the emulated UART0 bound to a Unix socket
+//! (`-serial unix:PATH`), over which the CAN FD frames travel with their
+//! E2E protection ([`amb_link::serial`]).
+//!
+//! QEMU runs with `-icount shift=0`: the guest's clock advances one
+//! nanosecond per instruction, so the firmware's SysTick (25 MHz on the
+//! MPS2 models) counts instructions in steps of 40, and the step times it
+//! reports are instruction counts, not the host's time. The emulator's time
+//! is not real time: PIL runs in lockstep only.
+use std::io::Read;
+use std::os::unix::net::UnixListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+use amb_hil::faults;
+use amb_hil::trace::{Recorder, TraceSink};
+use amb_hil::{plant_loop, summary, Mode};
+use amb_link::serial::{DownloadError, SerialPlantEnd};
+use amb_link::Endpoint;
+use amb_signals::serial::StepStats;
+
+use crate::args::PlantArgs;
+use crate::{refuse, setup, LaunchError, Result};
+
+/// The QEMU machine the firmware is built for.
+pub const MACHINE: &str = "mps2-an386";
+/// The clock QEMU gives the MPS2 machines' SysTick, Hz.
+pub const SYSTICK_HZ: f64 = 25e6;
+/// Instructions per SysTick count under `-icount shift=0` (1 ns each).
+pub const INSTRUCTIONS_PER_TICK: f64 = 1e9 / SYSTICK_HZ;
+
+/// QEMU, killed and reaped when dropped (a failed run leaves no emulator
+/// behind), and its socket file removed.
+struct Qemu {
+    child: Child,
+    socket: PathBuf,
+}
+
+impl Drop for Qemu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.socket);
+    }
+}
+
+impl Qemu {
+    /// What QEMU printed on stderr (after it exited).
+    fn stderr(&mut self) -> String {
+        let mut s = String::new();
+        if let Some(e) = self.child.stderr.as_mut() {
+            let _ = e.read_to_string(&mut s);
+        }
+        s.trim().to_string()
+    }
+}
+
+/// Starts QEMU on `image`, its UART0 connected to a socket this process
+/// listens on; returns QEMU and the accepted stream.
+fn start_qemu(image: &Path) -> Result<(Qemu, std::os::unix::net::UnixStream)> {
+    if !image.is_file() {
+        refuse!(
+            "--firmware {}: no such file (build it: cd crates/amb-firmware && cargo build --release; the image is target/thumbv7em-none-eabihf/release/amb-firmware)",
+            image.display()
+        );
+    }
+    let socket = std::env::temp_dir().join(format!("amb-pil-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&socket);
+    let listener = UnixListener::bind(&socket)
+        .map_err(|e| LaunchError::io(&format!("listening on {}", socket.display()), e))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| LaunchError::io("setting the PIL socket non-blocking", e))?;
+    let child = Command::new("qemu-system-arm")
+        .args(["-machine", MACHINE, "-nographic", "-monitor", "none"])
+        .args(["-icount", "shift=0"])
+        .arg("-serial")
+        .arg(format!("unix:{}", socket.display()))
+        .arg("-kernel")
+        .arg(image)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| {
+            LaunchError::Peer(format!(
+                "cannot start qemu-system-arm: {e} (Debian: apt-get install qemu-system-arm; hil/install-deps does it)"
+            ))
+        })?;
+    let mut q = Qemu { child, socket };
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        match listener.accept() {
+            Ok((s, _)) => return Ok((q, s)),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(e) => return Err(LaunchError::io("accepting QEMU's UART connection", e)),
+        }
+        if let Ok(Some(st)) = q.child.try_wait() {
+            let err = q.stderr();
+            return Err(LaunchError::Peer(format!(
+                "qemu-system-arm exited ({st}) before connecting its UART: {err}"
+            )));
+        }
+        if Instant::now() > end {
+            return Err(LaunchError::Peer(
+                "qemu-system-arm did not connect its UART within 20 s".into(),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Runs the plant in this process against the firmware in QEMU and returns
+/// the run summary (as [`crate::pair::run`] does for the other links).
+pub fn run(a: &PlantArgs) -> Result<Value> {
+    let image = match &a.firmware {
+        Some(f) => f.clone(),
+        None => refuse!(
+            "--link pil needs --firmware IMAGE (crates/amb-firmware: cargo build --release)"
+        ),
+    };
+    if a.mode != Mode::Lockstep {
+        refuse!("--link pil runs in lockstep only: the emulator's time is not real time (drop --mode realtime)");
+    }
+    if !a.common.faults.is_empty() {
+        refuse!("--link pil takes no --fault yet: kill qemu-system-arm to see the plant's watchdog land the rotor");
+    }
+    if a.common.xcp.is_some() {
+        refuse!("--link pil: the firmware does not serve XCP (--xcp is for the host controller)");
+    }
+    amb_hil::signal::install();
+    let rig = setup::load_rig(&a.common)?;
+    let params = setup::load_ctrl_params(&a.common, &rig)?;
+    if params.schedule.len > 0 {
+        refuse!(
+            "--link pil: {} has a gain schedule, and the firmware has no speed input yet: use a controller without [schedule]",
+            a.common.files.ctrl.display()
+        );
+    }
+    let blob = postcard::to_allocvec(&params)
+        .map_err(|e| LaunchError::Peer(format!("encoding the controller's parameters: {e}")))?;
+    let mut plant = setup::build_plant(&a.common, &rig)?;
+    let mut pcfg = setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
+    if let Some(p) = setup::board_profile(&a.common)? {
+        amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
+            .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
+    }
+    pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
+    pcfg.handshake_timeout = Duration::from_secs_f64(a.handshake_timeout_s);
+    let sink = TraceSink::new(setup::levitation_check(&rig), a.trace.as_deref())
+        .map_err(|e| LaunchError::io("opening the trace", e))?;
+    let (mut qemu, stream) = start_qemu(&image)?;
+    let what = format!("QEMU {MACHINE} UART0 ({})", qemu.socket.display());
+    let mut link = SerialPlantEnd::new(stream, &what)?;
+    let t_boot = Instant::now();
+    match link.download(&blob, Duration::from_secs(30)) {
+        Ok(()) => {}
+        Err(DownloadError::Closed) => {
+            let _ = qemu.child.wait();
+            let err = qemu.stderr();
+            return Err(LaunchError::Peer(format!(
+                "qemu-system-arm closed the UART before answering the parameter download: {err}"
+            )));
+        }
+        Err(e) => return Err(LaunchError::Peer(e.to_string())),
+    }
+    let boot_s = t_boot.elapsed().as_secs_f64();
+    let capacity = (pcfg.steps as usize).clamp(1024, 1 << 17);
+    let (tx, rec) = Recorder::start_forwarding(sink, capacity, None);
+    let t0 = Instant::now();
+    plant_loop::handshake(&mut link, pcfg.handshake_timeout)
+        .map_err(|e| LaunchError::Peer(format!("PIL handshake: {e}")))?;
+    let prep = plant_loop::run(&mut plant, &mut link, &pcfg, &tx)
+        .map_err(|e| LaunchError::Peer(e.to_string()))?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let stats = link
+        .await_step_stats(Instant::now() + Duration::from_secs(5))
+        .map_err(|e| LaunchError::Peer(e.to_string()))?;
+    let t = rec
+        .finish()
+        .map_err(|e| LaunchError::io("writing the trace", e))?;
+    let qemu_alive = matches!(qemu.child.try_wait(), Ok(None));
+    let mut p = summary::plant(&prep, &t, "not applied: lockstep");
+    p["touchdown_stats"] = summary::touchdown(&rig, &plant.touchdown());
+    let c = json!({
+        "pid": qemu.child.id(),
+        "firmware": image.display().to_string(),
+        "machine": MACHINE,
+        "qemu_running_at_end": qemu_alive,
+        "uart_closed": link.peer_closed(),
+        "boot_and_download_s": boot_s,
+        "wall_s": wall_s,
+        "link": summary::link_stats(&link.stats()),
+        "step": stats.map(|s| step_json(&s)),
+    });
+    let mut v = summary::merge("pil", a.mode.as_str(), &p, &c);
+    v["faults"] = json!([]);
+    Ok(v)
+}
+
+/// The firmware's step statistics as JSON: SysTick counts, and the
+/// instructions they stand for under `-icount shift=0`.
+pub fn step_json(s: &StepStats) -> Value {
+    let mean = if s.steps > 0 {
+        s.total_ticks as f64 / s.steps as f64
+    } else {
+        0.0
+    };
+    json!({
+        "steps": s.steps,
+        "systick_hz": SYSTICK_HZ,
+        "ticks_mean": mean,
+        "ticks_min": s.min_ticks,
+        "ticks_max": s.max_ticks,
+        "instructions_mean": mean * INSTRUCTIONS_PER_TICK,
+        "instructions_min": s.min_ticks as f64 * INSTRUCTIONS_PER_TICK,
+        "instructions_max": s.max_ticks as f64 * INSTRUCTIONS_PER_TICK,
+        "malformed_packets": s.malformed,
+        "rejected_frames": s.rejected,
+    })
+}
