@@ -160,3 +160,43 @@ pub fn checker_python() -> PathBuf {
     );
     p
 }
+
+/// The controller firmware image (`crates/amb-firmware`), built once with
+/// `cargo build --locked --release --target-dir target` there, or `None`
+/// with the reason printed when `qemu-system-arm` or the target
+/// thumbv7em-none-eabihf is not on this machine (`hil/install-deps`
+/// installs the one, `hil/run-tests` adds the other).
+pub fn firmware_image() -> Option<PathBuf> {
+    static IMAGE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
+    IMAGE
+        .get_or_init(|| {
+            let qemu = Command::new("qemu-system-arm").arg("--version").output();
+            if !qemu.is_ok_and(|o| o.status.success()) {
+                eprintln!("SKIPPED: qemu-system-arm is not installed (hil/install-deps installs it)");
+                return None;
+            }
+            let targets = Command::new("rustup")
+                .args(["target", "list", "--installed"])
+                .output();
+            if let Ok(t) = &targets {
+                if !String::from_utf8_lossy(&t.stdout).contains("thumbv7em-none-eabihf") {
+                    eprintln!("SKIPPED: the target thumbv7em-none-eabihf is not installed (rustup target add thumbv7em-none-eabihf; hil/run-tests does it)");
+                    return None;
+                }
+            }
+            let dir = root().join("crates/amb-firmware");
+            let out = Command::new("cargo")
+                .args(["build", "--locked", "--release", "--target-dir", "target"])
+                .current_dir(&dir)
+                .env_remove("CARGO_TARGET_DIR")
+                .output()
+                .expect("spawn cargo");
+            assert!(
+                out.status.success(),
+                "building the firmware failed:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            Some(dir.join("target/thumbv7em-none-eabihf/release/amb-firmware"))
+        })
+        .clone()
+}

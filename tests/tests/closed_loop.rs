@@ -206,3 +206,64 @@ fn fe_rig_in_base_motion_over_can_and_can_fd_in_the_guest_matches_inproc() {
         assert_eq!(v["trace_digest"], fe_inproc()["trace_digest"], "{v}");
     }
 }
+
+/// Processor in the loop: the controller as Cortex-M4F firmware in QEMU
+/// (`crates/amb-firmware`), over the emulated UART. Its trace is the f32
+/// controller's bit for bit (the same plant, `amb sim --ctrl-float f32`),
+/// which is not the f64 controller's; the firmware ends in the same
+/// supervisor state with the same counters as the host controller.
+#[test]
+fn pil_firmware_in_qemu_matches_the_f32_controller_bit_for_bit() {
+    let _serial = serial();
+    let Some(image) = amb_integration_tests::firmware_image() else {
+        return;
+    };
+    let image = image.display().to_string();
+    let pil = hil("pil", "lockstep", "2", &["--firmware", &image]);
+    let f32 = amb_integration_tests::amb_json(&[
+        "sim",
+        "--duration",
+        "2",
+        "--ctrl-float",
+        "f32",
+        "--json",
+    ]);
+    let host = hil("inproc", "lockstep", "2", &[]);
+    assert_eq!(pil["link"], "pil");
+    assert_eq!(pil["steps"], 20000, "{pil}");
+    assert_levitated(&pil);
+    assert_eq!(pil["watchdog_trips"], 0, "{pil}");
+    assert_eq!(pil["rejected_frames"], 0, "{pil}");
+    assert_eq!(
+        pil["trace_digest"], f32["trace_digest"],
+        "pil {pil}\nsim f32 {f32}"
+    );
+    assert_ne!(
+        f32["trace_digest"], host["trace_digest"],
+        "the f32 core is not the f64 one: a digest check that could not fail"
+    );
+    let (c, h) = (&pil["ctrl"], &host["ctrl"]);
+    assert_eq!(f32["controller_state"], "Run");
+    assert_eq!(c["state"], 2, "Run: {c}");
+    for k in ["samples", "ended_cleanly"] {
+        assert_eq!(c[k], h[k], "{k}: firmware {c}\nhost {h}");
+    }
+    // A sample the plant sent again (an answer slower than the retry) is
+    // answered with the command already computed, once each.
+    assert_eq!(
+        c["resent_commands"], pil["plant"]["resent_samples"],
+        "{pil}"
+    );
+    let step = &c["step"];
+    assert_eq!(step["malformed_packets"], 0, "{c}");
+    assert_eq!(step["rejected_frames"], 0, "{c}");
+    // The boot calibration: 10^6 instructions in 25,000 counts of the
+    // 25 MHz SysTick under -icount shift=0 (one instruction per ns).
+    assert_eq!(step["calib_ticks"], 25000, "{c}");
+    let mean = step["step_instructions"]["mean"].as_f64().unwrap();
+    assert!((500.0..50_000.0).contains(&mean), "{c}");
+    assert!(
+        c["qemu_running_at_end"] == true && c["uart_closed"] == false,
+        "{c}"
+    );
+}

@@ -352,3 +352,77 @@ fn stale_iceoryx2_resources_are_cleaned_and_instances_do_not_interfere() {
     assert_eq!(v["rejected_frames"], 0);
     assert_eq!(w["rejected_frames"], 0);
 }
+
+/// PIL: QEMU killed mid-run, by the run's own fault (`kill-ctrl@T` kills
+/// the emulator) and from outside as a user would: the plant's command
+/// watchdog trips, the amplifiers go off and the rotor lands on the
+/// touchdown bearings within the drop's penetration bound, as with the
+/// other controller processes.
+#[test]
+fn killing_qemu_mid_run_trips_the_plant_watchdog_and_lands_the_rotor() {
+    let _serial = serial();
+    let Some(image) = amb_integration_tests::firmware_image() else {
+        return;
+    };
+    let image = image.display().to_string();
+    let landed = |v: &Value| {
+        assert_eq!(v["watchdog_trips"], 1, "{v}");
+        assert_eq!(v["plant"]["watchdog"]["off_at_end"], true, "{v}");
+        assert_eq!(v["touchdown"], true, "{v}");
+        assert_eq!(v["levitated"], false, "{v}");
+        assert_eq!(v["ctrl"]["qemu_running_at_end"], false, "{v}");
+        assert_eq!(v["ctrl"]["uart_closed"], true, "{v}");
+        let td = &v["plant"]["touchdown_stats"];
+        let pen = td["max_penetration_um"].as_f64().unwrap();
+        let bound = td["penetration_bound_um"].as_f64().unwrap();
+        assert!(pen > 0.0 && pen < bound, "{pen} um against {bound} um: {v}");
+    };
+    let v = hil(
+        "pil",
+        "lockstep",
+        "1",
+        &["--firmware", &image, "--fault", "kill-ctrl@0.5"],
+    );
+    let kill = fault(&v, "kill-ctrl");
+    assert_eq!(kill["detected"], true, "{v}");
+    assert!(kill["detected_after_periods"].as_u64().unwrap() <= 1, "{v}");
+    landed(&v);
+    // Off from the kill on: 0.5 s of the 1 s run, give or take the tick.
+    let off = v["plant"]["watchdog"]["off_ticks"].as_u64().unwrap();
+    assert!((4_990..=5_001).contains(&off), "{off}: {v}");
+
+    // From outside: SIGKILL to qemu-system-arm while the rotor floats.
+    let child = Command::new(bin_dir().join("amb"))
+        .args([
+            "hil",
+            "--link",
+            "pil",
+            "--duration",
+            "2",
+            "--json",
+            "--firmware",
+            &image,
+        ])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let socket = format!("amb-pil-{}.sock", child.id());
+    std::thread::sleep(Duration::from_secs(6));
+    let k = Command::new("pkill")
+        .args(["-KILL", "-f", &socket])
+        .status()
+        .unwrap();
+    assert!(k.success(), "no qemu-system-arm with {socket} to kill");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Exit 1: the rotor touched down with no fault asked for.
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("touched down"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().rev().find(|l| l.starts_with('{')).unwrap();
+    let v: Value = serde_json::from_str(line).unwrap();
+    landed(&v);
+    assert_eq!(v["steps"], 20000, "{v}");
+}

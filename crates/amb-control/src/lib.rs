@@ -1239,6 +1239,20 @@ pub enum SupervisorState {
     Fault(FaultCause),
 }
 
+impl SupervisorState {
+    /// The state as one number, as heartbeats and the firmware's report
+    /// carry it: 0 idle, 1 levitate, 2 run, 3 land, 4 fault.
+    pub const fn code(&self) -> u8 {
+        match self {
+            SupervisorState::Idle => 0,
+            SupervisorState::Levitate => 1,
+            SupervisorState::Run => 2,
+            SupervisorState::Land => 3,
+            SupervisorState::Fault(_) => 4,
+        }
+    }
+}
+
 /// A setpoint move in progress (lift or landing): sample counter and where
 /// it goes.
 #[derive(Clone, Copy, Debug, PartialEq)]

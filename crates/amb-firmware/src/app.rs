@@ -24,10 +24,20 @@ struct Run {
     stats: StepStats,
 }
 
+/// What the firmware measured of its core at boot (`main`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BootFigures {
+    /// Timer counts of the calibration loop.
+    pub calib_ticks: u32,
+}
+
 /// The firmware: waiting for parameters, or in a run.
 pub struct Firmware<S: SerialPort, T: StepTimer> {
     port: S,
     timer: T,
+    boot: BootFigures,
+    /// The deepest stack so far, read when a run ends.
+    stack_peak: fn() -> u32,
     deframer: Deframer,
     run: Option<Run>,
     /// Packets of an unknown kind, and frames before any parameters.
@@ -35,11 +45,14 @@ pub struct Firmware<S: SerialPort, T: StepTimer> {
 }
 
 impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
-    /// The firmware on `port` and `timer`, waiting for its parameters.
-    pub fn new(port: S, timer: T) -> Self {
+    /// The firmware on `port` and `timer`, waiting for its parameters;
+    /// `stack_peak` reads the stack's high-water mark, bytes.
+    pub fn new(port: S, timer: T, boot: BootFigures, stack_peak: fn() -> u32) -> Self {
         Self {
             port,
             timer,
+            boot,
+            stack_peak,
             deframer: Deframer::new(),
             run: None,
             ignored: 0,
@@ -74,12 +87,13 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
                     self.ignored += 1;
                     return;
                 };
+                let t0 = self.timer.now();
                 let Some(run) = self.run.as_mut() else {
                     self.ignored += 1;
                     return;
                 };
                 if let Decoded::Message(s) = run.dec.feed(id, data, true) {
-                    self.on_sample(&s);
+                    self.on_sample(&s, t0);
                 }
             }
             _ => self.ignored += 1,
@@ -101,7 +115,8 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
                         last_tick: None,
                         last_cmd: CurrentCommand::ready(),
                         stats: StepStats {
-                            min_ticks: u32::MAX,
+                            step_ticks_min: u32::MAX,
+                            calib_ticks: self.boot.calib_ticks,
                             ..StepStats::default()
                         },
                     });
@@ -111,11 +126,12 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
         };
         self.send_packet(&[kind::PARAMS_ACK, status]);
         if status == params_status::OK {
-            self.send_command(&CurrentCommand::ready());
+            self.send_command(&CurrentCommand::ready(), None);
         }
     }
 
-    fn on_sample(&mut self, s: &SensorSample) {
+    /// A sample, whose packet was complete at timer count `t_rx`.
+    fn on_sample(&mut self, s: &SensorSample, t_rx: u32) {
         let known = sample_flags::END | sample_flags::FAULT | sample_flags::AMP_OFF;
         let Some(run) = self.run.as_mut() else {
             return;
@@ -128,8 +144,9 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
                 // The plant did not get the answer: the same command again
                 // (a repeated END is not answered twice).
                 if s.flags & sample_flags::END == 0 {
+                    run.stats.resent += 1;
                     let cmd = run.last_cmd;
-                    self.send_command(&cmd);
+                    self.send_command(&cmd, None);
                 }
                 return;
             }
@@ -142,26 +159,36 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
         let dt = self.timer.elapsed(t0, self.timer.now());
         let st = &mut run.stats;
         st.steps += 1;
-        st.total_ticks += dt as u64;
-        st.max_ticks = st.max_ticks.max(dt);
-        st.min_ticks = st.min_ticks.min(dt);
+        st.step_ticks_total += dt as u64;
+        st.step_ticks_max = st.step_ticks_max.max(dt);
+        st.step_ticks_min = st.step_ticks_min.min(dt);
         run.last_tick = Some(s.tick);
         run.last_cmd = cmd;
-        self.send_command(&cmd);
+        self.send_command(&cmd, Some(t_rx));
         if s.flags & sample_flags::END != 0 {
             self.send_stats();
         }
     }
 
-    fn send_command(&mut self, cmd: &CurrentCommand) {
+    /// Encodes and sends `cmd`; with `t_rx` (the timer count at the
+    /// sample's arrival) the time to the encoded packet is recorded.
+    fn send_command(&mut self, cmd: &CurrentCommand, t_rx: Option<u32>) {
         let Some(run) = self.run.as_mut() else {
             return;
         };
         let g = run.enc.encode(cmd);
-        for f in g.as_slice() {
-            let mut out = [0u8; 80];
-            let n = serial::encode_frame(f.id, f.payload(), &mut out);
-            self.port.write_all(&out[..n]);
+        let mut out = [[0u8; 80]; amb_signals::can::MAX_FRAMES];
+        let mut len = [0usize; amb_signals::can::MAX_FRAMES];
+        for (k, f) in g.as_slice().iter().enumerate() {
+            len[k] = serial::encode_frame(f.id, f.payload(), &mut out[k]);
+        }
+        if let Some(t) = t_rx {
+            let dt = self.timer.elapsed(t, self.timer.now());
+            run.stats.sample_ticks_total += dt as u64;
+            run.stats.sample_ticks_max = run.stats.sample_ticks_max.max(dt);
+        }
+        for k in 0..g.len() {
+            self.port.write_all(&out[k][..len[k]]);
         }
     }
 
@@ -171,6 +198,8 @@ impl<S: SerialPort, T: StepTimer> Firmware<S, T> {
         };
         let d = run.dec.stats();
         let mut st = run.stats;
+        st.state = run.ctrl.state().code();
+        st.stack_peak_bytes = (self.stack_peak)();
         st.malformed = self.deframer.stats().malformed.min(u32::MAX as u64) as u32;
         st.rejected =
             (d.rejected_crc + d.rejected_repeated + d.rejected_sequence + d.rejected_length)

@@ -354,16 +354,8 @@ fn heartbeat(
     link: LinkStats,
     rep: &CtrlLoopReport,
 ) -> Status {
-    use amb_control::SupervisorState as S;
-    let state = match ctrl.state() {
-        S::Idle => 0,
-        S::Levitate => 1,
-        S::Run => 2,
-        S::Land => 3,
-        S::Fault(_) => 4,
-    };
     Status {
-        state,
+        state: ctrl.state().code(),
         flags: (cmd.flags & 0x0F) as u8,
         rejected: (link.rejected() + rep.rejected_range).min(u16::MAX as u64) as u16,
         tick16: cmd.answers_tick as u16,

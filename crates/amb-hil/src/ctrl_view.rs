@@ -5,14 +5,7 @@ use amb_control::Controller;
 
 /// The supervisor state's index in [`amb_tap::telemetry::CTRL_STATES`].
 pub fn state_code(ctrl: &Controller) -> u32 {
-    use amb_control::SupervisorState as S;
-    match ctrl.state() {
-        S::Idle => 0,
-        S::Levitate => 1,
-        S::Run => 2,
-        S::Land => 3,
-        S::Fault(_) => 4,
-    }
+    u32::from(ctrl.state().code())
 }
 
 /// The controller-file key of `p`.

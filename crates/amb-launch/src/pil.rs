@@ -17,22 +17,17 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use amb_hil::faults;
+use amb_hil::faults::{self, FaultKind};
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{plant_loop, summary, Mode};
 use amb_link::serial::{DownloadError, SerialPlantEnd};
-use amb_link::Endpoint;
-use amb_signals::serial::StepStats;
+use amb_signals::serial::{StepStats, CALIB_INSTRUCTIONS};
 
 use crate::args::PlantArgs;
 use crate::{refuse, setup, LaunchError, Result};
 
 /// The QEMU machine the firmware is built for.
 pub const MACHINE: &str = "mps2-an386";
-/// The clock QEMU gives the MPS2 machines' SysTick, Hz.
-pub const SYSTICK_HZ: f64 = 25e6;
-/// Instructions per SysTick count under `-icount shift=0` (1 ns each).
-pub const INSTRUCTIONS_PER_TICK: f64 = 1e9 / SYSTICK_HZ;
 
 /// QEMU, killed and reaped when dropped (a failed run leaves no emulator
 /// behind), and its socket file removed.
@@ -127,8 +122,15 @@ pub fn run(a: &PlantArgs) -> Result<Value> {
     if a.mode != Mode::Lockstep {
         refuse!("--link pil runs in lockstep only: the emulator's time is not real time (drop --mode realtime)");
     }
-    if !a.common.faults.is_empty() {
-        refuse!("--link pil takes no --fault yet: kill qemu-system-arm to see the plant's watchdog land the rotor");
+    if let Some(f) = a
+        .common
+        .faults
+        .iter()
+        .find(|f| !matches!(f.kind, FaultKind::KillCtrl | FaultKind::Nan))
+    {
+        refuse!(
+            "--link pil: --fault {f} is not available over PIL (allowed: kill-ctrl@T, which kills QEMU, and nan@T)"
+        );
     }
     if a.common.xcp.is_some() {
         refuse!("--link pil: the firmware does not serve XCP (--xcp is for the host controller)");
@@ -150,13 +152,21 @@ pub fn run(a: &PlantArgs) -> Result<Value> {
         amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
             .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
     }
+    setup::check_faults(&a.common, a.duration)?;
     pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
     pcfg.handshake_timeout = Duration::from_secs_f64(a.handshake_timeout_s);
+    // Nothing is lost on the socket; a resend only covers an emulator that
+    // was not scheduled for a while (the host's 5 ms retry saw 6 in 20,000
+    // samples).
+    pcfg.retry = Duration::from_millis(50);
     let sink = TraceSink::new(setup::levitation_check(&rig), a.trace.as_deref())
         .map_err(|e| LaunchError::io("opening the trace", e))?;
     let (mut qemu, stream) = start_qemu(&image)?;
     let what = format!("QEMU {MACHINE} UART0 ({})", qemu.socket.display());
     let mut link = SerialPlantEnd::new(stream, &what)?;
+    // kill-ctrl@T: the plant loop kills QEMU at tick T.
+    pcfg.ctrl_pid
+        .store(qemu.child.id() as i32, std::sync::atomic::Ordering::Relaxed);
     let t_boot = Instant::now();
     match link.download(&blob, Duration::from_secs(30)) {
         Ok(()) => {}
@@ -194,32 +204,58 @@ pub fn run(a: &PlantArgs) -> Result<Value> {
         "qemu_running_at_end": qemu_alive,
         "uart_closed": link.peer_closed(),
         "boot_and_download_s": boot_s,
+        // The host controller's counters, as the firmware counted them.
+        "samples": stats.map(|s| s.steps),
+        "resent_commands": stats.map(|s| s.resent),
+        "ended_cleanly": stats.is_some(),
+        "state": stats.map(|s| s.state),
         "wall_s": wall_s,
-        "link": summary::link_stats(&link.stats()),
+        // The firmware's end of the link, as it reported it (nothing
+        // when it did not come to the END sample).
+        "link": {
+            "rejected": stats.map(|s| s.rejected),
+            "malformed_packets": stats.map(|s| s.malformed),
+        },
         "step": stats.map(|s| step_json(&s)),
     });
     let mut v = summary::merge("pil", a.mode.as_str(), &p, &c);
-    v["faults"] = json!([]);
+    v["faults"] = summary::faults(&a.common.faults, rig.period_s(), &p, &[c]);
     Ok(v)
 }
 
-/// The firmware's step statistics as JSON: SysTick counts, and the
-/// instructions they stand for under `-icount shift=0`.
+/// The firmware's report as JSON: its counts, and the instructions they
+/// stand for (the boot calibration's instructions per SysTick count: 40
+/// under `-icount shift=0` at the MPS2's 25 MHz).
 pub fn step_json(s: &StepStats) -> Value {
-    let mean = if s.steps > 0 {
-        s.total_ticks as f64 / s.steps as f64
+    let per_tick = if s.calib_ticks > 0 {
+        f64::from(CALIB_INSTRUCTIONS) / f64::from(s.calib_ticks)
     } else {
-        0.0
+        f64::NAN
     };
+    let mean = |total: u64| {
+        if s.steps > 0 {
+            total as f64 / f64::from(s.steps)
+        } else {
+            f64::NAN
+        }
+    };
+    let instr = |ticks: f64| (ticks * per_tick).round();
     json!({
         "steps": s.steps,
-        "systick_hz": SYSTICK_HZ,
-        "ticks_mean": mean,
-        "ticks_min": s.min_ticks,
-        "ticks_max": s.max_ticks,
-        "instructions_mean": mean * INSTRUCTIONS_PER_TICK,
-        "instructions_min": s.min_ticks as f64 * INSTRUCTIONS_PER_TICK,
-        "instructions_max": s.max_ticks as f64 * INSTRUCTIONS_PER_TICK,
+        "resent": s.resent,
+        "state": s.state,
+        "calib_ticks": s.calib_ticks,
+        "instructions_per_tick": per_tick,
+        "step_instructions": {
+            "mean": instr(mean(s.step_ticks_total)),
+            "min": instr(f64::from(s.step_ticks_min)),
+            "max": instr(f64::from(s.step_ticks_max)),
+        },
+        "sample_instructions": {
+            "mean": instr(mean(s.sample_ticks_total)),
+            "max": instr(f64::from(s.sample_ticks_max)),
+        },
+        "stack_peak_bytes": s.stack_peak_bytes,
         "malformed_packets": s.malformed,
         "rejected_frames": s.rejected,
     })

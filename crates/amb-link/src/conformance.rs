@@ -240,6 +240,25 @@ fn inproc() {
     );
 }
 
+/// The serial link (the firmware's UART) over a Unix socket pair, as QEMU
+/// carries it.
+#[test]
+fn serial() {
+    use crate::serial::{SerialCtrlEnd, SerialPlantEnd};
+    suite(
+        "serial",
+        || {
+            let (a, b) = std::os::unix::net::UnixStream::pair().unwrap();
+            (
+                SerialPlantEnd::new(a, "plant").unwrap(),
+                SerialCtrlEnd::new(b, "ctrl").unwrap(),
+            )
+        },
+        2000,
+        Duration::from_millis(50),
+    );
+}
+
 #[cfg(feature = "iceoryx2")]
 #[test]
 fn iceoryx2() {

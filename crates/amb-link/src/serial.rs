@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 use amb_signals::can::{CanLayout, CanMessage, Decoded, Decoder, Encoder};
 use amb_signals::serial::{self, kind, Deframer, StepStats};
 
+use crate::faults::{TxFault, TxFaults};
 use crate::{end_aliases, Endpoint, LinkError, LinkStats};
 
 /// The frames' layout: the CAN FD preset (one frame per message).
@@ -38,6 +39,7 @@ pub struct SerialEnd<Tx: CanMessage, Rx: CanMessage> {
     /// Packets that are not frames (and not the ones this end waits for).
     other_packets: u64,
     closed: bool,
+    faults: TxFaults,
     ack: Option<u8>,
     stats: Option<StepStats>,
 }
@@ -87,6 +89,7 @@ impl<Tx: CanMessage, Rx: CanMessage> SerialEnd<Tx, Rx> {
             overflow_dropped: 0,
             other_packets: 0,
             closed: false,
+            faults: TxFaults::NONE,
             ack: None,
             stats: None,
         })
@@ -211,7 +214,8 @@ impl<Tx: CanMessage, Rx: CanMessage> SerialEnd<Tx, Rx> {
     }
 
     /// Reads what is waiting and returns the next valid message, handling
-    /// the other packets on the way.
+    /// the other packets on the way (`None` right after a download's
+    /// answer).
     fn next_message(&mut self) -> Result<Option<Rx>, LinkError> {
         loop {
             while self.at < self.len {
@@ -234,7 +238,12 @@ impl<Tx: CanMessage, Rx: CanMessage> SerialEnd<Tx, Rx> {
                             return Ok(Some(m));
                         }
                     }
-                    Some(&kind::PARAMS_ACK) if p.len() == 2 => self.ack = Some(p[1]),
+                    // The answer to a download: stop here, so that the
+                    // READY behind it stays for the handshake.
+                    Some(&kind::PARAMS_ACK) if p.len() == 2 => {
+                        self.ack = Some(p[1]);
+                        return Ok(None);
+                    }
                     Some(&kind::STATS) => match StepStats::from_packet(p) {
                         Some(s) => self.stats = Some(s),
                         None => self.other_packets += 1,
@@ -305,8 +314,17 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for SerialEnd<Tx, Rx> {
     fn send(&mut self, msg: &Tx) -> Result<(), LinkError> {
         self.dec.set_tick_reference(msg.tick());
         let counter = self.enc.counter();
-        let group = self.enc.encode(msg);
-        for (k, f) in group.as_slice().iter().enumerate() {
+        let mut group = self.enc.encode(msg);
+        for (k, f) in group.as_mut_slice().iter_mut().enumerate() {
+            let fault = self.faults.roll();
+            match fault {
+                TxFault::None => {}
+                TxFault::Drop => continue,
+                TxFault::Flip { .. } => {
+                    let len = f.payload().len();
+                    TxFaults::apply(fault, &mut f.data[..len]);
+                }
+            }
             let mut out = [0u8; 80];
             let n = serial::encode_frame(f.id, f.payload(), &mut out);
             if !self.write_bytes(&out[..n])? {
@@ -350,14 +368,19 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for SerialEnd<Tx, Rx> {
             rejected_length: d.rejected_length + self.deframer.stats().malformed,
             foreign_ignored: d.foreign_ignored + self.other_packets,
             overflow_dropped: self.overflow_dropped,
-            injected_dropped: 0,
-            injected_corrupted: 0,
+            injected_dropped: self.faults.dropped,
+            injected_corrupted: self.faults.corrupted,
             groups_discarded: d.groups_discarded,
         }
     }
 
     fn name(&self) -> &'static str {
         "pil"
+    }
+
+    fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {
+        self.faults = f;
+        Ok(())
     }
 }
 
@@ -419,5 +442,29 @@ mod tests {
         assert_eq!(ctrl.try_recv().unwrap(), None);
         assert!(ctrl.peer_closed());
         ctrl.send(&CurrentCommand::ready()).unwrap();
+    }
+
+    /// The firmware's answer to a download and its READY in one read: the
+    /// download ends at the answer and the READY is the next message.
+    #[test]
+    fn a_ready_right_behind_the_download_answer_is_kept() {
+        let (a, mut b) = UnixStream::pair().unwrap();
+        let mut plant = SerialPlantEnd::new(a, "a").unwrap();
+        let mut wire = vec![0u8; 16];
+        let n = serial::encode(&[kind::PARAMS_ACK, serial::params_status::OK], &mut wire).unwrap();
+        wire.truncate(n);
+        let g = Encoder::<CurrentCommand>::new(&LAYOUT)
+            .unwrap()
+            .encode(&CurrentCommand::ready());
+        let f = g.as_slice()[0];
+        let mut out = [0u8; 80];
+        let m = serial::encode_frame(f.id, f.payload(), &mut out);
+        wire.extend_from_slice(&out[..m]);
+        b.write_all(&wire).unwrap();
+        plant.download(&[1, 2, 3], Duration::from_secs(1)).unwrap();
+        let c = plant
+            .recv_until(Instant::now() + Duration::from_secs(1))
+            .unwrap();
+        assert_eq!(c, Some(CurrentCommand::ready()));
     }
 }

@@ -217,39 +217,71 @@ impl Deframer {
     }
 }
 
-/// What the firmware measured of its controller steps, sent as a
-/// [`kind::STATS`] packet after the END sample. Times are in SysTick
-/// counts of the core clock the machine model gives it.
+/// What the firmware measured of a run, sent as a [`kind::STATS`] packet
+/// after the END sample. Times are in SysTick counts of the core clock the
+/// machine model gives it; `calib_ticks` says how many counts
+/// [`CALIB_INSTRUCTIONS`] instructions took, so the host converts counts to
+/// instructions without assuming the clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct StepStats {
-    /// Controller steps timed.
+    /// Controller steps timed (samples answered, not counting resends).
     pub steps: u32,
-    /// Sum of the steps' SysTick counts.
-    pub total_ticks: u64,
-    /// The longest step, SysTick counts.
-    pub max_ticks: u32,
-    /// The shortest step, SysTick counts.
-    pub min_ticks: u32,
+    /// Sum of the controller steps' counts (`Controller::step` alone).
+    pub step_ticks_total: u64,
+    /// The longest controller step, counts.
+    pub step_ticks_max: u32,
+    /// The shortest controller step, counts.
+    pub step_ticks_min: u32,
+    /// Sum of the counts from a sample's packet complete to its command's
+    /// packet encoded (frame decode, E2E check, step, encode; not the
+    /// UART's byte time).
+    pub sample_ticks_total: u64,
+    /// The longest of those, counts.
+    pub sample_ticks_max: u32,
+    /// Repeated samples answered with the command already computed.
+    pub resent: u32,
+    /// The supervisor's state at the END sample: 0 idle, 1 levitate, 2
+    /// run, 3 land, 4 fault (the heartbeat's code).
+    pub state: u8,
+    /// The deepest the stack went, bytes (a painted stack, read back).
+    pub stack_peak_bytes: u32,
+    /// Counts that [`CALIB_INSTRUCTIONS`] instructions (a loop of `subs`
+    /// and `bne`) took at boot.
+    pub calib_ticks: u32,
     /// Packets the firmware's deframer threw away.
     pub malformed: u32,
     /// Frames its decoder rejected (CRC, counter, length).
     pub rejected: u32,
 }
 
+/// Instructions of the firmware's boot-time calibration loop.
+pub const CALIB_INSTRUCTIONS: u32 = 1_000_000;
+
 impl StepStats {
     /// Bytes of the packet, the kind byte included.
-    pub const LEN: usize = 1 + 4 + 8 + 4 + 4 + 4 + 4;
+    pub const LEN: usize = 1 + 4 + 8 + 4 + 4 + 8 + 4 + 4 + 1 + 4 + 4 + 4 + 4;
 
     /// The packet.
     pub fn to_packet(&self) -> [u8; Self::LEN] {
         let mut p = [0u8; Self::LEN];
         p[0] = kind::STATS;
-        p[1..5].copy_from_slice(&self.steps.to_le_bytes());
-        p[5..13].copy_from_slice(&self.total_ticks.to_le_bytes());
-        p[13..17].copy_from_slice(&self.max_ticks.to_le_bytes());
-        p[17..21].copy_from_slice(&self.min_ticks.to_le_bytes());
-        p[21..25].copy_from_slice(&self.malformed.to_le_bytes());
-        p[25..29].copy_from_slice(&self.rejected.to_le_bytes());
+        let mut at = 1;
+        let mut put = |b: &[u8]| {
+            p[at..at + b.len()].copy_from_slice(b);
+            at += b.len();
+        };
+        put(&self.steps.to_le_bytes());
+        put(&self.step_ticks_total.to_le_bytes());
+        put(&self.step_ticks_max.to_le_bytes());
+        put(&self.step_ticks_min.to_le_bytes());
+        put(&self.sample_ticks_total.to_le_bytes());
+        put(&self.sample_ticks_max.to_le_bytes());
+        put(&self.resent.to_le_bytes());
+        put(&[self.state]);
+        put(&self.stack_peak_bytes.to_le_bytes());
+        put(&self.calib_ticks.to_le_bytes());
+        put(&self.malformed.to_le_bytes());
+        put(&self.rejected.to_le_bytes());
         p
     }
 
@@ -258,16 +290,34 @@ impl StepStats {
         if p.len() != Self::LEN || p[0] != kind::STATS {
             return None;
         }
-        let u32_at = |i: usize| u32::from_le_bytes([p[i], p[i + 1], p[i + 2], p[i + 3]]);
-        let mut t = [0u8; 8];
-        t.copy_from_slice(&p[5..13]);
+        let mut at = 1;
+        let mut take = |n: usize| {
+            let mut b = [0u8; 8];
+            b[..n].copy_from_slice(&p[at..at + n]);
+            at += n;
+            u64::from_le_bytes(b)
+        };
+        let steps = take(4) as u32;
+        let step_ticks_total = take(8);
+        let step_ticks_max = take(4) as u32;
+        let step_ticks_min = take(4) as u32;
+        let sample_ticks_total = take(8);
+        let sample_ticks_max = take(4) as u32;
+        let resent = take(4) as u32;
+        let state = take(1) as u8;
         Some(Self {
-            steps: u32_at(1),
-            total_ticks: u64::from_le_bytes(t),
-            max_ticks: u32_at(13),
-            min_ticks: u32_at(17),
-            malformed: u32_at(21),
-            rejected: u32_at(25),
+            steps,
+            step_ticks_total,
+            step_ticks_max,
+            step_ticks_min,
+            sample_ticks_total,
+            sample_ticks_max,
+            resent,
+            state,
+            stack_peak_bytes: take(4) as u32,
+            calib_ticks: take(4) as u32,
+            malformed: take(4) as u32,
+            rejected: take(4) as u32,
         })
     }
 }
@@ -381,9 +431,15 @@ mod tests {
     fn stats_round_trip() {
         let s = StepStats {
             steps: 20000,
-            total_ticks: 1 << 40,
-            max_ticks: 123,
-            min_ticks: 45,
+            step_ticks_total: 1 << 40,
+            step_ticks_max: 123,
+            step_ticks_min: 45,
+            sample_ticks_total: (1 << 41) + 3,
+            sample_ticks_max: 456,
+            resent: 7,
+            state: 2,
+            stack_peak_bytes: 5000,
+            calib_ticks: 25000,
             malformed: 1,
             rejected: 2,
         };
