@@ -45,6 +45,40 @@ fn code_2_bad_arguments_and_files() {
     exits_with(2, "amb hil --no-such-flag");
 }
 
+/// What processor in the loop cannot do is refused before QEMU starts.
+#[test]
+fn code_2_a_pil_run_it_cannot_do() {
+    let f = "--firmware crates/amb-firmware/Cargo.toml";
+    for (cmd, words) in [
+        (
+            "amb hil --link pil".to_string(),
+            "--link pil needs --firmware IMAGE",
+        ),
+        (
+            "amb hil --link pil --firmware no/such/image".into(),
+            "--firmware no/such/image: no such file",
+        ),
+        (
+            format!("amb hil --link pil {f} --mode realtime"),
+            "lockstep only: the emulator's time is not real time",
+        ),
+        (
+            format!("amb hil --link pil {f} --fault restart-ctrl@0.5"),
+            "is not available over PIL",
+        ),
+        (
+            format!("amb hil --link pil {f} --ctrl configs/controllers/zhang2023-rigid-cog.toml"),
+            "has a gain schedule",
+        ),
+        (
+            "amb plant --link pil".into(),
+            "use `amb hil --link pil --firmware IMAGE`",
+        ),
+    ] {
+        exits_saying(2, &cmd, words);
+    }
+}
+
 /// `cmd` exits with `code` and its stderr says `words`.
 fn exits_saying(code: i32, cmd: &str, words: &str) {
     let err = exits_with(code, cmd);

@@ -67,7 +67,7 @@ fn start_qemu(image: &Path) -> Result<(Qemu, std::os::unix::net::UnixStream)> {
     let socket = std::env::temp_dir().join(format!("amb-pil-{}.sock", std::process::id()));
     let _ = std::fs::remove_file(&socket);
     let listener = UnixListener::bind(&socket)
-        .map_err(|e| LaunchError::io(&format!("listening on {}", socket.display()), e))?;
+        .map_err(|e| LaunchError::io(format!("listening on {}", socket.display()), e))?;
     listener
         .set_nonblocking(true)
         .map_err(|e| LaunchError::io("setting the PIL socket non-blocking", e))?;

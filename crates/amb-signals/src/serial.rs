@@ -28,7 +28,7 @@ pub mod kind {
     /// `amb_control::ControllerParams`), host to firmware.
     pub const PARAMS: u8 = 0x02;
     /// The firmware's answer to [`PARAMS`]: one status byte
-    /// ([`params_status`]).
+    /// ([`super::params_status`]).
     pub const PARAMS_ACK: u8 = 0x03;
     /// The firmware's step statistics ([`super::StepStats`]).
     pub const STATS: u8 = 0x04;
