@@ -14,6 +14,7 @@
 mod app;
 mod hw;
 mod mps2;
+mod uart_link;
 
 use core::panic::PanicInfo;
 use core::sync::atomic::{AtomicUsize, Ordering};
@@ -32,9 +33,10 @@ fn main() -> ! {
     let boot = app::BootFigures {
         calib_ticks: calibrate(&timer),
     };
-    let mut fw = app::Firmware::new(mps2::Uart0::init(), timer, boot, stack_peak);
+    let link = uart_link::UartLink::new(mps2::Uart0::init());
+    let mut fw = app::Firmware::new(link, timer, boot, stack_peak);
     loop {
-        fw.port().clear_rx_interrupt();
+        fw.link().port().clear_rx_interrupt();
         fw.poll();
         cortex_m::asm::wfi();
     }
