@@ -176,9 +176,7 @@ impl<L: PlantLink, T: StepTimer> Firmware<L, T> {
         st.state = run.ctrl.state().code();
         st.stack_peak_bytes = (self.stack_peak)();
         st.malformed = self.link.malformed();
-        st.rejected =
-            (d.rejected_crc + d.rejected_repeated + d.rejected_sequence + d.rejected_length)
-                .min(u32::MAX as u64) as u32;
+        st.rejected = d.rejected().min(u32::MAX as u64) as u32;
         self.link.report(&st);
     }
 }

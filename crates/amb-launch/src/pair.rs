@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use amb_hil::faults::{self, FaultKind};
+use amb_hil::faults::FaultKind;
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{sim, summary, Mode};
 
@@ -52,15 +52,7 @@ fn run_inproc(a: &PlantArgs) -> Result<Value> {
     setup::check_cpu(&a.common)?;
     let rig = setup::load_rig(&a.common)?;
     let ctrl = setup::load_ctrl(&a.common, &rig)?;
-    let mut plant = setup::build_plant(&a.common, &rig)?;
-    let mut pcfg = setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
-    if let Some(p) = setup::board_profile(&a.common)? {
-        // The board's rig, limits and resting start; no wire format here.
-        amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
-            .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
-    }
-    setup::check_faults(&a.common, a.duration)?;
-    pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
+    let (mut plant, mut pcfg) = setup::plant_and_loop(a, &rig)?;
     let mut ccfg = setup::ctrl_loop_config(a.mode, &rig, &ctrl);
     // A signal is the plant's to act on: it lands the rotor and ends the
     // run with END, which the controller thread answers to the end.

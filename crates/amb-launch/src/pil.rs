@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use amb_hil::faults::{self, FaultKind};
+use amb_hil::faults::FaultKind;
 use amb_hil::trace::{Recorder, TraceSink};
 use amb_hil::{plant_loop, summary, Mode};
 use amb_link::serial::{DownloadError, SerialPlantEnd};
@@ -146,14 +146,7 @@ pub fn run(a: &PlantArgs) -> Result<Value> {
     }
     let blob = postcard::to_allocvec(&params)
         .map_err(|e| LaunchError::Peer(format!("encoding the controller's parameters: {e}")))?;
-    let mut plant = setup::build_plant(&a.common, &rig)?;
-    let mut pcfg = setup::plant_loop_config(a.mode, &rig, a.duration, a.common.busy_tail_us)?;
-    if let Some(p) = setup::board_profile(&a.common)? {
-        amb_board::emulator::emulate(&p, &mut plant, &mut pcfg)
-            .map_err(|e| amb_config::rig_error(&setup::rig_origin(&a.common), &e))?;
-    }
-    setup::check_faults(&a.common, a.duration)?;
-    pcfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
+    let (mut plant, mut pcfg) = setup::plant_and_loop(a, &rig)?;
     pcfg.handshake_timeout = Duration::from_secs_f64(a.handshake_timeout_s);
     // Nothing is lost on the socket; a resend only covers an emulator that
     // was not scheduled for a while (the host's 5 ms retry saw 6 in 20,000

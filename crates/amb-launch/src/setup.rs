@@ -221,6 +221,25 @@ pub fn check_duration(duration_s: f64) -> Result<()> {
 /// rotor lands in the record, s.
 pub const LANDING_S: f64 = 0.05;
 
+/// The plant of a run whose plant loop runs in this process (`amb hil`
+/// over inproc or PIL) and its loop settings: a board profile's emulation
+/// applied (its rig, limits and resting start; no wire format here), the
+/// faults checked and the plant's timed ones scheduled.
+pub fn plant_and_loop(
+    a: &crate::args::PlantArgs,
+    rig: &RigParams,
+) -> Result<(amb_plant::Plant, PlantLoopConfig)> {
+    let mut plant = build_plant(&a.common, rig)?;
+    let mut cfg = plant_loop_config(a.mode, rig, a.duration, a.common.busy_tail_us)?;
+    if let Some(p) = board_profile(&a.common)? {
+        amb_board::emulator::emulate(&p, &mut plant, &mut cfg)
+            .map_err(|e| amb_config::rig_error(&rig_origin(&a.common), &e))?;
+    }
+    check_faults(&a.common, a.duration)?;
+    cfg.faults = faults::plant_schedule(&a.common.faults, rig.period_s());
+    Ok((plant, cfg))
+}
+
 /// Plant loop settings for a run of `duration_s` at the rig's rate.
 pub fn plant_loop_config(
     mode: Mode,

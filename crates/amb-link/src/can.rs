@@ -48,7 +48,7 @@ use socketcan::{
     SocketOptions, StandardId,
 };
 
-use crate::faults::{TxFault, TxFaults};
+use crate::faults::TxFaults;
 use crate::{Endpoint, LinkError, LinkStats};
 use amb_signals::can::{encode_status, Status, StatusRx};
 use amb_signals::e2e::E2eTx;
@@ -429,14 +429,9 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
         let counter = self.enc.counter();
         let mut group = self.enc.encode(msg);
         for (k, f) in group.as_mut_slice().iter_mut().enumerate() {
-            let fault = self.faults.roll();
-            match fault {
-                TxFault::None => {}
-                TxFault::Drop => continue,
-                TxFault::Flip { .. } => {
-                    let len = f.payload().len();
-                    TxFaults::apply(fault, &mut f.data[..len]);
-                }
+            let len = f.payload().len();
+            if !self.faults.pass(&mut f.data[..len]) {
+                continue;
             }
             let f = &*f;
             let mut r = self.write(k, f);
@@ -522,20 +517,13 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for CanEnd<Tx, Rx> {
     }
 
     fn stats(&self) -> LinkStats {
-        let d = self.dec.stats();
-        LinkStats {
-            sent: self.sent,
-            received: self.received,
-            rejected_crc: d.rejected_crc,
-            rejected_repeated: d.rejected_repeated,
-            rejected_sequence: d.rejected_sequence,
-            rejected_length: d.rejected_length,
-            foreign_ignored: d.foreign_ignored,
-            overflow_dropped: self.overflow_dropped,
-            injected_dropped: self.faults.dropped,
-            injected_corrupted: self.faults.corrupted,
-            groups_discarded: d.groups_discarded,
-        }
+        LinkStats::framed(
+            self.sent,
+            self.received,
+            &self.dec.stats(),
+            self.overflow_dropped,
+            &self.faults,
+        )
     }
 
     fn set_tx_faults(&mut self, f: TxFaults) -> Result<(), LinkError> {

@@ -113,6 +113,14 @@ impl TxFaults {
         }
     }
 
+    /// Rolls the fate of `frame` ([`roll`](Self::roll)) and applies it:
+    /// `false` when it is dropped, else `true` with any bit flipped.
+    pub fn pass(&mut self, frame: &mut [u8]) -> bool {
+        let fault = self.roll();
+        Self::apply(fault, frame);
+        fault != TxFault::Drop
+    }
+
     /// Applies a [`TxFault::Flip`] to `frame` (no-op for the others).
     pub fn apply(fault: TxFault, frame: &mut [u8]) {
         if let TxFault::Flip { bit } = fault {

@@ -27,7 +27,7 @@ use iceoryx2::prelude::*;
 use amb_signals::shm::{self, ShmMessage, ShmRejection, ShmRx};
 use amb_signals::{CurrentCommand, SensorSample};
 
-use crate::faults::{TxFault, TxFaults};
+use crate::faults::TxFaults;
 use crate::{Endpoint, LinkError, LinkStats};
 
 /// Settings of the iceoryx2 link (`configs/links/iceoryx2.toml`).
@@ -309,11 +309,8 @@ impl<Tx: Wire, Rx: Wire> Endpoint for IoxEnd<Tx, Rx> {
         let mut frame = shm::encode(self.session, self.tx_seq, msg);
         self.tx_seq = self.tx_seq.wrapping_add(1);
         self.stats.sent += 1;
-        let fault = self.faults.roll();
-        match fault {
-            TxFault::None => {}
-            TxFault::Drop => return Ok(()),
-            TxFault::Flip { .. } => TxFaults::apply(fault, frame.as_mut()),
+        if !self.faults.pass(frame.as_mut()) {
+            return Ok(());
         }
         let delivered = self
             .publisher

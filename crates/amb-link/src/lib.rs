@@ -80,6 +80,31 @@ pub struct PeerStatus {
 }
 
 impl LinkStats {
+    /// The counters of an end that checks frames with an
+    /// [`amb_signals::can::Decoder`] (CAN, the serial link): its own
+    /// message counts, the decoder's rejections, the injected faults.
+    pub fn framed(
+        sent: u64,
+        received: u64,
+        d: &amb_signals::can::DecoderStats,
+        overflow_dropped: u64,
+        faults: &faults::TxFaults,
+    ) -> Self {
+        Self {
+            sent,
+            received,
+            rejected_crc: d.rejected_crc,
+            rejected_repeated: d.rejected_repeated,
+            rejected_sequence: d.rejected_sequence,
+            rejected_length: d.rejected_length,
+            foreign_ignored: d.foreign_ignored,
+            overflow_dropped,
+            injected_dropped: faults.dropped,
+            injected_corrupted: faults.corrupted,
+            groups_discarded: d.groups_discarded,
+        }
+    }
+
     /// All rejected frames, whatever the reason.
     pub fn rejected(&self) -> u64 {
         self.rejected_crc + self.rejected_repeated + self.rejected_sequence + self.rejected_length

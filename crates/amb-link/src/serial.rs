@@ -6,7 +6,7 @@
 //!
 //! Before a run the plant downloads the controller's parameters
 //! ([`SerialEnd::download`]); after the END sample the firmware sends its
-//! step statistics ([`SerialEnd::step_stats`]). A peer that closes the
+//! step statistics ([`SerialEnd::await_step_stats`]). A peer that closes the
 //! stream (QEMU killed) leaves this end silent, not failed: the plant's
 //! watchdog sees the silence as it sees a dead controller process.
 use std::io::{self, Read, Write};
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use amb_signals::can::{CanLayout, CanMessage, Decoded, Decoder, Encoder};
 use amb_signals::serial::{self, kind, Deframer, StepStats};
 
-use crate::faults::{TxFault, TxFaults};
+use crate::faults::TxFaults;
 use crate::{end_aliases, Endpoint, LinkError, LinkStats};
 
 /// The frames' layout: the CAN FD preset (one frame per message).
@@ -98,17 +98,6 @@ impl<Tx: CanMessage, Rx: CanMessage> SerialEnd<Tx, Rx> {
     /// True once the peer has closed the stream.
     pub fn peer_closed(&self) -> bool {
         self.closed
-    }
-
-    /// The firmware's step statistics, once it has sent them (after the
-    /// END sample).
-    pub fn step_stats(&self) -> Option<StepStats> {
-        self.stats
-    }
-
-    /// Packets received that were neither frames nor awaited answers.
-    pub fn other_packets(&self) -> u64 {
-        self.other_packets
     }
 
     /// Sends the controller's parameters (`blob`, a postcard
@@ -316,14 +305,9 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for SerialEnd<Tx, Rx> {
         let counter = self.enc.counter();
         let mut group = self.enc.encode(msg);
         for (k, f) in group.as_mut_slice().iter_mut().enumerate() {
-            let fault = self.faults.roll();
-            match fault {
-                TxFault::None => {}
-                TxFault::Drop => continue,
-                TxFault::Flip { .. } => {
-                    let len = f.payload().len();
-                    TxFaults::apply(fault, &mut f.data[..len]);
-                }
+            let len = f.payload().len();
+            if !self.faults.pass(&mut f.data[..len]) {
+                continue;
             }
             let mut out = [0u8; 80];
             let n = serial::encode_frame(f.id, f.payload(), &mut out);
@@ -358,20 +342,18 @@ impl<Tx: CanMessage, Rx: CanMessage> Endpoint for SerialEnd<Tx, Rx> {
     }
 
     fn stats(&self) -> LinkStats {
-        let d = self.dec.stats();
-        LinkStats {
-            sent: self.sent,
-            received: self.received,
-            rejected_crc: d.rejected_crc,
-            rejected_repeated: d.rejected_repeated,
-            rejected_sequence: d.rejected_sequence,
-            rejected_length: d.rejected_length + self.deframer.stats().malformed,
-            foreign_ignored: d.foreign_ignored + self.other_packets,
-            overflow_dropped: self.overflow_dropped,
-            injected_dropped: self.faults.dropped,
-            injected_corrupted: self.faults.corrupted,
-            groups_discarded: d.groups_discarded,
-        }
+        let mut s = LinkStats::framed(
+            self.sent,
+            self.received,
+            &self.dec.stats(),
+            self.overflow_dropped,
+            &self.faults,
+        );
+        // Broken COBS packets count with the wrong lengths, packets that
+        // are not frames with the foreign traffic.
+        s.rejected_length += self.deframer.stats().malformed;
+        s.foreign_ignored += self.other_packets;
+        s
     }
 
     fn name(&self) -> &'static str {

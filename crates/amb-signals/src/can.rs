@@ -754,6 +754,13 @@ pub struct DecoderStats {
     pub groups_discarded: u64,
 }
 
+impl DecoderStats {
+    /// Frames rejected, whatever the reason (CRC, counter, length).
+    pub fn rejected(&self) -> u64 {
+        self.rejected_crc + self.rejected_repeated + self.rejected_sequence + self.rejected_length
+    }
+}
+
 /// The low 4 bits of a 16-bit tick: carried in the high nibble of byte 1 of
 /// every classic frame after the first, so that a group is assembled only
 /// from frames of one message (see the module docs, "Reception").
