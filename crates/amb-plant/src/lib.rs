@@ -19,6 +19,7 @@ pub mod flex;
 pub mod force;
 mod plant;
 mod rigid;
+pub mod spin;
 pub mod tdb;
 
 pub use flex::FlexPlant;
