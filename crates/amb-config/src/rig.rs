@@ -541,6 +541,8 @@ impl RawRig {
             gravity_b_m_s2: self.environment.gravity_b_m_s2,
             flexible,
             spin,
+            // The rig file has no [drive] keys yet: the spin stays prescribed.
+            spin_dynamics: amb_plant::spin::SpinDynamics::default(),
         })
     }
 }

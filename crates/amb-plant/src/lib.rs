@@ -187,8 +187,13 @@ pub struct RigParams {
     /// plant is a [`FlexPlant`] and `rotor` holds the FE model's rigid-body
     /// properties (mass, centre of mass, inertias), for reports and checks.
     pub flexible: Option<FlexParams>,
-    /// Spin speed relative to the base over time.
+    /// Spin speed relative to the base over time: the prescribed profile,
+    /// or, when [`RigParams::spin_dynamics`] frees the spin, its initial
+    /// speed (`start_rpm`).
     pub spin: SpinProfile,
+    /// The spin's drive and drag ([`spin::SpinDynamics`]); the default
+    /// ([`spin::SpinDrive::Prescribed`]) keeps the profile.
+    pub spin_dynamics: spin::SpinDynamics,
 }
 
 /// A finite-element rotor and how the real-time plant reduces it.
@@ -332,6 +337,7 @@ pub fn seed_rig() -> RigParams {
         gravity_b_m_s2: [-9.81, 0.0, 0.0],
         flexible: None,
         spin: SpinProfile::default(),
+        spin_dynamics: spin::SpinDynamics::default(),
     }
 }
 

@@ -75,7 +75,10 @@ const I_V: usize = NQ; // start of rates
 const I_COIL: usize = 2 * NQ; // start of coil currents
 const I_SENS: usize = I_COIL + COILS; // start of sensor filter outputs
 const I_RACE: usize = I_SENS + AXES; // TDB inner race speeds
-const N: usize = I_RACE + 2;
+const I_SPIN: usize = I_RACE + 2; // spin speed, when it is a state
+const I_PHI: usize = I_SPIN + 1; // spin angle
+const I_DRIVE: usize = I_PHI + 1; // the speed drive's integral
+const N: usize = I_DRIVE + 1;
 
 type State = [f64; N];
 
@@ -130,6 +133,8 @@ pub struct RigidPlant {
     gap_clamped: u64,
     gravity_b_m_s2: [f64; 3],
     spin_rad_s: f64,
+    /// The spin is a state (`x[I_SPIN]`), driven by `rig.spin_dynamics`.
+    free_spin: bool,
     bearings: Bearings,
     // Precomputed constants.
     mass_kg: f64,
@@ -534,12 +539,19 @@ impl RigidPlant {
             h_s: period_s / rig.substeps as f64,
             substeps: rig.substeps,
             tick: 0,
-            x: [0.0; N],
+            x: {
+                let mut x = [0.0; N];
+                if rig.spin_dynamics.is_free() {
+                    x[I_SPIN] = rig.spin.start_rpm * PI / 30.0;
+                }
+                x
+            },
             refs_a: [0.0; COILS],
             amps_off: false,
             gap_clamped: 0,
             gravity_b_m_s2: rig.gravity_b_m_s2,
             spin_rad_s: 0.0,
+            free_spin: rig.spin_dynamics.is_free(),
             bearings: Bearings::Magnetic,
             mass_kg: ro.mass_kg,
             id_kg_m2: ro.transverse_inertia_kg_m2,
@@ -598,14 +610,38 @@ impl RigidPlant {
         self.gravity_b_m_s2 = g;
     }
 
-    /// Rotor spin speed relative to B, rad/s (gyroscopic coupling).
+    /// Rotor spin speed relative to B, rad/s (gyroscopic coupling): the
+    /// state when the spin is free, else the speed set.
     pub fn spin_speed_rad_s(&self) -> f64 {
-        self.spin_rad_s
+        if self.free_spin {
+            self.x[I_SPIN]
+        } else {
+            self.spin_rad_s
+        }
     }
 
-    /// Set the spin speed for the following steps (0 at construction).
+    /// Set the spin speed for the following steps (0 at construction); a
+    /// free spin ([`RigParams::spin_dynamics`]) is set to it as its state.
     pub fn set_spin_speed_rad_s(&mut self, w: f64) {
         self.spin_rad_s = w;
+        if self.free_spin {
+            self.x[I_SPIN] = w;
+        }
+    }
+
+    /// The spin angle of a free spin, rad (0 while the spin is prescribed).
+    pub fn spin_angle_rad(&self) -> f64 {
+        self.x[I_PHI]
+    }
+
+    /// The spin speed at state `x`, rad/s.
+    #[inline]
+    fn spin_at(&self, x: &State) -> f64 {
+        if self.free_spin {
+            x[I_SPIN]
+        } else {
+            self.spin_rad_s
+        }
     }
 
     /// Mechanical state.
@@ -731,30 +767,32 @@ impl RigidPlant {
     }
 
     /// Touchdown contact at a state: forces at TDB1, TDB2 (base axes), the
-    /// axial force, normal forces, penetrations and race accelerations.
+    /// axial force, normal forces, penetrations, race accelerations and the
+    /// friction torque on the spin.
     #[inline]
     #[allow(clippy::type_complexity)]
-    fn contact_forces(&self, x: &State) -> ([[f64; 2]; 2], f64, [f64; 3], [f64; 3], [f64; 2]) {
+    fn contact_forces(&self, x: &State) -> ([[f64; 2]; 2], f64, [f64; 3], [f64; 3], [f64; 2], f64) {
         let mut f = [[0.0; 2]; 2];
         let mut normal = [0.0; 3];
         let mut pen = [0.0; 3];
         let mut race = [0.0; 2];
+        let mut torque = 0.0;
+        let spin = self.spin_at(x);
         for j in 0..2 {
             let l = self.tdb_lever_m[j];
             let pos = [x[0] + x[3] * l, x[1] - x[2] * l];
             let vel = [x[I_V] + x[I_V + 3] * l, x[I_V + 1] - x[I_V + 2] * l];
-            let c = self
-                .contact
-                .radial(j, pos, vel, self.spin_rad_s, x[I_RACE + j]);
+            let c = self.contact.radial(j, pos, vel, spin, x[I_RACE + j]);
             f[j] = c.force_n;
             normal[j] = c.normal_n;
             pen[j] = c.penetration_m;
             race[j] = c.race_accel_rad_s2;
+            torque += c.spin_torque_n_m;
         }
         let (fz, pz) = self.contact.axial(x[4], x[I_V + 4]);
         normal[2] = fz.abs();
         pen[2] = pz;
-        (f, fz, normal, pen, race)
+        (f, fz, normal, pen, race, torque)
     }
 
     /// Whether any TDB may be touched within `h` from this state.
@@ -779,11 +817,12 @@ impl RigidPlant {
         let cur = &x[I_COIL..I_SENS];
         let (f, fc, clamped) = self.actuator_forces(q, cur);
         let (fx, fy) = self.el.plane_forces(&f, &fc);
-        let (ft, fzt, _, _, race) = self.contact_forces(x);
+        let (ft, fzt, _, _, race, spin_torque) = self.contact_forces(x);
         let g = &self.gravity_b_m_s2;
         let (l1, l2) = (self.amb_lever_m[0], self.amb_lever_m[1]);
         let (t1, t2) = (self.tdb_lever_m[0], self.tdb_lever_m[1]);
-        let ipw = self.ip_kg_m2 * self.spin_rad_s;
+        let spin = self.spin_at(x);
+        let ipw = self.ip_kg_m2 * spin;
         dx[..NQ].copy_from_slice(v);
         dx[I_V] = (fx[0] + fx[1] + ft[0][0] + ft[1][0]) / self.mass_kg + g[0];
         dx[I_V + 1] = (fy[0] + fy[1] + ft[0][1] + ft[1][1]) / self.mass_kg + g[1];
@@ -794,6 +833,15 @@ impl RigidPlant {
         dx[I_V + 4] = (f[4] + fzt) / self.mass_kg + g[2];
         dx[I_RACE] = race[0];
         dx[I_RACE + 1] = race[1];
+        if self.free_spin {
+            let r = self
+                .rig
+                .spin_dynamics
+                .rates(spin, x[I_DRIVE], spin_torque, self.ip_kg_m2);
+            dx[I_SPIN] = r.accel_rad_s2;
+            dx[I_PHI] = spin;
+            dx[I_DRIVE] = r.integral_rate_rad_s;
+        }
         for k in 0..COILS {
             let i = cur[k];
             let r = self.el.coil_r_ohm[k] * i;
@@ -853,7 +901,7 @@ impl RigidPlant {
         let parts = if self.contact_near(h) {
             // The contact period's need, and the regularised friction's
             // damping at the present normal force (at most 1000 parts).
-            let (_, _, normal, _, _) = self.contact_forces(&self.x);
+            let (_, _, normal, _, _, _) = self.contact_forces(&self.x);
             let m = self.contact.effective_mass_kg[0].min(self.contact.effective_mass_kg[1]);
             self.contact
                 .steps_needed(h, m, normal[0].max(normal[1]))
@@ -864,7 +912,7 @@ impl RigidPlant {
         let hf = h / parts as f64;
         for q in 0..parts {
             self.rk4_substep(hf);
-            let (_, _, normal, pen, _) = self.contact_forces(&self.x);
+            let (_, _, normal, pen, _, _) = self.contact_forces(&self.x);
             self.touchdown
                 .record(t0 + (q + 1) as f64 * hf, hf, normal, pen);
             if parts > 1 {
@@ -915,7 +963,7 @@ impl PlantModel for RigidPlant {
         let mut coil_current_a = [0.0; COILS];
         coil_current_a.copy_from_slice(cur);
         let (amb_force_n, _, _) = self.actuator_forces(q, cur);
-        let (_, _, tdb_normal_force_n, _, _) = self.contact_forces(&self.x);
+        let (_, _, tdb_normal_force_n, _, _, _) = self.contact_forces(&self.x);
         Observation {
             sensor_displacement_m: self.sensor_truth(q),
             coil_current_a,

@@ -308,3 +308,45 @@ fn amplifiers_off_the_coil_currents_decay_at_the_coil_time_constant() {
         assert!(back.iter().all(|&x| (x - 1.3).abs() < 1e-3), "{back:?}");
     }
 }
+
+/// The spin as a state (rigid plant, no drive, no drag): the rotor dropped
+/// at 3000 r/min onto its TDBs slows down, and the friction's angular
+/// impulse is conserved between the rotor and the races. With no race drag
+/// `Ip (W - W0) = -(R_r / R_i) J (w_1 + w_2)`: a linear invariant of the
+/// equations, which RK4 keeps to round-off.
+#[test]
+fn a_free_spin_slows_down_on_the_races_and_hands_them_its_angular_impulse() {
+    use amb_plant::spin::{SpinDrive, SpinDynamics};
+    let mut rig = seed_rig();
+    rig.spin = amb_plant::SpinProfile {
+        start_rpm: 3000.0,
+        end_rpm: 3000.0,
+        ramp_s: 0.0,
+    };
+    rig.spin_dynamics = SpinDynamics {
+        drive: SpinDrive::Off,
+        ..SpinDynamics::default()
+    };
+    rig.touchdown.contact.race_drag_n_m_s = 0.0;
+    let w0 = 3000.0 * std::f64::consts::PI / 30.0;
+    let mut p = amb_plant::Plant::new(&rig).unwrap();
+    unpowered(&mut p, 2000);
+    let amb_plant::Plant::Rigid(r) = &p else {
+        panic!("the seed rig is rigid");
+    };
+    let w = r.spin_speed_rad_s();
+    let td = p.touchdown();
+    let c = amb_plant::tdb::Contact::new(&rig);
+    let j = rig.touchdown.contact.race_inertia_kg_m2;
+    let ip = rig.rotor.polar_inertia_kg_m2;
+    let races = td.race_speed_rad_s[0] + td.race_speed_rad_s[1];
+    assert!(w < 0.999 * w0 && w > 0.0, "{w} from {w0}");
+    assert!(races > 0.0, "{td:?}");
+    let rotor = ip * (w - w0);
+    let given = -(rig.touchdown.contact.journal_radius_m / c.race_radius_m) * j * races;
+    assert!(
+        (rotor - given).abs() <= 1e-9 * rotor.abs(),
+        "rotor {rotor} N m s, races {given} N m s"
+    );
+    assert!(r.spin_angle_rad() > 0.0);
+}
