@@ -113,7 +113,7 @@ const ROWS: &[Row] = &[
         edits: &[Edit::Rename { from: "[touchdown]", to: "[touchdowns]" }],
         bin: "amb",
         args: &["sim", "--rig", "{FILE}", "--duration", "0.01"],
-        expected: "amb: error: {FILE}: line {LINE}: unknown key `touchdowns` (unknown field `touchdowns`, expected one of `name`, `interface`, `rotor`, `shaft`, `unbalance`, `spin`, `amb1`, `amb2`, `axial_amb`, `sensors`, `amplifier`, `touchdown`, `environment`)",
+        expected: "amb: error: {FILE}: line {LINE}: unknown key `touchdowns` (unknown field `touchdowns`, expected one of `name`, `interface`, `rotor`, `shaft`, `unbalance`, `spin`, `drive`, `amb1`, `amb2`, `axial_amb`, `sensors`, `amplifier`, `touchdown`, `environment`)",
     },
     Row {
         what: "string for a number (amb-plant)",
@@ -492,6 +492,34 @@ const ROWS: &[Row] = &[
         bin: "amb",
         args: &["lyapunov", "--system", "rig", "--rig", "{FILE}", "--ctrl", "configs/controllers/seed001.toml"],
         expected: "amb lyapunov: error: {FILE}: touchdown.radial_clearance_m = 0.0006 must be smaller than the smallest radial AMB air gap 0.0005 (amb1.air_gap_m)",
+    },
+    // ------------------------------------------------ the spin's drive
+    Row {
+        what: "a drive kind that does not exist",
+        file: Some(RIG),
+        edits: &[Edit::Add { after: "name = ", line: "[drive]\nkind = \"foo\"" }],
+        bin: "amb",
+        args: &["sim", "--rig", "{FILE}", "--duration", "0.01"],
+        expected: "amb: error: {FILE}: drive.kind: \"foo\" is not a drive (allowed: \"prescribed\", \"off\", \"torque\", \"speed\")",
+    },
+    Row {
+        what: "a speed drive with a negative gain",
+        file: Some(RIG),
+        edits: &[Edit::Add {
+            after: "name = ",
+            line: "[drive]\nkind = \"speed\"\nspeed_rpm = 3000\nkp_n_m_s_per_rad = -1\nki_n_m_per_rad = 1\ntorque_limit_n_m = 1",
+        }],
+        bin: "amb",
+        args: &["sim", "--rig", "{FILE}", "--duration", "0.01"],
+        expected: "amb: error: {FILE}: drive.kp_n_m_s_per_rad = -1 is out of range (allowed 0 ..= 1000000)",
+    },
+    Row {
+        what: "a free spin on the finite-element rotor (not built yet)",
+        file: Some(FE_RIG),
+        edits: &[Edit::Add { after: "name = ", line: "[drive]\nkind = \"off\"" }],
+        bin: "amb",
+        args: &["sim", "--rig", "{FILE}", "--ctrl", "configs/controllers/zhang2023.toml", "--duration", "0.01"],
+        expected: "amb: error: {FILE}: drive.kind: a free spin (a drive other than \"prescribed\") is not built yet for the finite-element rotor: use kind = \"prescribed\", or a rigid [rotor]",
     },
 ];
 

@@ -20,6 +20,7 @@ struct RawRig {
     #[serde(default)]
     unbalance: Vec<RawUnbalance>,
     spin: Option<RawSpin>,
+    drive: Option<RawDrive>,
     amb1: RawRadialAmb,
     amb2: RawRadialAmb,
     axial_amb: RawAxialAmb,
@@ -129,6 +130,23 @@ struct RawSpin {
     start_rpm: Option<f64>,
     end_rpm: Option<f64>,
     ramp_s: Option<f64>,
+}
+
+/// `[drive]`: how the spin is driven (the spin a state of the plant), or
+/// `kind = "prescribed"` (the default without the table): `[spin]` holds.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDrive {
+    kind: String,
+    torque_n_m: Option<f64>,
+    speed_rpm: Option<f64>,
+    kp_n_m_s_per_rad: Option<f64>,
+    ki_n_m_per_rad: Option<f64>,
+    torque_limit_n_m: Option<f64>,
+    #[serde(default)]
+    viscous_drag_n_m_s_per_rad: f64,
+    #[serde(default)]
+    windage_n_m_s2_per_rad2: f64,
 }
 
 #[derive(Deserialize)]
@@ -368,6 +386,52 @@ impl RawShaft {
     }
 }
 
+impl RawDrive {
+    fn into_dynamics(self, origin: &str) -> Result<amb_plant::spin::SpinDynamics, ConfigError> {
+        use amb_plant::spin::{SpinDrive, SpinDynamics};
+        let inconsistent = |what: &str| {
+            Err(ConfigError::at_key(origin, "drive", what).with_kind(ConfigErrorKind::Inconsistent))
+        };
+        let speed = (
+            self.speed_rpm,
+            self.kp_n_m_s_per_rad,
+            self.ki_n_m_per_rad,
+            self.torque_limit_n_m,
+        );
+        let drive = match (self.kind.as_str(), self.torque_n_m, speed) {
+            ("prescribed", None, (None, None, None, None)) => SpinDrive::Prescribed,
+            ("off", None, (None, None, None, None)) => SpinDrive::Off,
+            ("torque", Some(t), (None, None, None, None)) => SpinDrive::Torque { torque_n_m: t },
+            ("speed", None, (Some(w), Some(kp), Some(ki), Some(lim))) => SpinDrive::Speed {
+                speed_rpm: w,
+                kp_n_m_s_per_rad: kp,
+                ki_n_m_per_rad: ki,
+                torque_limit_n_m: lim,
+            },
+            ("prescribed" | "off" | "torque" | "speed", _, _) => {
+                return inconsistent(
+                    "kind = \"prescribed\" and \"off\" take no drive keys, \"torque\" takes torque_n_m, \"speed\" takes speed_rpm, kp_n_m_s_per_rad, ki_n_m_per_rad and torque_limit_n_m",
+                )
+            }
+            (k, _, _) => {
+                return Err(ConfigError::at_key(
+                    origin,
+                    "drive.kind",
+                    format!("{k:?} is not a drive (allowed: \"prescribed\", \"off\", \"torque\", \"speed\")"),
+                )
+                .with_kind(ConfigErrorKind::OutOfRange)
+                .with_value(k.to_string())
+                .with_allowed("prescribed, off, torque, speed"))
+            }
+        };
+        Ok(SpinDynamics {
+            drive,
+            viscous_drag_n_m_s_per_rad: self.viscous_drag_n_m_s_per_rad,
+            windage_n_m_s2_per_rad2: self.windage_n_m_s2_per_rad2,
+        })
+    }
+}
+
 impl RawSpin {
     fn into_profile(self, origin: &str) -> Result<SpinProfile, ConfigError> {
         match (self.speed_rpm, self.start_rpm, self.end_rpm, self.ramp_s) {
@@ -501,6 +565,10 @@ impl RawRig {
             Some(s) => s.into_profile(origin)?,
             None => SpinProfile::default(),
         };
+        let spin_dynamics = match self.drive {
+            Some(d) => d.into_dynamics(origin)?,
+            None => amb_plant::spin::SpinDynamics::default(),
+        };
         Ok(RigParams {
             name: self.name.unwrap_or(stem),
             scaling: Scaling {
@@ -541,8 +609,7 @@ impl RawRig {
             gravity_b_m_s2: self.environment.gravity_b_m_s2,
             flexible,
             spin,
-            // The rig file has no [drive] keys yet: the spin stays prescribed.
-            spin_dynamics: amb_plant::spin::SpinDynamics::default(),
+            spin_dynamics,
         })
     }
 }
@@ -589,6 +656,12 @@ fn rig_key(field: &str) -> String {
     }
     if let Some(rest) = field.strip_prefix("flexible.rotor.") {
         return shaft_key(rest);
+    }
+    if let Some(rest) = field
+        .strip_prefix("spin_dynamics.drive.")
+        .or_else(|| field.strip_prefix("spin_dynamics."))
+    {
+        return format!("drive.{rest}");
     }
     if let Some(rest) = field.strip_prefix("flexible.unbalance") {
         return format!("unbalance{rest}");

@@ -340,6 +340,57 @@ pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
     c.range("spin.start_rpm", r.spin.start_rpm, -1e6, 1e6)?;
     c.range("spin.end_rpm", r.spin.end_rpm, -1e6, 1e6)?;
     c.range("spin.ramp_s", r.spin.ramp_s, 0.0, 1e6)?;
+    let sd = &r.spin_dynamics;
+    if r.flexible.is_some() && sd.is_free() {
+        return Err(PlantError::Inconsistent {
+            field: "spin_dynamics.drive.kind".into(),
+            reason: "a free spin (a drive other than \"prescribed\") is not built yet for the finite-element rotor: use kind = \"prescribed\", or a rigid [rotor]".into(),
+        });
+    }
+    c.range(
+        "spin_dynamics.viscous_drag_n_m_s_per_rad",
+        sd.viscous_drag_n_m_s_per_rad,
+        0.0,
+        100.0,
+    )?;
+    c.range(
+        "spin_dynamics.windage_n_m_s2_per_rad2",
+        sd.windage_n_m_s2_per_rad2,
+        0.0,
+        1.0,
+    )?;
+    match sd.drive {
+        crate::spin::SpinDrive::Torque { torque_n_m } => {
+            c.range("spin_dynamics.drive.torque_n_m", torque_n_m, -1e4, 1e4)?
+        }
+        crate::spin::SpinDrive::Speed {
+            speed_rpm,
+            kp_n_m_s_per_rad,
+            ki_n_m_per_rad,
+            torque_limit_n_m,
+        } => {
+            c.range("spin_dynamics.drive.speed_rpm", speed_rpm, -1e6, 1e6)?;
+            c.range(
+                "spin_dynamics.drive.kp_n_m_s_per_rad",
+                kp_n_m_s_per_rad,
+                0.0,
+                1e6,
+            )?;
+            c.range(
+                "spin_dynamics.drive.ki_n_m_per_rad",
+                ki_n_m_per_rad,
+                0.0,
+                1e8,
+            )?;
+            c.range(
+                "spin_dynamics.drive.torque_limit_n_m",
+                torque_limit_n_m,
+                1e-9,
+                1e4,
+            )?;
+        }
+        _ => {}
+    }
     // The RK4 of the rigid plant must resolve the lags; the FE plant
     // integrates them exactly.
     let h = 1.0 / (r.exchange_rate_hz * r.substeps as f64);
