@@ -514,12 +514,12 @@ const ROWS: &[Row] = &[
         expected: "amb: error: {FILE}: drive.kp_n_m_s_per_rad = -1 is out of range (allowed 0 ..= 1000000)",
     },
     Row {
-        what: "a free spin on the finite-element rotor (not built yet)",
+        what: "a race that holds no heat",
         file: Some(FE_RIG),
-        edits: &[Edit::Add { after: "name = ", line: "[drive]\nkind = \"off\"" }],
+        edits: &[Edit::Add { after: "[touchdown]", line: "race_heat_capacity_j_per_k = 0" }],
         bin: "amb",
         args: &["sim", "--rig", "{FILE}", "--ctrl", "configs/controllers/zhang2023.toml", "--duration", "0.01"],
-        expected: "amb: error: {FILE}: drive.kind: a free spin (a drive other than \"prescribed\") is not built yet for the finite-element rotor: use kind = \"prescribed\", or a rigid [rotor]",
+        expected: "amb: error: {FILE}: touchdown.race_heat_capacity_j_per_k = 0 is out of range (allowed 0.1 ..= 1000000)",
     },
 ];
 

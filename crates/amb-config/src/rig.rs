@@ -210,6 +210,9 @@ struct RawTouchdown {
     journal_radius_m: Option<f64>,
     race_inertia_kg_m2: Option<f64>,
     race_drag_n_m_s: Option<f64>,
+    race_heat_capacity_j_per_k: Option<f64>,
+    race_conductance_w_per_k: Option<f64>,
+    housing_temperature_c: Option<f64>,
 }
 
 impl RawTouchdown {
@@ -264,6 +267,15 @@ impl RawTouchdown {
             journal_radius_m: radius,
             race_inertia_kg_m2: self.race_inertia_kg_m2.unwrap_or(d.race_inertia_kg_m2),
             race_drag_n_m_s: self.race_drag_n_m_s.unwrap_or(d.race_drag_n_m_s),
+            race_heat_capacity_j_per_k: self
+                .race_heat_capacity_j_per_k
+                .unwrap_or(d.race_heat_capacity_j_per_k),
+            race_conductance_w_per_k: self
+                .race_conductance_w_per_k
+                .unwrap_or(d.race_conductance_w_per_k),
+            housing_temperature_c: self
+                .housing_temperature_c
+                .unwrap_or(d.housing_temperature_c),
         })
     }
 }

@@ -87,7 +87,9 @@
 //! `step` allocates nothing and uses a fixed operation order: the same rig,
 //! motion and commands give the same bits.
 
+use crate::energy::{acc, EnergyBalance, EnergyLedger, StoredEnergy};
 use crate::force::Electrics;
+use crate::spin::SpinDynamics;
 use crate::tdb::{Contact, TouchdownStats};
 use crate::{Observation, PlantError, PlantModel, RigParams};
 use amb_motion::{BaseState, Motion};
@@ -223,6 +225,26 @@ struct ContactOut {
     penetration_m: [f64; 3],
     /// Inner race accelerations, rad/s^2.
     race_accel: [f64; 2],
+    /// Friction torques on the spin, TDB1, TDB2, N m.
+    spin_torque: [f64; 2],
+    /// Friction power, TDB1, TDB2, W.
+    friction_power: [f64; 2],
+    /// Dashpot power, TDB1, TDB2, W.
+    damping_power: [f64; 2],
+    /// Race drag power, TDB1, TDB2, W.
+    race_drag_power: [f64; 2],
+}
+
+/// The rates a force evaluation gives beside the modal forces: the free
+/// spin's, and the powers of the energy ledger.
+#[derive(Clone, Copy, Debug, Default)]
+struct Rates {
+    /// Rate of the speed drive's integral, rad/s.
+    integral: f64,
+    /// Powers in the layout of [`acc`], W.
+    power: [f64; acc::N],
+    /// Race temperature rates, TDB1, TDB2, K/s.
+    temperature: [f64; 2],
 }
 
 /// Constants of the reduced model and the rig (everything `step` reads but
@@ -264,6 +286,13 @@ struct Model {
     com_z_m: f64,
     /// Test configuration: `[k_r, c_r, k_z, c_z]` springs instead of magnets.
     springs: Option<[f64; 4]>,
+    /// The rotor's polar inertia, kg m^2.
+    ip_kg_m2: f64,
+    /// The spin's dynamics when the spin is a state (`None`: prescribed).
+    free_spin: Option<SpinDynamics>,
+    /// Modal `w_i^2`, 1/s^2, and damping `c_i`, 1/s (the energy ledger).
+    omega2: Vec<f64>,
+    damping: Vec<f64>,
 }
 
 /// Mechanical and electrical state.
@@ -279,6 +308,15 @@ struct St {
     sens: [f64; AXES],
     /// Inner race speeds of TDB1, TDB2, rad/s.
     race: [f64; 2],
+    /// Free spin: speed relative to the base `W`, rad/s, angle `phi`, rad,
+    /// and the speed drive's integral, rad (unused while prescribed).
+    spin: f64,
+    phi: f64,
+    drive_integral: f64,
+    /// Race temperatures, TDB1, TDB2, deg C (free spin).
+    temperature_c: [f64; 2],
+    /// The energy ledger's integrals, J (free spin; layout of [`acc`]).
+    acc: [f64; acc::N],
 }
 
 impl St {
@@ -293,6 +331,11 @@ impl St {
             cur: [0.0; COILS],
             sens: [0.0; AXES],
             race: [0.0; 2],
+            spin: 0.0,
+            phi: 0.0,
+            drive_integral: 0.0,
+            temperature_c: [0.0; 2],
+            acc: [0.0; acc::N],
         }
     }
 }
@@ -387,6 +430,10 @@ impl Model {
             out.normal_n[j] = c.normal_n;
             out.penetration_m[j] = c.penetration_m;
             out.race_accel[j] = c.race_accel_rad_s2;
+            out.spin_torque[j] = c.spin_torque_n_m;
+            out.friction_power[j] = c.friction_power_w;
+            out.damping_power[j] = c.damping_power_w;
+            out.race_drag_power[j] = c.race_drag_power_w;
         }
         let (fz, pz) = self.contact.axial(st.z, st.vz);
         out.normal_n[2] = fz.abs();
@@ -435,19 +482,33 @@ impl Model {
         &self,
         st: &St,
         cur: &[f64; COILS],
-        k: &Kin,
+        k: &mut Kin,
         base: &[[f64; 3]; 4],
         coupled: Coupling,
         sc: &mut Scratch,
         fx: &mut [f64],
         fy: &mut [f64],
         cont: &mut ContactOut,
+        rates: &mut Rates,
     ) -> (f64, u32) {
         let n = self.n;
         let (f, fc, clamped) = self.actuator_forces(st, cur);
         let (fxa, fya) = self.el.plane_forces(&f, &fc);
         let [w, wd, ab, g] = *base;
         let (ftdb, fz_tdb) = self.contact_forces(st, k.spin + w[2], cont);
+        let mut spin_torques = (0.0, 0.0);
+        if let Some(sd) = &self.free_spin {
+            // Ip (W' + wz') = T_drive + T_drag + T_contacts.
+            let r = sd.rates(
+                k.spin,
+                st.drive_integral,
+                cont.spin_torque[0] + cont.spin_torque[1],
+                self.ip_kg_m2,
+            );
+            k.spin_rate = r.accel_rad_s2 - wd[2];
+            rates.integral = r.integral_rate_rad_s;
+            spin_torques = (r.drive_torque_n_m, r.drag_torque_n_m);
+        }
         let (spin, spin_rate) = (k.spin, k.spin_rate);
         let a0 = ab[0] - g[0];
         let a1 = wd[1] + w[0] * w[2];
@@ -537,8 +598,123 @@ impl Model {
                 + 2.0 * (w[0] * py - w[1] * px))
                 / self.mass_kg;
         }
+        if self.free_spin.is_some() {
+            let fl = LedgerForces {
+                f: &f,
+                fxa: &fxa,
+                fya: &fya,
+                lever: [a0z, a1, cpx, b0z, b1, cpy],
+                ws: spin + w[2],
+                wsd: spin_rate + wd[2],
+                phi: k.phi,
+                axial_loads_n: az * self.mass_kg - f[4] - fz_tdb,
+                spin_torques,
+            };
+            self.ledger_powers(st, &fl, coupled, sc, cont, rates);
+        }
         (az, clamped)
     }
+
+    /// The energy ledger's powers and the races' temperature rates at a
+    /// state (free spin only).
+    fn ledger_powers(
+        &self,
+        st: &St,
+        fl: &LedgerForces,
+        coupled: Coupling,
+        sc: &Scratch,
+        cont: &ContactOut,
+        rates: &mut Rates,
+    ) {
+        let n = self.n;
+        let p = &mut rates.power;
+        let mut amb = fl.f[4] * st.vz;
+        for j in 0..2 {
+            amb += fl.fxa[j] * dot(&self.amb_rows[j], &st.vx)
+                + fl.fya[j] * dot(&self.amb_rows[j], &st.vy);
+        }
+        let [a0z, a1, cpx, b0z, b1, cpy] = fl.lever;
+        let (mut loads, mut structure, mut coupling) = (0.0, 0.0, 0.0);
+        for i in 0..n {
+            let lx = -(a0z * self.load_t[i] + a1 * self.load_r[i]) + cpx * self.load_p[i];
+            let ly = -(b0z * self.load_t[i] + b1 * self.load_r[i]) + cpy * self.load_p[i];
+            loads += lx * st.vx[i] + ly * st.vy[i];
+            structure += self.damping[i] * (st.vx[i] * st.vx[i] + st.vy[i] * st.vy[i]);
+        }
+        loads += fl.axial_loads_n * st.vz;
+        if coupled != Coupling::Off {
+            coupling = dot(&sc.cx, &st.vx) + dot(&sc.cy, &st.vy);
+        }
+        let mut unbalance = 0.0;
+        for (row, me, phase) in &self.unbalance {
+            let (s, c) = (fl.phi + phase).sin_cos();
+            let ux = me * (fl.ws * fl.ws * c + fl.wsd * s);
+            let uy = me * (fl.ws * fl.ws * s - fl.wsd * c);
+            unbalance += ux * dot(row, &st.vx) + uy * dot(row, &st.vy);
+        }
+        let (drive_t, drag_t) = fl.spin_torques;
+        p[acc::DRIVE] = drive_t * st.spin;
+        p[acc::SPIN_DRAG] = -drag_t * st.spin;
+        p[acc::AMB] = amb;
+        p[acc::LOADS] = loads;
+        p[acc::UNBALANCE] = unbalance;
+        p[acc::COUPLING] = coupling;
+        p[acc::STRUCTURE] = structure;
+        for j in 0..2 {
+            p[acc::DAMPING + j] = cont.damping_power[j];
+            p[acc::FRICTION + j] = cont.friction_power[j];
+            p[acc::RACE_DRAG + j] = cont.race_drag_power[j];
+            rates.temperature[j] = crate::energy::race_temperature_rate_k_s(
+                &self.contact.p,
+                st.temperature_c[j],
+                cont.friction_power[j],
+            );
+        }
+        p[acc::DAMPING + 2] = self.contact.axial_energy(st.z, st.vz).1;
+    }
+
+    /// The energy stored in a state (the ledger's `E`).
+    fn stored(&self, st: &St) -> StoredEnergy {
+        let n = self.n;
+        let (mut kin, mut strain) = (0.5 * self.mass_kg * st.vz * st.vz, 0.0);
+        for i in 0..n {
+            kin += 0.5 * (st.vx[i] * st.vx[i] + st.vy[i] * st.vy[i]);
+            strain += 0.5 * self.omega2[i] * (st.ex[i] * st.ex[i] + st.ey[i] * st.ey[i]);
+        }
+        let mut spring = [0.0; 3];
+        for (j, r) in self.tdb_rows.iter().enumerate() {
+            let (x, y) = (dot(r, &st.ex), dot(r, &st.ey));
+            spring[j] = self
+                .contact
+                .radial_potential_j((x * x + y * y).sqrt() - self.contact.clearance_m);
+        }
+        spring[2] = self.contact.axial_energy(st.z, st.vz).0;
+        let j_race = self.contact.p.race_inertia_kg_m2;
+        StoredEnergy {
+            rotor_kinetic_j: kin,
+            spin_kinetic_j: 0.5 * self.ip_kg_m2 * st.spin * st.spin,
+            strain_j: strain,
+            race_kinetic_j: st.race.map(|w| 0.5 * j_race * w * w),
+            contact_spring_j: spring,
+        }
+    }
+}
+
+/// The forces of one evaluation the ledger's powers need.
+struct LedgerForces<'a> {
+    f: &'a [f64; AXES],
+    fxa: &'a [f64; 2],
+    fya: &'a [f64; 2],
+    /// `a0z, a1, cpx, b0z, b1, cpy` of the modal loads.
+    lever: [f64; 6],
+    /// Absolute spin and its rate, rad/s, rad/s^2, and the spin angle, rad.
+    ws: f64,
+    wsd: f64,
+    phi: f64,
+    /// Axial gravity and inertial loads, N.
+    axial_loads_n: f64,
+    /// Drive and drag torques, N m.
+    spin_torques: (f64, f64),
 }
 
 /// Flexible-rotor plant on a moving base (module docs). Build with
@@ -567,6 +743,8 @@ pub struct FlexPlant {
     base_fn: Option<fn(f64) -> BaseState>,
     base_now: BaseState,
     base_next: BaseState,
+    /// The energy stored at construction (the ledger's start).
+    energy_start: StoredEnergy,
 }
 
 fn err(field: &str, reason: String) -> PlantError {
@@ -593,6 +771,12 @@ impl FlexPlant {
         let period_s = rig.period_s();
         let mut base = BaseState::at_rest(0.0);
         base.gravity_b_m_s2 = rig.gravity_b_m_s2;
+        let mut st = St::zeros(n);
+        if model.free_spin.is_some() {
+            st.spin = rig.spin.start_rpm * PI / 30.0;
+            st.temperature_c = [rig.touchdown.contact.housing_temperature_c; 2];
+        }
+        let energy_start = model.stored(&st);
         Ok(Self {
             rig: rig.clone(),
             model,
@@ -601,7 +785,7 @@ impl FlexPlant {
             period_s,
             substeps: rig.substeps,
             tick: 0,
-            st: St::zeros(n),
+            st,
             pred: St::zeros(n),
             sc: Scratch {
                 v: std::array::from_fn(|_| vec![0.0; n]),
@@ -618,7 +802,60 @@ impl FlexPlant {
             base_fn: None,
             base_now: base,
             base_next: base,
+            energy_start,
         })
+    }
+
+    /// Spin speed relative to the base, rad/s: the state when the spin is
+    /// free ([`RigParams::spin_dynamics`]), else the profile's.
+    pub fn spin_speed_rad_s(&self) -> f64 {
+        self.kin_now().spin
+    }
+
+    /// Spin angle, rad (the profile's integral when prescribed).
+    pub fn spin_angle_rad(&self) -> f64 {
+        self.kin_now().phi
+    }
+
+    /// Race temperatures of TDB1, TDB2, deg C (the housing's while the
+    /// spin is prescribed: the thermal model runs with the free spin).
+    pub fn race_temperature_c(&self) -> [f64; 2] {
+        if self.model.free_spin.is_some() {
+            self.st.temperature_c
+        } else {
+            [self.rig.touchdown.contact.housing_temperature_c; 2]
+        }
+    }
+
+    /// The energy balance so far ([`crate::energy`]); `None` while the spin
+    /// is prescribed (the ledger runs with the free spin).
+    pub fn energy_balance(&self) -> Option<EnergyBalance> {
+        self.model.free_spin.as_ref()?;
+        Some(EnergyBalance {
+            start: self.energy_start,
+            now: self.model.stored(&self.st),
+            ledger: EnergyLedger::from_acc(&self.st.acc),
+        })
+    }
+
+    /// The spin now: the state, or the profile at the current time.
+    fn kin_now(&self) -> Kin {
+        self.kin_state(&self.st, self.time_s())
+    }
+
+    /// The spin of state `st` at time `t`: its own when free, else the
+    /// profile's (W' of a free spin is left 0: the force evaluation sets it).
+    #[inline]
+    fn kin_state(&self, st: &St, t: f64) -> Kin {
+        if self.model.free_spin.is_some() {
+            Kin {
+                spin: st.spin,
+                phi: st.phi,
+                ..Kin::default()
+            }
+        } else {
+            self.kin(t)
+        }
     }
 
     /// Move the base along `motion` from the current time on (gravity then
@@ -824,8 +1061,8 @@ impl FlexPlant {
         let n = m.n;
         let h = c.h_s;
         let span = t_period1 - t_period0;
-        let k0 = self.kin(t_period0 + sa * span);
-        let k1 = self.kin(t_period0 + sb * span);
+        let mut k0 = self.kin_state(&self.st, t_period0 + sa * span);
+        let k1_prescribed = self.kin(t_period0 + sb * span);
         let base0 = Kin::lerp(b0, b1, sa);
         let base1 = Kin::lerp(b0, b1, sb);
         // Coil currents at the end of the sub-step (independent of the rotor).
@@ -851,16 +1088,19 @@ impl FlexPlant {
         let c1 = coupling;
         let mut cont0 = ContactOut::default();
         let mut cont1 = ContactOut::default();
+        let mut r0 = Rates::default();
+        let mut r1 = Rates::default();
         let (az0, clamped) = m.forces(
             &self.st,
             &cur0,
-            &k0,
+            &mut k0,
             &base0,
             coupling,
             &mut self.sc,
             f0x,
             f0y,
             &mut cont0,
+            &mut r0,
         );
         self.gap_clamped += clamped as u64;
         // Predict (ZOH), evaluate at the end, correct (FOH).
@@ -876,16 +1116,35 @@ impl FlexPlant {
         for j in 0..2 {
             pred.race[j] = st.race[j] + h * cont0.race_accel[j];
         }
+        let free = m.free_spin.is_some();
+        if free {
+            pred.spin = st.spin + h * k0.spin_rate;
+            pred.phi = st.phi + h * st.spin + 0.5 * h * h * k0.spin_rate;
+            pred.drive_integral = st.drive_integral + h * r0.integral;
+            for j in 0..2 {
+                pred.temperature_c[j] = st.temperature_c[j] + h * r0.temperature[j];
+            }
+        }
+        let mut k1 = if free {
+            Kin {
+                spin: pred.spin,
+                phi: pred.phi,
+                ..Kin::default()
+            }
+        } else {
+            k1_prescribed
+        };
         let (az1, _) = m.forces(
             pred,
             &cur1,
-            &k1,
+            &mut k1,
             &base1,
             c1,
             &mut self.sc,
             f1x,
             f1y,
             &mut cont1,
+            &mut r1,
         );
         let st = &mut self.st;
         for i in 0..n {
@@ -898,6 +1157,17 @@ impl FlexPlant {
         for j in 0..2 {
             st.race[j] += 0.5 * h * (cont0.race_accel[j] + cont1.race_accel[j]);
         }
+        if free {
+            st.phi += h * st.spin + h * h * (k0.spin_rate / 3.0 + k1.spin_rate / 6.0);
+            st.spin += 0.5 * h * (k0.spin_rate + k1.spin_rate);
+            st.drive_integral += 0.5 * h * (r0.integral + r1.integral);
+            for j in 0..2 {
+                st.temperature_c[j] += 0.5 * h * (r0.temperature[j] + r1.temperature[j]);
+            }
+            for q in 0..acc::N {
+                st.acc[q] += 0.5 * h * (r0.power[q] + r1.power[q]);
+            }
+        }
         st.cur = cur1;
         let truth1 = self.sensor_truth(&self.st);
         let (a, b0, b1) = c.sens_foh;
@@ -906,8 +1176,9 @@ impl FlexPlant {
         }
         // Contact statistics at the step's end state.
         let mut end = ContactOut::default();
+        let spin_end = if free { self.st.spin } else { k1.spin };
         self.model
-            .contact_forces(&self.st, k1.spin + base1[0][2], &mut end);
+            .contact_forces(&self.st, spin_end + base1[0][2], &mut end);
         self.touchdown
             .record(t_period0 + sb * span, h, end.normal_n, end.penetration_m);
         if level.is_some() {
@@ -1101,6 +1372,10 @@ fn model_from_reduced(
         mass_kg: asm.mass_kg,
         com_z_m: asm.center_of_mass_z_m,
         springs: None,
+        ip_kg_m2: asm.polar_inertia_kg_m2,
+        free_spin: rig.spin_dynamics.is_free().then_some(rig.spin_dynamics),
+        omega2: red.omega_rad_s.iter().map(|w| w * w).collect(),
+        damping: red.damping_per_s.clone(),
     };
     let hz = red.omega_rad_s.iter().map(|w| w / (2.0 * PI)).collect();
     (model, hz)
@@ -1128,7 +1403,7 @@ impl PlantModel for FlexPlant {
     fn observe(&self) -> Observation {
         let (amb_force_n, _, _) = self.model.actuator_forces(&self.st, &self.st.cur);
         let mut cont = ContactOut::default();
-        let spin_abs = self.kin(self.time_s()).spin + self.base_now.omega_b_rad_s[2];
+        let spin_abs = self.kin_now().spin + self.base_now.omega_b_rad_s[2];
         self.model.contact_forces(&self.st, spin_abs, &mut cont);
         Observation {
             sensor_displacement_m: self.sensor_truth(&self.st),
@@ -1161,7 +1436,7 @@ impl FlexPlant {
         let b0 = kin_base(&self.base_now);
         let b1 = kin_base(&self.base_next);
         let moving = self.motion.is_some() || self.base_fn.is_some();
-        let coupled = moving || !self.rig.spin.is_still();
+        let coupled = moving || self.model.free_spin.is_some() || !self.rig.spin.is_still();
         let ns = self.substeps;
         let h = self.model.coarse.h_s;
         for j in 0..ns {

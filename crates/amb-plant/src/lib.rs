@@ -15,6 +15,7 @@
 
 use amb_signals::{CurrentCommand, Scaling, AXES, COILS};
 
+pub mod energy;
 pub mod flex;
 pub mod force;
 mod plant;

@@ -341,12 +341,6 @@ pub fn validate_rig(r: &RigParams) -> Result<(), PlantError> {
     c.range("spin.end_rpm", r.spin.end_rpm, -1e6, 1e6)?;
     c.range("spin.ramp_s", r.spin.ramp_s, 0.0, 1e6)?;
     let sd = &r.spin_dynamics;
-    if r.flexible.is_some() && sd.is_free() {
-        return Err(PlantError::Inconsistent {
-            field: "spin_dynamics.drive.kind".into(),
-            reason: "a free spin (a drive other than \"prescribed\") is not built yet for the finite-element rotor: use kind = \"prescribed\", or a rigid [rotor]".into(),
-        });
-    }
     c.range(
         "spin_dynamics.viscous_drag_n_m_s_per_rad",
         sd.viscous_drag_n_m_s_per_rad,

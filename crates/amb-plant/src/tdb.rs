@@ -18,9 +18,9 @@
 //! J_i w_i' = Ft R_i - c_r w_i                          inner race spun up by the friction
 //! ```
 //!
-//! The friction torque on the rotor's spin, `-Ft R_r`, is reported, not
-//! applied: the spin is prescribed (the drive holds its speed profile; see
-//! [`crate::SpinProfile`]). The `max(0, ..)` keeps the dashpot from pulling
+//! The friction torque on the rotor's spin, `-Ft R_r`, decelerates a free
+//! spin ([`crate::spin`]); a prescribed spin holds its speed profile
+//! whatever the torque ([`crate::SpinProfile`]). The `max(0, ..)` keeps the dashpot from pulling
 //! the rotor back into the race as it leaves (no sticking tension).
 //!
 //! Damping from a coefficient of restitution `r`: the linear spring-dashpot
@@ -72,6 +72,15 @@ pub struct ContactParams {
     /// Viscous drag of each inner race's bearing `c_r`, N m s/rad;
     /// 0..=100.
     pub race_drag_n_m_s: f64,
+    /// Heat capacity of each TDB's lumped race (race, balls, the part of
+    /// the housing that warms with them) `C_th`, J/K; 0.1..=1e6.
+    pub race_heat_capacity_j_per_k: f64,
+    /// Thermal conductance from the race to the housing `G_th`, W/K;
+    /// 0..=1e4.
+    pub race_conductance_w_per_k: f64,
+    /// Housing (ambient) temperature `T_h`, deg C; -100..=500: the races
+    /// start at it.
+    pub housing_temperature_c: f64,
 }
 
 impl ContactParams {
@@ -89,6 +98,9 @@ impl ContactParams {
             journal_radius_m,
             race_inertia_kg_m2: 2e-6,
             race_drag_n_m_s: 1e-5,
+            race_heat_capacity_j_per_k: 50.0,
+            race_conductance_w_per_k: 0.5,
+            housing_temperature_c: 20.0,
         }
     }
 
@@ -114,6 +126,24 @@ impl ContactParams {
             ("journal_radius_m", self.journal_radius_m, 1e-3, 1.0),
             ("race_inertia_kg_m2", self.race_inertia_kg_m2, 0.0, 10.0),
             ("race_drag_n_m_s", self.race_drag_n_m_s, 0.0, 100.0),
+            (
+                "race_heat_capacity_j_per_k",
+                self.race_heat_capacity_j_per_k,
+                0.1,
+                1e6,
+            ),
+            (
+                "race_conductance_w_per_k",
+                self.race_conductance_w_per_k,
+                0.0,
+                1e4,
+            ),
+            (
+                "housing_temperature_c",
+                self.housing_temperature_c,
+                -100.0,
+                500.0,
+            ),
         ];
         for (name, value, min, max) in checks {
             if !(value.is_finite() && value >= min && value <= max) {
@@ -151,6 +181,13 @@ pub struct RadialContact {
     pub race_accel_rad_s2: f64,
     /// Friction torque on the rotor's spin, N m.
     pub spin_torque_n_m: f64,
+    /// Power the friction dissipates, `Ft v_s`, W (>= 0).
+    pub friction_power_w: f64,
+    /// Power the contact's dashpot dissipates, W (>= 0): the normal
+    /// force's work beyond the spring's, `(Fn - k_a delta) delta'`.
+    pub damping_power_w: f64,
+    /// Power the race's bearing drag dissipates, `c_r w_i^2`, W.
+    pub race_drag_power_w: f64,
 }
 
 /// The contact law with the rig's constants (radial TDB1, TDB2 and the
@@ -213,10 +250,12 @@ impl Contact {
         } else {
             0.0
         };
+        let race_drag_power_w = p.race_drag_n_m_s * race_rad_s * race_rad_s;
         if delta <= 0.0 || !delta.is_finite() {
             return RadialContact {
                 penetration_m: delta,
                 race_accel_rad_s2: race_drag,
+                race_drag_power_w,
                 ..RadialContact::default()
             };
         }
@@ -239,7 +278,32 @@ impl Contact {
                 0.0
             },
             spin_torque_n_m: -ft * p.journal_radius_m,
+            friction_power_w: ft * slip,
+            damping_power_w: (normal - p.stiffness_n_per_m * delta) * delta_rate,
+            race_drag_power_w,
         }
+    }
+
+    /// The radial contact spring's energy at penetration `delta_m`,
+    /// `k_a delta^2 / 2` (0 when clear), J.
+    #[inline]
+    pub fn radial_potential_j(&self, delta_m: f64) -> f64 {
+        let d = delta_m.max(0.0);
+        0.5 * self.p.stiffness_n_per_m * d * d
+    }
+
+    /// The axial stop at `z_m` moving at `vz_m_s`: its spring's energy, J,
+    /// and the power its dashpot dissipates, W (both 0 when clear).
+    #[inline]
+    pub fn axial_energy(&self, z_m: f64, vz_m_s: f64) -> (f64, f64) {
+        let delta = z_m.abs() - self.axial_clearance_m;
+        if delta <= 0.0 || !delta.is_finite() {
+            return (0.0, 0.0);
+        }
+        let k = self.p.axial_stiffness_n_per_m;
+        let rate = z_m.signum() * vz_m_s;
+        let normal = (k * delta + self.axial_damping_n_s_per_m * rate).max(0.0);
+        (0.5 * k * delta * delta, (normal - k * delta) * rate)
     }
 
     /// Axial contact: force on the rotor along z, N, and penetration, m.
