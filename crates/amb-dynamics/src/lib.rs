@@ -29,6 +29,7 @@ pub mod progress;
 pub mod spectrum;
 pub mod sweep;
 pub mod systems;
+pub mod whirl;
 
 pub use analyse::{analyse_point, PointOptions};
 pub use flow::Flow;

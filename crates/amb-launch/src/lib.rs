@@ -21,6 +21,7 @@
 pub mod args;
 pub mod can;
 pub mod claim;
+pub mod drop;
 pub mod error;
 pub mod jitter;
 pub mod live;

@@ -838,6 +838,23 @@ impl FlexPlant {
         })
     }
 
+    /// Change the drive of a free spin from the next step on (a drive trip
+    /// in a drop test: [`crate::spin::SpinDrive::Off`]); the drag stays.
+    /// `Err` while the spin is prescribed (the rig's `spin_dynamics` decides
+    /// that when the plant is built) or for [`crate::spin::SpinDrive::Prescribed`].
+    pub fn set_spin_drive(&mut self, drive: crate::spin::SpinDrive) -> Result<(), PlantError> {
+        match &mut self.model.free_spin {
+            Some(sd) if drive != crate::spin::SpinDrive::Prescribed => {
+                sd.drive = drive;
+                Ok(())
+            }
+            _ => Err(err(
+                "spin_dynamics.drive.kind",
+                "the drive can change only between free-spin drives (off, torque, speed) of a plant built with one".into(),
+            )),
+        }
+    }
+
     /// The spin now: the state, or the profile at the current time.
     fn kin_now(&self) -> Kin {
         self.kin_state(&self.st, self.time_s())

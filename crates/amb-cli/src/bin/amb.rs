@@ -29,6 +29,8 @@ enum Cmd {
     Hil(HilArgs),
     /// Run plant and controller in one thread as fast as possible; write the trace.
     Sim(SimArgs),
+    /// Drop test: levitate at speed, trip, record the fall and coast-down on the touchdown bearings; report contact, energy, heat and whirl.
+    Drop(DropArgs),
     /// The plant process (what `amb-plant` runs).
     Plant(PlantArgs),
     /// The controller process (what `amb-ctrl` runs).
@@ -177,6 +179,15 @@ struct HilArgs {
 }
 
 #[derive(clap::Args, Debug)]
+struct DropArgs {
+    #[command(flatten)]
+    spec: amb_launch::drop::DropSpec,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
 struct SimArgs {
     #[command(flatten)]
     spec: SimSpec,
@@ -191,6 +202,7 @@ fn main() -> ExitCode {
         Cmd::Hil(a) => return hil(a),
         Cmd::Board(b) => return amb_cli::board_cmd::main(b),
         Cmd::Sim(a) => sim_cmd(a),
+        Cmd::Drop(a) => return drop_cmd(a),
         Cmd::Modal(a) => modal_cmd(a),
         Cmd::Jitter(a) => jitter_cmd(a),
         Cmd::Sensitivity(a) => amb_cli::sensitivity::main(&a),
@@ -379,6 +391,57 @@ fn sim_cmd(a: SimArgs) -> Result<()> {
         )
     });
     Ok(())
+}
+
+/// `amb drop`: exit 1 when the energy balance does not close to its
+/// tolerance (the report is printed either way).
+fn drop_cmd(a: DropArgs) -> ExitCode {
+    let v = match amb_launch::drop::run(&a.spec) {
+        Ok(v) => v,
+        Err(e) => return fail(&e),
+    };
+    report(&v, a.json, |v| {
+        let w = |j: usize| {
+            let b = &v["bearings"][j];
+            format!(
+                "TDB{}: peak {:.1} N, {:.2} um, {:.3} J, {:.2} degC, whirl {} {:.2} Hz (ratio {:.3})",
+                j + 1,
+                b["peak_contact_force_n"].as_f64().unwrap_or(f64::NAN),
+                b["peak_penetration_um"].as_f64().unwrap_or(f64::NAN),
+                b["dissipated_j"].as_f64().unwrap_or(f64::NAN),
+                b["peak_race_temperature_c"].as_f64().unwrap_or(f64::NAN),
+                b["whirl"]["direction"].as_str().unwrap_or("none"),
+                b["whirl"]["frequency_hz"].as_f64().unwrap_or(f64::NAN),
+                b["whirl"]["frequency_ratio"].as_f64().unwrap_or(f64::NAN),
+            )
+        };
+        println!(
+            "drop at {} r/min ({} trip): {} steps; time to rest {}; {}; {}; energy balance residual {:.2e} of the throughput ({})",
+            v["speed_rpm"],
+            v["trip"].as_str().unwrap_or(""),
+            v["steps"],
+            v["time_to_rest_s"].as_f64().map_or("not reached".into(), |t| format!("{t:.3} s")),
+            w(0),
+            w(1),
+            v["energy"]["relative_residual"].as_f64().unwrap_or(f64::NAN),
+            if v["energy"]["closes"] == true { "closes" } else { "DOES NOT CLOSE" },
+        )
+    });
+    if !v["blow_up"].is_null() {
+        eprintln!(
+            "amb: error: the plant blew up at t = {} s ({} past the air gap): the drop stopped there; the report covers the record up to it",
+            v["blow_up"]["time_s"], v["blow_up"]["axis"]
+        );
+        ExitCode::from(amb_launch::ExitKind::BlowUp.code())
+    } else if v["energy"]["closes"] == true {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!(
+            "amb: the energy balance does not close: residual {} of the throughput, tolerance {}",
+            v["energy"]["relative_residual"], v["energy"]["tolerance"]
+        );
+        ExitCode::from(amb_launch::ExitKind::CriteriaFailed.code())
+    }
 }
 
 fn jitter_cmd(a: JitterArgs) -> Result<()> {
