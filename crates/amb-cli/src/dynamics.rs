@@ -236,7 +236,8 @@ pub struct MergeArgs {
     /// The merged file to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// Write the bifurcation diagram PNG into this directory.
+    /// Write the bifurcation diagram PNG (a drop campaign: the whirl map)
+    /// into this directory.
     #[arg(long)]
     pub plot: Option<PathBuf>,
 }
@@ -367,6 +368,11 @@ fn merge(a: &MergeArgs) -> Result<(), NonlinearError> {
     let file = merge_files(&a.shards)?;
     file.write(&a.out)?;
     let plot = match &a.plot {
+        // A drop campaign's map of whirl against speed and friction.
+        Some(dir) if file.context["system"] == "drop" => Some(
+            amb_launch::drop::plot_whirl_map(dir, &file)
+                .map_err(|e| NonlinearError::Failed(e.to_string()))?,
+        ),
         Some(dir) => Some(plot_bifurcation(dir, &file)?),
         None => None,
     };

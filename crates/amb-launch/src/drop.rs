@@ -51,8 +51,9 @@ pub struct DropSpec {
     #[command(flatten)]
     pub files: RigFiles,
     /// Test speed, r/min (the rotor spins at it until the trip); 0 ..= 1e6.
-    #[arg(long = "speed")]
-    pub speed_rpm: f64,
+    /// Needed unless `--speeds` runs a campaign.
+    #[arg(long = "speed", required_unless_present = "speeds")]
+    pub speed_rpm: Option<f64>,
     /// What fails at the trip.
     #[arg(long, value_enum, default_value_t = Trip::Amplifiers)]
     pub trip: Trip,
@@ -86,9 +87,28 @@ pub struct DropSpec {
     #[arg(long)]
     pub mdf: Option<PathBuf>,
     /// Write PNG plots (orbit in the clearance circle, speeds,
-    /// temperatures) into this directory.
+    /// temperatures; for a campaign the whirl map) into this directory.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Campaign: the speeds, `FROM:TO:N` r/min (N values, evenly spaced),
+    /// each dropped at every `--frictions` value; writes `--campaign-out`
+    /// (the `amb sweep` file format: shards merge with `amb sweep merge`).
+    #[arg(long, requires_all = ["frictions", "campaign_out"])]
+    pub speeds: Option<String>,
+    /// Campaign: the friction coefficients, `FROM:TO:M`.
+    #[arg(long, requires = "speeds")]
+    pub frictions: Option<String>,
+    /// Campaign: the file to write (`amb-sweep/1`).
+    #[arg(long = "campaign-out", requires = "speeds")]
+    pub campaign_out: Option<PathBuf>,
+    /// Campaign: run only shard I of N (0-based, e.g. 3/8); default from
+    /// the environment (SLURM array task, Kubernetes Indexed Job with
+    /// AMB_SHARD_COUNT), else every point.
+    #[arg(long, requires = "speeds")]
+    pub shard: Option<String>,
+    /// Campaign: worker threads (0: every core).
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
 }
 
 /// One recorded column: name, unit, value of a row.
@@ -211,7 +231,9 @@ impl DropSpec {
     }
 
     fn check(&self) -> Result<()> {
-        let s = self.speed_rpm;
+        let Some(s) = self.speed_rpm else {
+            refuse!("--speed is needed (or --speeds for a campaign)");
+        };
         if !(s.is_finite() && (0.0..=1e6).contains(&s)) {
             refuse!("--speed {s} is out of range (allowed 0 ..= 1e6 r/min)");
         }
@@ -273,9 +295,19 @@ fn holding_drive(rig: &RigParams, ip_kg_m2: f64, rpm: f64) -> SpinDrive {
     }
 }
 
-/// Runs `spec`; the report (module docs).
+/// Runs `spec`: one drop and its report (module docs), or a campaign
+/// ([`campaign`]) when `--speeds` is given.
 pub fn run(spec: &DropSpec) -> Result<Value> {
+    if spec.speeds.is_some() {
+        return campaign(spec);
+    }
+    run_one(spec)
+}
+
+/// One drop.
+fn run_one(spec: &DropSpec) -> Result<Value> {
     spec.check()?;
+    let speed_rpm = spec.speed_rpm.expect("check() requires it");
     let common = spec.common();
     let mut rig = setup::load_rig(&common)?;
     if rig.flexible.is_none() {
@@ -288,13 +320,13 @@ pub fn run(spec: &DropSpec) -> Result<Value> {
         rig.touchdown.contact.friction_coefficient = mu;
     }
     rig.spin = amb_plant::SpinProfile {
-        start_rpm: spec.speed_rpm,
-        end_rpm: spec.speed_rpm,
+        start_rpm: speed_rpm,
+        end_rpm: speed_rpm,
         ramp_s: 0.0,
     };
     let ip = rig.rotor.polar_inertia_kg_m2;
     rig.spin_dynamics = SpinDynamics {
-        drive: holding_drive(&rig, ip, spec.speed_rpm),
+        drive: holding_drive(&rig, ip, speed_rpm),
         ..rig.spin_dynamics
     };
     let params = setup::load_ctrl_params(&common, &rig)?;
@@ -307,7 +339,7 @@ pub fn run(spec: &DropSpec) -> Result<Value> {
     let rate = rig.exchange_rate_hz;
     let trip_tick = (spec.trip_at_s * rate).round() as u64;
     let limit_tick = trip_tick + (spec.max_time_s * rate).round() as u64;
-    let rest_rad_s = spec.rest_rpm.unwrap_or(0.01 * spec.speed_rpm) * PI / 30.0;
+    let rest_rad_s = spec.rest_rpm.unwrap_or(0.01 * speed_rpm) * PI / 30.0;
     let mut rec = Record::with_capacity((limit_tick + 1) as usize);
     let t0 = Instant::now();
     let watchdog = rig.amplifier.command_watchdog_periods as u64;
@@ -321,6 +353,7 @@ pub fn run(spec: &DropSpec) -> Result<Value> {
     let mut amps_off = false;
     let mut rest_tick = None;
     let mut blow_up = None;
+    let mut contacts_before_trip = 0;
     let mut k = 0u64;
     loop {
         let mut adc = plant.read_sensors();
@@ -335,6 +368,9 @@ pub fn run(spec: &DropSpec) -> Result<Value> {
                 plant
                     .set_spin_drive(SpinDrive::Off)
                     .expect("the plant was built with a free spin");
+                // The report's contacts are the drop's.
+                contacts_before_trip = plant.touchdown().total_contacts();
+                plant.clear_touchdown_stats();
             }
             plant.set_amplifiers_off(amps_off);
         }
@@ -384,6 +420,7 @@ pub fn run(spec: &DropSpec) -> Result<Value> {
     let wall_s = t0.elapsed().as_secs_f64();
     let mut v = report(spec, &rig, &plant, &rec, trip_tick, rest_tick, wall_s)?;
     v["blow_up"] = blow_up.unwrap_or(Value::Null);
+    v["contacts_before_trip"] = json!(contacts_before_trip);
     Ok(v)
 }
 
@@ -427,6 +464,7 @@ fn report(
     wall_s: f64,
 ) -> Result<Value> {
     let dt = rig.period_s();
+    let speed_rpm = spec.speed_rpm.expect("check() requires it");
     let td = plant.touchdown();
     let b = plant
         .energy_balance()
@@ -440,8 +478,8 @@ fn report(
             .iter()
             .fold(f64::NEG_INFINITY, |a, &v| a.max(v))
     };
-    // The whirl window: from 50 ms after the first contact.
-    let first = if td.first_contact_s >= 0.0 {
+    // The whirl window: from 50 ms after the drop's first contact.
+    let first = if td.first_contact_s >= trip_s && trip_tick as usize <= n {
         Some(((td.first_contact_s + 0.05) / dt).round() as usize)
     } else {
         None
@@ -491,13 +529,13 @@ fn report(
     let l = &b.ledger;
     Ok(json!({
         "rig": rig.name,
-        "speed_rpm": spec.speed_rpm,
+        "speed_rpm": speed_rpm,
         "trip": format!("{:?}", spec.trip).to_lowercase(),
         "trip_at_s": trip_s,
         "friction_coefficient": rig.touchdown.contact.friction_coefficient,
         "steps": n,
         "recorded_s": rec.col("time")[n - 1],
-        "rest_rpm": spec.rest_rpm.unwrap_or(0.01 * spec.speed_rpm),
+        "rest_rpm": spec.rest_rpm.unwrap_or(0.01 * speed_rpm),
         "time_to_rest_s": rest_tick.map(|k| k as f64 * dt - trip_s),
         "final_speed_rpm": spin_col[n - 1],
         "first_contact_after_trip_s": (td.first_contact_s >= 0.0).then_some(td.first_contact_s - trip_s),
@@ -680,4 +718,229 @@ fn write_plots(
         out.push(path);
     }
     Ok(out)
+}
+
+/// `FROM:TO:N` as `N` evenly spaced values (the sweep's spacing).
+fn grid(flag: &str, text: &str, lo: f64, hi: f64) -> Result<Vec<f64>> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let bad = || {
+        LaunchError::Refused(format!(
+            "{flag} {text:?}: expected FROM:TO:N with FROM and TO in {lo} ..= {hi} and N in 1 ..= 1000"
+        ))
+    };
+    let [a, b, n] = parts[..] else {
+        return Err(bad());
+    };
+    let (a, b, n): (f64, f64, usize) = (
+        a.parse().map_err(|_| bad())?,
+        b.parse().map_err(|_| bad())?,
+        n.parse().map_err(|_| bad())?,
+    );
+    if !((lo..=hi).contains(&a) && (lo..=hi).contains(&b) && (1..=1000).contains(&n)) {
+        return Err(bad());
+    }
+    let spec = amb_dynamics::sweep::SweepSpec {
+        param: flag.into(),
+        from: a,
+        to: b,
+        steps: n,
+    };
+    Ok(spec.values())
+}
+
+/// A drop campaign: every speed of `--speeds` at every friction of
+/// `--frictions` (point `i` is speed `i / M`, friction `i % M`), through
+/// the sweep machinery ([`amb_dynamics::sweep::run_sweep`]: every core,
+/// shards); each point's `extra` holds its speed, friction, whirl per TDB,
+/// time to rest, peak contact force and energy residual. Writes
+/// `--campaign-out`; with `--plot`, the whirl map ([`plot_whirl_map`]).
+pub fn campaign(spec: &DropSpec) -> Result<Value> {
+    use amb_dynamics::sweep::{run_sweep, Shard, SweepFile, SweepSpec};
+    let speeds = grid("--speeds", spec.speeds.as_deref().unwrap_or(""), 0.0, 1e6)?;
+    let frictions = grid(
+        "--frictions",
+        spec.frictions.as_deref().unwrap_or(""),
+        0.0,
+        1.0,
+    )?;
+    let m = frictions.len();
+    let sweep = SweepSpec {
+        param: "drop_point".into(),
+        from: 0.0,
+        to: (speeds.len() * m - 1) as f64,
+        steps: speeds.len() * m,
+    };
+    let shard = match &spec.shard {
+        Some(s) => {
+            Some(Shard::parse(s).map_err(|e| LaunchError::Refused(format!("--shard: {e}")))?)
+        }
+        None => Shard::from_env().map_err(|e| LaunchError::Refused(e.to_string()))?,
+    };
+    let point_spec = |i: usize| DropSpec {
+        speed_rpm: Some(speeds[i / m]),
+        friction: Some(frictions[i % m]),
+        out: None,
+        mdf: None,
+        plot: None,
+        speeds: None,
+        frictions: None,
+        campaign_out: None,
+        shard: None,
+        ..spec.clone()
+    };
+    // Refuse bad flags once, before the workers start.
+    point_spec(0).check()?;
+    let t0 = Instant::now();
+    let points = run_sweep(&sweep, shard, spec.jobs, false, |i, v| {
+        let r = run_one(&point_spec(i)).map_err(|e| e.to_string())?;
+        let whirl = |j: usize| r["bearings"][j]["whirl"].clone();
+        Ok(amb_dynamics::sweep::SweepPoint {
+            index: i,
+            value: v,
+            samples: Vec::new(),
+            lambda_max: None,
+            kind: None,
+            extra: json!({
+                "speed_rpm": speeds[i / m],
+                "friction": frictions[i % m],
+                "whirl": [whirl(0), whirl(1)],
+                "time_to_rest_s": r["time_to_rest_s"],
+                "final_speed_rpm": r["final_speed_rpm"],
+                "peak_contact_force_n": [r["bearings"][0]["peak_contact_force_n"], r["bearings"][1]["peak_contact_force_n"]],
+                "dissipated_j": [r["bearings"][0]["dissipated_j"], r["bearings"][1]["dissipated_j"]],
+                "relative_residual": r["energy"]["relative_residual"],
+                "blow_up_s": r["blow_up"]["time_s"],
+            }),
+        })
+    })
+    .map_err(|e| LaunchError::Refused(e.to_string()))?;
+    let file = SweepFile {
+        format: amb_dynamics::sweep::FILE_FORMAT.into(),
+        spec: sweep,
+        context: json!({
+            "system": "drop",
+            "rig": spec.files.rig,
+            "ctrl": spec.files.ctrl,
+            "speeds_rpm": speeds,
+            "frictions": frictions,
+            "trip": format!("{:?}", spec.trip).to_lowercase(),
+            "trip_at_s": spec.trip_at_s,
+            "max_time_s": spec.max_time_s,
+            "whirl_window_s": spec.whirl_window_s,
+        }),
+        shard,
+        points,
+    };
+    let out = spec
+        .campaign_out
+        .as_ref()
+        .expect("clap requires --campaign-out");
+    file.write(out).map_err(|e| {
+        LaunchError::io(
+            format!("writing {}", out.display()),
+            std::io::Error::other(e.to_string()),
+        )
+    })?;
+    let plot = match &spec.plot {
+        Some(dir) => Some(plot_whirl_map(dir, &file)?),
+        None => None,
+    };
+    Ok(json!({
+        "campaign_out": out,
+        "points": file.points.len(),
+        "shard": shard.map(|s| s.to_string()),
+        "plot": plot,
+        "wall_s": t0.elapsed().as_secs_f64(),
+    }))
+}
+
+/// The whirl map of a campaign file: friction against speed, one mark per
+/// point and TDB1's whirl (forward, backward, planar, no contact, blew up),
+/// as `whirl-map.png` in `dir`.
+pub fn plot_whirl_map(dir: &Path, f: &amb_dynamics::sweep::SweepFile) -> Result<PathBuf> {
+    use amb_plot::{write_png, Figure, Line, Panel};
+    std::fs::create_dir_all(dir)
+        .map_err(|e| LaunchError::io(format!("creating {}", dir.display()), e))?;
+    let speeds: Vec<f64> = f64s(&f.context["speeds_rpm"]);
+    let frictions: Vec<f64> = f64s(&f.context["frictions"]);
+    let dx = span(&speeds) * 0.015;
+    let dy = span(&frictions) * 0.015;
+    let classes = [
+        ("forward", [40, 160, 40]),
+        ("backward", [210, 30, 30]),
+        ("planar", [120, 120, 120]),
+        ("no contact", [40, 90, 220]),
+        ("blew up", [0, 0, 0]),
+    ];
+    let mut lines: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); classes.len()];
+    for p in &f.points {
+        let (x, y) = (
+            p.extra["speed_rpm"].as_f64().unwrap_or(0.0),
+            p.extra["friction"].as_f64().unwrap_or(0.0),
+        );
+        let class = if !p.extra["blow_up_s"].is_null() {
+            4
+        } else {
+            match p.extra["whirl"][0]["direction"].as_str() {
+                Some("forward") => 0,
+                Some("backward") => 1,
+                Some("planar") => 2,
+                _ => 3,
+            }
+        };
+        // A cross, then NaN to break the polyline.
+        let (xs, ys) = &mut lines[class];
+        xs.extend([x - dx, x + dx, f64::NAN, x, x, f64::NAN]);
+        ys.extend([y, y, f64::NAN, y - dy, y + dy, f64::NAN]);
+    }
+    let mut panel = Panel::new(
+        "Whirl after the drop (TDB1)",
+        "speed, r/min",
+        "friction coefficient",
+    );
+    for ((name, rgb), (xs, ys)) in classes.iter().zip(lines) {
+        if !xs.is_empty() {
+            panel.lines.push(Line::new(*name, xs, ys).with_color(*rgb));
+        }
+    }
+    panel.x_range = Some(pad(&speeds, dx));
+    // Room at the top for the legend.
+    let (lo, hi) = pad(&frictions, dy);
+    panel.y_range = Some((lo, hi + 0.3 * (hi - lo)));
+    let path = dir.join("whirl-map.png");
+    let rig = f.context["rig"].as_str().unwrap_or("");
+    write_png(
+        &path,
+        &Figure::new(format!("Drop campaign: {rig}"), vec![panel]),
+    )
+    .map_err(|e| LaunchError::io(format!("writing {}", path.display()), e))?;
+    Ok(path)
+}
+
+fn f64s(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+fn span(v: &[f64]) -> f64 {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    if hi > lo {
+        hi - lo
+    } else {
+        lo.abs().max(1.0)
+    }
+}
+
+fn pad(v: &[f64], d: f64) -> (f64, f64) {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    (lo - 4.0 * d, hi + 4.0 * d)
 }

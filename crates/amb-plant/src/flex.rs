@@ -449,7 +449,9 @@ impl Model {
         let mut out = ContactOut::default();
         self.contact_forces(st, 0.0, &mut out);
         let fmax = out.normal_n[0].max(out.normal_n[1]);
-        let need = self.contact.steps_needed(h, self.tdb_mass_kg, fmax);
+        let need = self
+            .contact
+            .steps_needed(h, self.tdb_mass_kg, fmax, self.free_spin.is_some());
         if need <= 1 {
             return None;
         }
@@ -952,6 +954,15 @@ impl FlexPlant {
     /// Touchdown statistics so far.
     pub fn touchdown(&self) -> TouchdownStats {
         self.touchdown
+    }
+
+    /// Start the touchdown statistics afresh (a drop test's trip), the race
+    /// speeds kept.
+    pub fn clear_touchdown_stats(&mut self) {
+        self.touchdown = TouchdownStats {
+            race_speed_rad_s: self.st.race,
+            ..TouchdownStats::new()
+        };
     }
 
     /// The rotor's mechanical state in the reduced model's coordinates, as

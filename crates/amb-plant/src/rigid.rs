@@ -949,7 +949,7 @@ impl RigidPlant {
             let (_, _, normal, _, _, _) = self.contact_forces(&self.x);
             let m = self.contact.effective_mass_kg[0].min(self.contact.effective_mass_kg[1]);
             self.contact
-                .steps_needed(h, m, normal[0].max(normal[1]))
+                .steps_needed(h, m, normal[0].max(normal[1]), self.free_spin)
                 .min(1000)
         } else {
             1

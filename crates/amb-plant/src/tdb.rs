@@ -346,11 +346,23 @@ impl Contact {
     /// Integration steps per step of `h_s` while in reach of a TDB: enough
     /// for the contact period ([`Contact::fine_substeps`]) and for the
     /// friction's damping at the normal force `normal_n`
-    /// ([`Contact::friction_parts`]), on a mass of `mass_kg`. Both plants
-    /// choose their contact step by this.
-    pub fn steps_needed(&self, h_s: f64, mass_kg: f64, normal_n: f64) -> u32 {
+    /// ([`Contact::friction_parts`]) on a mass of `mass_kg` and, with
+    /// `resolve_race`, on the race's mass at the contact `J_i / R_i^2`.
+    /// Both plants choose their contact step by this; a free spin resolves
+    /// the race (the energy ledger needs it: unresolved, a drop at `mu` 0.5
+    /// misses its balance by 2e-3), a prescribed spin keeps the step (and
+    /// the bits) it had before the spin could be a state.
+    pub fn steps_needed(&self, h_s: f64, mass_kg: f64, normal_n: f64, resolve_race: bool) -> u32 {
+        // The friction acts on the race too, whose mass at the contact
+        // `J_i / R_i^2` is often the smaller (grams against kilograms).
+        let j = self.p.race_inertia_kg_m2;
+        let friction_mass_kg = if resolve_race && j > 0.0 {
+            mass_kg.min(j / (self.race_radius_m * self.race_radius_m))
+        } else {
+            mass_kg
+        };
         self.fine_substeps(h_s, mass_kg)
-            .max(self.friction_parts(h_s, mass_kg, normal_n))
+            .max(self.friction_parts(h_s, friction_mass_kg, normal_n))
     }
 
     /// Whether the rotor at `pos_m` moving at `vel_m_s` may reach the

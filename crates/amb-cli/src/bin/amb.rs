@@ -400,6 +400,17 @@ fn drop_cmd(a: DropArgs) -> ExitCode {
         Ok(v) => v,
         Err(e) => return fail(&e),
     };
+    if !v["campaign_out"].is_null() {
+        report(&v, a.json, |v| {
+            println!(
+                "{} drops in {:.1} s -> {}",
+                v["points"],
+                v["wall_s"].as_f64().unwrap_or(0.0),
+                v["campaign_out"].as_str().unwrap_or("")
+            )
+        });
+        return ExitCode::SUCCESS;
+    }
     report(&v, a.json, |v| {
         let w = |j: usize| {
             let b = &v["bearings"][j];
