@@ -11,13 +11,15 @@ from asammdf import MDF
 mdf_path, csv_path, report = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
 m = MDF(mdf_path)
 t = m.get("x_tdb1").timestamps
-csv = np.genfromtxt(csv_path, delimiter=",", names=True)
-out = {"rows": len(t), "csv_rows": len(csv)}
-# The MDF channels are the CSV columns, value for value.
-out["mdf_equals_csv"] = bool(all(
-    np.array_equal(m.get(n).samples, csv[n + ("_" + u if u else "")])
-    for n, u in [("x_tdb1", "m"), ("y_tdb2", "m"), ("spin_speed", "rpm"), ("race_temperature_tdb1", "degC")]
-))
+out = {"rows": len(t)}
+if csv_path:
+    csv = np.genfromtxt(csv_path, delimiter=",", names=True)
+    out["csv_rows"] = len(csv)
+    # The MDF channels are the CSV columns, value for value.
+    out["mdf_equals_csv"] = bool(all(
+        np.array_equal(m.get(n).samples, csv[n + ("_" + u if u else "")])
+        for n, u in [("x_tdb1", "m"), ("y_tdb2", "m"), ("spin_speed", "rpm"), ("race_temperature_tdb1", "degC")]
+    ))
 dt = t[1] - t[0]
 w0, w1 = report["whirl_window_s"]
 sel = (t >= w0 - dt / 2) & (t < w1 - dt / 2)
@@ -100,13 +102,25 @@ fn a_full_speed_drop_of_the_seed_000_rig_closes_its_balance_and_reports_the_orbi
             "{png}"
         );
     }
-    // The other tools' reading.
+    check_with_numpy(&v, &mdf, Some(&csv));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Reads the drop's MDF4 record with asammdf (and its CSV, when given,
+/// against it) and finds each TDB's whirl with numpy's FFT over the
+/// report's window: the report's frequency within one bin of numpy's peak,
+/// the same bin width and forward fraction. Returns numpy's findings.
+fn check_with_numpy(
+    v: &serde_json::Value,
+    mdf: &std::path::Path,
+    csv: Option<&std::path::Path>,
+) -> serde_json::Value {
     let out = std::process::Command::new(checker_python())
         .args([
             "-c",
             CHECK,
             mdf.to_str().unwrap(),
-            csv.to_str().unwrap(),
+            csv.map_or("", |c| c.to_str().unwrap()),
             &v.to_string(),
         ])
         .current_dir(root())
@@ -119,8 +133,10 @@ fn a_full_speed_drop_of_the_seed_000_rig_closes_its_balance_and_reports_the_orbi
     );
     let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(c["rows"], v["steps"], "{c}");
-    assert_eq!(c["csv_rows"], v["steps"], "{c}");
-    assert_eq!(c["mdf_equals_csv"], true, "{c}");
+    if csv.is_some() {
+        assert_eq!(c["csv_rows"], v["steps"], "{c}");
+        assert_eq!(c["mdf_equals_csv"], true, "{c}");
+    }
     for j in 0..2 {
         let w = &v["bearings"][j]["whirl"];
         let n = &c["whirl"][j];
@@ -147,6 +163,63 @@ fn a_full_speed_drop_of_the_seed_000_rig_closes_its_balance_and_reports_the_orbi
             "TDB{}: forward fraction {a} vs numpy {b}",
             j + 1
         );
+    }
+    c
+}
+
+/// The seed 001 rig with heavier touchdown races (5e-5 kg m^2: they take
+/// long enough to spin up for the friction to act), dropped at 1600 r/min
+/// by a sensor failure: at `mu` 0.01 the unbalance carries the rotor round
+/// its races with the spin (forward, synchronous); at `mu` 0.21 the
+/// friction drives it round against the spin (backward whirl). numpy finds
+/// the same whirl in each record.
+#[test]
+fn low_friction_whirls_forward_and_high_friction_backward() {
+    let _serial = serial();
+    let dir = std::env::temp_dir().join(format!("amb-drop-whirl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (mu, want) in [("0.01", "forward"), ("0.21", "backward")] {
+        let mdf = dir.join(format!("drop-{mu}.mf4"));
+        let v = amb_json(&[
+            "drop",
+            "--rig",
+            "configs/rigs/seed001.toml",
+            "--ctrl",
+            "configs/controllers/seed001.toml",
+            "--speed",
+            "1600",
+            "--trip",
+            "sensor",
+            "--race-inertia",
+            "5e-5",
+            "--friction",
+            mu,
+            "--max-time",
+            "0.5",
+            "--mdf",
+            mdf.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(v["blow_up"].is_null(), "mu {mu}: {v}");
+        assert_eq!(v["energy"]["closes"], true, "mu {mu}: {v}");
+        for j in 0..2 {
+            let w = &v["bearings"][j]["whirl"];
+            assert_eq!(w["direction"], want, "mu {mu}, TDB{}: {w}", j + 1);
+            let ratio = w["frequency_ratio"].as_f64().unwrap();
+            match want {
+                // Synchronous: the unbalance's whirl at the spin speed.
+                "forward" => assert!((ratio - 1.0).abs() < 0.1, "mu {mu}: {w}"),
+                _ => assert!(ratio < -0.5, "mu {mu}: {w}"),
+            }
+        }
+        let c = check_with_numpy(&v, &mdf, None);
+        for j in 0..2 {
+            let f = c["whirl"][j]["forward_fraction"].as_f64().unwrap();
+            match want {
+                "forward" => assert!(f > 2.0 / 3.0, "numpy: {c}"),
+                _ => assert!(f < 1.0 / 3.0, "numpy: {c}"),
+            }
+        }
     }
     std::fs::remove_dir_all(&dir).ok();
 }

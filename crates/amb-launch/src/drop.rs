@@ -25,7 +25,7 @@ use serde_json::{json, Value};
 use amb_control::Controller;
 use amb_dynamics::whirl::{whirl, Whirl};
 use amb_plant::spin::{SpinDrive, SpinDynamics};
-use amb_plant::{FlexPlant, Plant, PlantModel, RigParams};
+use amb_plant::{Plant, PlantModel, RigParams};
 use amb_signals::{CurrentCommand, SensorSample};
 
 use crate::args::{CommonArgs, LinkKind, RigFiles};
@@ -64,6 +64,11 @@ pub struct DropSpec {
     /// `touchdown.friction_coefficient`; 0 ..= 1.
     #[arg(long = "friction")]
     pub friction: Option<f64>,
+    /// Polar inertia of each touchdown bearing's race as the rotor sees it
+    /// (inner race, balls, cage), kg m^2; overrides the rig file's
+    /// `touchdown.race_inertia_kg_m2`; 0 ..= 10 (0: a bushing, no race).
+    #[arg(long = "race-inertia")]
+    pub race_inertia_kg_m2: Option<f64>,
     /// Time limit after the trip, s; > 0 ..= 3600.
     #[arg(long = "max-time", default_value_t = 10.0)]
     pub max_time_s: f64,
@@ -246,6 +251,11 @@ impl DropSpec {
                 refuse!("--friction {mu} is out of range (allowed 0 ..= 1)");
             }
         }
+        if let Some(j) = self.race_inertia_kg_m2 {
+            if !(j.is_finite() && (0.0..=10.0).contains(&j)) {
+                refuse!("--race-inertia {j} is out of range (allowed 0 ..= 10 kg m^2)");
+            }
+        }
         let m = self.max_time_s;
         if !(m.is_finite() && m > 0.0 && m <= 3600.0) {
             refuse!("--max-time {m} is out of range (allowed > 0 ..= 3600 s)");
@@ -310,14 +320,11 @@ fn run_one(spec: &DropSpec) -> Result<Value> {
     let speed_rpm = spec.speed_rpm.expect("check() requires it");
     let common = spec.common();
     let mut rig = setup::load_rig(&common)?;
-    if rig.flexible.is_none() {
-        refuse!(
-            "{}: amb drop needs a finite-element rotor ([shaft] in the rig file): the rigid plant keeps no energy ledger",
-            spec.files.rig.display()
-        );
-    }
     if let Some(mu) = spec.friction {
         rig.touchdown.contact.friction_coefficient = mu;
+    }
+    if let Some(j) = spec.race_inertia_kg_m2 {
+        rig.touchdown.contact.race_inertia_kg_m2 = j;
     }
     rig.spin = amb_plant::SpinProfile {
         start_rpm: speed_rpm,
@@ -332,10 +339,7 @@ fn run_one(spec: &DropSpec) -> Result<Value> {
     let params = setup::load_ctrl_params(&common, &rig)?;
     let mut ctrl = Controller::<f64>::build(&params)
         .map_err(|e| LaunchError::Refused(format!("{}: {e}", spec.files.ctrl.display())))?;
-    let plant = setup::build_plant(&common, &rig)?;
-    let Plant::Flex(mut plant) = plant else {
-        unreachable!("a rig with [shaft] builds the FE plant")
-    };
+    let mut plant = setup::build_plant(&common, &rig)?;
     let rate = rig.exchange_rate_hz;
     let trip_tick = (spec.trip_at_s * rate).round() as u64;
     let limit_tick = trip_tick + (spec.max_time_s * rate).round() as u64;
@@ -425,7 +429,7 @@ fn run_one(spec: &DropSpec) -> Result<Value> {
 }
 
 /// One record row of the plant now.
-fn row(p: &FlexPlant, amps_off: bool) -> [f64; COLUMNS.len()] {
+fn row(p: &Plant, amps_off: bool) -> [f64; COLUMNS.len()] {
     let d = p.tdb_displacement_m();
     let n = p.observe().tdb_normal_force_n;
     let races = p.touchdown().race_speed_rad_s;
@@ -457,7 +461,7 @@ fn row(p: &FlexPlant, amps_off: bool) -> [f64; COLUMNS.len()] {
 fn report(
     spec: &DropSpec,
     rig: &RigParams,
-    plant: &FlexPlant,
+    plant: &Plant,
     rec: &Record,
     trip_tick: u64,
     rest_tick: Option<u64>,
@@ -533,6 +537,7 @@ fn report(
         "trip": format!("{:?}", spec.trip).to_lowercase(),
         "trip_at_s": trip_s,
         "friction_coefficient": rig.touchdown.contact.friction_coefficient,
+        "race_inertia_kg_m2": rig.touchdown.contact.race_inertia_kg_m2,
         "steps": n,
         "recorded_s": rec.col("time")[n - 1],
         "rest_rpm": spec.rest_rpm.unwrap_or(0.01 * speed_rpm),
@@ -825,6 +830,7 @@ pub fn campaign(spec: &DropSpec) -> Result<Value> {
             "frictions": frictions,
             "trip": format!("{:?}", spec.trip).to_lowercase(),
             "trip_at_s": spec.trip_at_s,
+            "race_inertia_kg_m2": spec.race_inertia_kg_m2,
             "max_time_s": spec.max_time_s,
             "whirl_window_s": spec.whirl_window_s,
         }),

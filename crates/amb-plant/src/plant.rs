@@ -87,6 +87,46 @@ impl Plant {
         }
     }
 
+    /// Spin speed relative to the base, rad/s.
+    pub fn spin_speed_rad_s(&self) -> f64 {
+        match self {
+            Plant::Rigid(p) => p.spin_speed_rad_s(),
+            Plant::Flex(p) => p.spin_speed_rad_s(),
+        }
+    }
+
+    /// Change the drive of a free spin ([`FlexPlant::set_spin_drive`]).
+    pub fn set_spin_drive(&mut self, drive: crate::spin::SpinDrive) -> Result<(), PlantError> {
+        match self {
+            Plant::Rigid(p) => p.set_spin_drive(drive),
+            Plant::Flex(p) => p.set_spin_drive(drive),
+        }
+    }
+
+    /// Race temperatures of TDB1, TDB2, deg C.
+    pub fn race_temperature_c(&self) -> [f64; 2] {
+        match self {
+            Plant::Rigid(p) => p.race_temperature_c(),
+            Plant::Flex(p) => p.race_temperature_c(),
+        }
+    }
+
+    /// The energy balance so far; `None` while the spin is prescribed.
+    pub fn energy_balance(&self) -> Option<crate::energy::EnergyBalance> {
+        match self {
+            Plant::Rigid(p) => p.energy_balance(),
+            Plant::Flex(p) => p.energy_balance(),
+        }
+    }
+
+    /// Start the touchdown statistics afresh, the race speeds kept.
+    pub fn clear_touchdown_stats(&mut self) {
+        match self {
+            Plant::Rigid(p) => p.clear_touchdown_stats(),
+            Plant::Flex(p) => p.clear_touchdown_stats(),
+        }
+    }
+
     /// Rotor translation at the TDB planes in base axes, m.
     pub fn tdb_displacement_m(&self) -> [f64; AXES] {
         match self {

@@ -64,6 +64,7 @@
 //! are bit-identical between runs, and across IEEE-754 machines up to the
 //! platform `cos`/`sin` used once in `new` for the axis and pole angles.
 
+use crate::energy::{acc, EnergyBalance, EnergyLedger, StoredEnergy};
 use crate::force::Electrics;
 use crate::tdb::{Contact, TouchdownStats};
 use crate::{Observation, PlantError, PlantModel, RigParams};
@@ -78,7 +79,9 @@ const I_RACE: usize = I_SENS + AXES; // TDB inner race speeds
 const I_SPIN: usize = I_RACE + 2; // spin speed, when it is a state
 const I_PHI: usize = I_SPIN + 1; // spin angle
 const I_DRIVE: usize = I_PHI + 1; // the speed drive's integral
-const N: usize = I_DRIVE + 1;
+const I_TEMP: usize = I_DRIVE + 1; // race temperatures (free spin), deg C
+const I_ACC: usize = I_TEMP + 2; // the energy ledger's integrals (free spin), J
+const N: usize = I_ACC + acc::N;
 
 type State = [f64; N];
 
@@ -135,6 +138,8 @@ pub struct RigidPlant {
     spin_rad_s: f64,
     /// The spin is a state (`x[I_SPIN]`), driven by `rig.spin_dynamics`.
     free_spin: bool,
+    /// The energy stored at construction (the ledger's start).
+    energy_start: StoredEnergy,
     bearings: Bearings,
     // Precomputed constants.
     mass_kg: f64,
@@ -578,7 +583,7 @@ impl RigidPlant {
         let zc = ro.center_of_mass_z_m;
         let period_s = rig.period_s();
         let contact = Contact::new(rig);
-        Ok(Self {
+        let mut p = Self {
             rig: rig.clone(),
             period_s,
             h_s: period_s / rig.substeps as f64,
@@ -588,6 +593,8 @@ impl RigidPlant {
                 let mut x = [0.0; N];
                 if rig.spin_dynamics.is_free() {
                     x[I_SPIN] = rig.spin.start_rpm * PI / 30.0;
+                    x[I_TEMP] = rig.touchdown.contact.housing_temperature_c;
+                    x[I_TEMP + 1] = rig.touchdown.contact.housing_temperature_c;
                 }
                 x
             },
@@ -597,6 +604,7 @@ impl RigidPlant {
             gravity_b_m_s2: rig.gravity_b_m_s2,
             spin_rad_s: 0.0,
             free_spin: rig.spin_dynamics.is_free(),
+            energy_start: StoredEnergy::default(),
             bearings: Bearings::Magnetic,
             mass_kg: ro.mass_kg,
             id_kg_m2: ro.transverse_inertia_kg_m2,
@@ -614,7 +622,9 @@ impl RigidPlant {
                 contact.effective_mass_kg[0].min(contact.effective_mass_kg[1]),
             ),
             touchdown: TouchdownStats::new(),
-        })
+        };
+        p.energy_start = p.stored(&p.x);
+        Ok(p)
     }
 
     /// TEST CONFIGURATION: the same rotor, amplifiers and sensors, but every
@@ -822,12 +832,8 @@ impl RigidPlant {
         let mut pen = [0.0; 3];
         let mut race = [0.0; 2];
         let mut torque = 0.0;
-        let spin = self.spin_at(x);
         for j in 0..2 {
-            let l = self.tdb_lever_m[j];
-            let pos = [x[0] + x[3] * l, x[1] - x[2] * l];
-            let vel = [x[I_V] + x[I_V + 3] * l, x[I_V + 1] - x[I_V + 2] * l];
-            let c = self.contact.radial(j, pos, vel, spin, x[I_RACE + j]);
+            let c = self.radial_contact(x, j);
             f[j] = c.force_n;
             normal[j] = c.normal_n;
             pen[j] = c.penetration_m;
@@ -838,6 +844,85 @@ impl RigidPlant {
         normal[2] = fz.abs();
         pen[2] = pz;
         (f, fz, normal, pen, race, torque)
+    }
+
+    /// The radial contact at TDB `j` in state `x`.
+    #[inline]
+    fn radial_contact(&self, x: &State, j: usize) -> crate::tdb::RadialContact {
+        let l = self.tdb_lever_m[j];
+        let pos = [x[0] + x[3] * l, x[1] - x[2] * l];
+        let vel = [x[I_V] + x[I_V + 3] * l, x[I_V + 1] - x[I_V + 2] * l];
+        self.contact
+            .radial(j, pos, vel, self.spin_at(x), x[I_RACE + j])
+    }
+
+    /// The energy stored in state `x` (the ledger's `E`).
+    fn stored(&self, x: &State) -> StoredEnergy {
+        let v = &x[I_V..I_COIL];
+        let mut spring = [0.0; 3];
+        for (j, s) in spring.iter_mut().take(2).enumerate() {
+            *s = self
+                .contact
+                .radial_potential_j(self.radial_contact(x, j).penetration_m);
+        }
+        spring[2] = self.contact.axial_energy(x[4], v[4]).0;
+        let j_race = self.contact.p.race_inertia_kg_m2;
+        let spin = self.spin_at(x);
+        StoredEnergy {
+            rotor_kinetic_j: 0.5 * self.mass_kg * (v[0] * v[0] + v[1] * v[1] + v[4] * v[4])
+                + 0.5 * self.id_kg_m2 * (v[2] * v[2] + v[3] * v[3]),
+            spin_kinetic_j: 0.5 * self.ip_kg_m2 * spin * spin,
+            strain_j: 0.0,
+            race_kinetic_j: [x[I_RACE], x[I_RACE + 1]].map(|w| 0.5 * j_race * w * w),
+            contact_spring_j: spring,
+        }
+    }
+
+    /// The energy balance so far ([`crate::energy`]); `None` while the spin
+    /// is prescribed (the ledger runs with the free spin).
+    pub fn energy_balance(&self) -> Option<EnergyBalance> {
+        if !self.free_spin {
+            return None;
+        }
+        let mut a = [0.0; acc::N];
+        a.copy_from_slice(&self.x[I_ACC..I_ACC + acc::N]);
+        Some(EnergyBalance {
+            start: self.energy_start,
+            now: self.stored(&self.x),
+            ledger: EnergyLedger::from_acc(&a),
+        })
+    }
+
+    /// Race temperatures of TDB1, TDB2, deg C (the housing's while the
+    /// spin is prescribed: the thermal model runs with the free spin).
+    pub fn race_temperature_c(&self) -> [f64; 2] {
+        if self.free_spin {
+            [self.x[I_TEMP], self.x[I_TEMP + 1]]
+        } else {
+            [self.rig.touchdown.contact.housing_temperature_c; 2]
+        }
+    }
+
+    /// Change the drive of a free spin from the next step on (see
+    /// [`crate::FlexPlant::set_spin_drive`]).
+    pub fn set_spin_drive(&mut self, drive: crate::spin::SpinDrive) -> Result<(), PlantError> {
+        if !self.free_spin || drive == crate::spin::SpinDrive::Prescribed {
+            return Err(PlantError::Inconsistent {
+                field: "spin_dynamics.drive.kind".into(),
+                reason: "the drive can change only between free-spin drives (off, torque, speed) of a plant built with one".into(),
+            });
+        }
+        self.rig.spin_dynamics.drive = drive;
+        Ok(())
+    }
+
+    /// Start the touchdown statistics afresh (a drop test's trip), the race
+    /// speeds kept.
+    pub fn clear_touchdown_stats(&mut self) {
+        self.touchdown = TouchdownStats {
+            race_speed_rad_s: [self.x[I_RACE], self.x[I_RACE + 1]],
+            ..TouchdownStats::new()
+        };
     }
 
     /// Whether any TDB may be touched within `h` from this state.
@@ -886,6 +971,31 @@ impl RigidPlant {
             dx[I_SPIN] = r.accel_rad_s2;
             dx[I_PHI] = spin;
             dx[I_DRIVE] = r.integral_rate_rad_s;
+            // The energy ledger's powers and the races' temperatures.
+            let mut amb = f[4] * v[4];
+            for (j, l) in [l1, l2].into_iter().enumerate() {
+                amb += fx[j] * (v[0] + v[3] * l) + fy[j] * (v[1] - v[2] * l);
+            }
+            let mut temp_rate = [0.0; 2];
+            let p = &mut dx[I_ACC..I_ACC + acc::N];
+            p[acc::DRIVE] = r.drive_torque_n_m * spin;
+            p[acc::SPIN_DRAG] = -r.drag_torque_n_m * spin;
+            p[acc::AMB] = amb;
+            p[acc::LOADS] = self.mass_kg * (g[0] * v[0] + g[1] * v[1] + g[2] * v[4]);
+            for j in 0..2 {
+                let c = self.radial_contact(x, j);
+                p[acc::DAMPING + j] = c.damping_power_w;
+                p[acc::FRICTION + j] = c.friction_power_w;
+                p[acc::RACE_DRAG + j] = c.race_drag_power_w;
+                temp_rate[j] = crate::energy::race_temperature_rate_k_s(
+                    &self.contact.p,
+                    x[I_TEMP + j],
+                    c.friction_power_w,
+                );
+            }
+            p[acc::DAMPING + 2] = self.contact.axial_energy(x[4], v[4]).1;
+            dx[I_TEMP] = temp_rate[0];
+            dx[I_TEMP + 1] = temp_rate[1];
         }
         for k in 0..COILS {
             let i = cur[k];

@@ -349,4 +349,8 @@ fn a_free_spin_slows_down_on_the_races_and_hands_them_its_angular_impulse() {
         "rotor {rotor} N m s, races {given} N m s"
     );
     assert!(r.spin_angle_rad() > 0.0);
+    // The rigid plant's energy ledger closes over the drop.
+    let b = r.energy_balance().expect("a free spin keeps the ledger");
+    assert!(b.ledger.friction_j[0] > 0.0, "{b:?}");
+    assert!(b.relative_residual() < 1e-6, "{b:?}");
 }
