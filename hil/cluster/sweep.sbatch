@@ -4,6 +4,8 @@
 #   jid=$(sbatch --parsable hil/cluster/sweep.sbatch)
 #   sbatch --dependency=afterok:$jid hil/cluster/sweep.sbatch merge
 #
+# (AMB_CAMPAIGN=drop in the environment of both: a drop campaign.)
+#
 # SHARDS must equal the number of array tasks (--array=0-(SHARDS-1));
 # crates/amb-dynamics/tests/manifests.rs checks that they agree.
 #SBATCH --job-name=amb-sweep
@@ -21,6 +23,11 @@ SHARDS=8
 SWEEP=(--system rig --rig configs/rigs/seed001.toml --ctrl configs/controllers/seed001.toml
        --param speed_rpm --from 1500 --to 8000 --steps 261 --coord tdb1_x
        --transient 500 --samples 300 --lyapunov-intervals 1000)
+# A drop campaign instead (docs/drop.md), with AMB_CAMPAIGN=drop in the
+# environment of both submissions: the same shards and merge.
+DROP=(--rig configs/rigs/seed001.toml --ctrl configs/controllers/seed001.toml
+      --trip sensor --race-inertia 5e-5 --speeds 800:1800:6 --frictions 0.01:0.61:4
+      --max-time 0.5)
 AMB=${AMB:-amb}                                    # the amb binary (PATH, or set AMB=...)
 OUT=${AMB_SWEEP_DIR:-${SLURM_SUBMIT_DIR:-$PWD}/sweep-out}   # on a shared filesystem (absolute)
 mkdir -p "$OUT"
@@ -34,6 +41,12 @@ if [ "${1:-}" = merge ]; then
 fi
 
 : "${SLURM_ARRAY_TASK_ID:?run as an array job: sbatch hil/cluster/sweep.sbatch}"
+if [ "${AMB_CAMPAIGN:-sweep}" = drop ]; then
+    exec "$AMB" drop "${DROP[@]}" \
+        --shard "${SLURM_ARRAY_TASK_ID}/${SHARDS}" \
+        --jobs "${SLURM_CPUS_PER_TASK:-0}" \
+        --campaign-out "$OUT/shard-${SLURM_ARRAY_TASK_ID}.json"
+fi
 exec "$AMB" sweep "${SWEEP[@]}" \
     --shard "${SLURM_ARRAY_TASK_ID}/${SHARDS}" \
     --jobs "${SLURM_CPUS_PER_TASK:-0}" --no-progress \

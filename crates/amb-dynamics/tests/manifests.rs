@@ -34,11 +34,12 @@ fn sbatch_array_range_matches_its_shard_count() {
 
     // Run it with `echo` as amb: the command each task runs.
     let out = std::env::temp_dir().join(format!("amb-sbatch-{}", std::process::id()));
-    let run = |args: &[&str], task: Option<&str>| {
+    let run_as = |args: &[&str], task: Option<&str>, campaign: &str| {
         let mut c = Command::new("bash");
         c.arg(&path)
             .args(args)
             .env("AMB", "echo")
+            .env("AMB_CAMPAIGN", campaign)
             .env("AMB_SWEEP_DIR", &out);
         c.env("SLURM_CPUS_PER_TASK", "4");
         match task {
@@ -51,6 +52,18 @@ fn sbatch_array_range_matches_its_shard_count() {
             String::from_utf8_lossy(&o.stdout).into_owned(),
         )
     };
+    let run = |args: &[&str], task: Option<&str>| run_as(args, task, "sweep");
+    // A drop campaign: the same shards, its own flags.
+    let (ok, line) = run_as(&[], Some("5"), "drop");
+    assert!(ok, "{line}");
+    assert!(
+        line.starts_with("drop --rig configs/rigs/seed001.toml")
+            && line.contains(&format!(
+                "--shard 5/{shards} --jobs 4 --campaign-out {}/shard-5.json",
+                out.display()
+            )),
+        "{line}"
+    );
     let (ok, line) = run(&[], Some("5"));
     assert!(ok, "{line}");
     let want = format!(
