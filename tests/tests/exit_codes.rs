@@ -125,3 +125,33 @@ fn code_6_the_machine_refused_to_write_the_results() {
         "trace",
     );
 }
+
+/// `amb drop`'s codes: 0 a drop whose balance closed, 1 a balance that did
+/// not close to the tolerance asked for, 2 a flag out of range, 3 a rotor
+/// pulled past the air gap (seed 001's soft supports when the amplifiers
+/// trip), each with its report or message.
+#[test]
+fn amb_drop_gives_one_code_per_outcome() {
+    let _s = serial();
+    exits_with(0, "amb drop --speed 3000 --max-time 0.2 --json");
+    exits_saying(
+        1,
+        "amb drop --speed 3000 --max-time 0.2 --balance-tolerance 1e-15 --json",
+        "the energy balance does not close",
+    );
+    exits_saying(
+        2,
+        "amb drop --speed 3000 --friction 2",
+        "--friction 2 is out of range (allowed 0 ..= 1)",
+    );
+    exits_saying(
+        2,
+        "amb drop --speeds 1000:2000:x --frictions 0.1:0.2:2 --campaign-out /tmp/x.json",
+        "--speeds \"1000:2000:x\": expected FROM:TO:N",
+    );
+    exits_saying(
+        3,
+        "amb drop --rig configs/rigs/seed001.toml --ctrl configs/controllers/seed001.toml --speed 3000 --max-time 0.3 --json",
+        "the plant blew up",
+    );
+}

@@ -8,7 +8,7 @@
 //! whirl at negative ones. The spectrum is the Hann-windowed DFT of `z`
 //! minus its mean (the rotor resting off-centre is not a whirl); the peak
 //! is the bin of largest magnitude over both sides, refined between bins
-//! as [`crate::spectrum`] does. The orbit's own figure is the mean angular
+//! as [`crate::spectrum::spectrum`] does. The orbit's own figure is the mean angular
 //! rate of `z - mean` (its unwrapped angle over the window's duration), a
 //! time-domain reading independent of the DFT.
 use std::f64::consts::PI;

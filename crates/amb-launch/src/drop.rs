@@ -69,7 +69,8 @@ pub struct DropSpec {
     /// `touchdown.race_inertia_kg_m2`; 0 ..= 10 (0: a bushing, no race).
     #[arg(long = "race-inertia")]
     pub race_inertia_kg_m2: Option<f64>,
-    /// Time limit after the trip, s; > 0 ..= 3600.
+    /// Time limit after the trip, s; > 0 ..= 1000 (the record keeps 136
+    /// bytes per tick: 1.4 MB per second at 10 kHz).
     #[arg(long = "max-time", default_value_t = 10.0)]
     pub max_time_s: f64,
     /// The rotor is at rest below this speed, r/min; default 1 % of
@@ -257,8 +258,8 @@ impl DropSpec {
             }
         }
         let m = self.max_time_s;
-        if !(m.is_finite() && m > 0.0 && m <= 3600.0) {
-            refuse!("--max-time {m} is out of range (allowed > 0 ..= 3600 s)");
+        if !(m.is_finite() && m > 0.0 && m <= 1000.0) {
+            refuse!("--max-time {m} is out of range (allowed > 0 ..= 1000 s)");
         }
         if let Some(r) = self.rest_rpm {
             if !(r.is_finite() && r >= 0.0 && r < s) {
@@ -344,7 +345,9 @@ fn run_one(spec: &DropSpec) -> Result<Value> {
     let trip_tick = (spec.trip_at_s * rate).round() as u64;
     let limit_tick = trip_tick + (spec.max_time_s * rate).round() as u64;
     let rest_rad_s = spec.rest_rpm.unwrap_or(0.01 * speed_rpm) * PI / 30.0;
-    let mut rec = Record::with_capacity((limit_tick + 1) as usize);
+    // Room for 10 s; a longer coast-down grows the record.
+    let mut rec =
+        Record::with_capacity((limit_tick + 1).min((10.0 * rate) as u64 + trip_tick) as usize);
     let t0 = Instant::now();
     let watchdog = rig.amplifier.command_watchdog_periods as u64;
     let mut applied = CurrentCommand {
