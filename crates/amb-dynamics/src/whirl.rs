@@ -87,17 +87,7 @@ pub fn two_sided_spectrum(
     if let Some(i) = (0..n).find(|&i| !(x[i].is_finite() && y[i].is_finite())) {
         return Err(WhirlError::NonFinite(i));
     }
-    let (mx, my) = (
-        x.iter().sum::<f64>() / n as f64,
-        y.iter().sum::<f64>() / n as f64,
-    );
-    let w: Vec<f64> = (0..n)
-        .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos())
-        .collect();
-    let gain: f64 = w.iter().sum();
-    let z: Vec<Complex> = (0..n)
-        .map(|i| Complex::new((x[i] - mx) * w[i], (y[i] - my) * w[i]))
-        .collect();
+    let (z, gain) = windowed(x, y);
     let big = fft(&z);
     // Bin k is frequency k / (N dt) for k <= N/2, (k - N) / (N dt) above.
     let mut freq = Vec::with_capacity(n);
@@ -114,6 +104,23 @@ pub fn two_sided_spectrum(
         mag.push(big[k].abs() / gain);
     }
     Ok((freq, mag))
+}
+
+/// `(x + i y - mean)` times a Hann window, and the window's sum (its
+/// coherent gain times `N`).
+fn windowed(x: &[f64], y: &[f64]) -> (Vec<Complex>, f64) {
+    let n = x.len();
+    let (mx, my) = (
+        x.iter().sum::<f64>() / n as f64,
+        y.iter().sum::<f64>() / n as f64,
+    );
+    let w: Vec<f64> = (0..n)
+        .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos())
+        .collect();
+    let z = (0..n)
+        .map(|i| Complex::new((x[i] - mx) * w[i], (y[i] - my) * w[i]))
+        .collect();
+    (z, w.iter().sum())
 }
 
 /// The whirl of the orbit `x, y` (m) sampled every `dt` s, with the spin at
@@ -266,8 +273,9 @@ mod tests {
         assert!((w.amplitude_m - 10e-6).abs() < 1e-8, "{w:?}");
     }
 
-    /// The spectrum against the naive DFT, bin by bin (a non-power-of-two
-    /// length takes the Bluestein path).
+    /// The spectrum (the FFT of the windowed orbit) against the naive DFT
+    /// of the same windowed orbit, bin by bin (a non-power-of-two length
+    /// takes the Bluestein path).
     #[test]
     fn the_two_sided_spectrum_matches_the_naive_dft() {
         let n = 300;
@@ -275,18 +283,8 @@ mod tests {
         let x: Vec<f64> = (0..n).map(|i| ((i * 7) % 13) as f64 * 1e-6).collect();
         let y: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 * 1e-6).collect();
         let (freq, mag) = two_sided_spectrum(&x, &y, dt).unwrap();
-        let (mx, my) = (
-            x.iter().sum::<f64>() / n as f64,
-            y.iter().sum::<f64>() / n as f64,
-        );
-        let w: Vec<f64> = (0..n)
-            .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos())
-            .collect();
-        let z: Vec<Complex> = (0..n)
-            .map(|i| Complex::new((x[i] - mx) * w[i], (y[i] - my) * w[i]))
-            .collect();
+        let (z, gain) = windowed(&x, &y);
         let reference = dft_naive(&z);
-        let gain: f64 = w.iter().sum();
         for (j, f) in freq.iter().enumerate() {
             let k = ((f * n as f64 * dt).round() as i64).rem_euclid(n as i64) as usize;
             assert!((mag[j] - reference[k].abs() / gain).abs() < 1e-15, "{j}");

@@ -3,18 +3,15 @@
 //! down by the friction the contact law gives, hands its angular impulse
 //! to the races, heats them, and the energy ledger closes.
 use amb_plant::spin::{SpinDrive, SpinDynamics};
-use amb_plant::{seed_rig, FlexParams, FlexPlant, PlantModel, RigParams, SpinProfile};
+use amb_plant::{FlexPlant, PlantModel, RigParams, SpinProfile};
 use amb_signals::CurrentCommand;
 use std::f64::consts::PI;
 
+mod common;
+
+/// [`common::fe_rig`] spinning at `rpm` with the drive off.
 fn fe_rig(rpm: f64) -> RigParams {
-    let mut rig = seed_rig();
-    rig.flexible = Some(FlexParams {
-        rotor: amb_rotor::seed_like_rotor(),
-        reduction_max_freq_hz: 2000.0,
-        unbalance: vec![],
-    });
-    rig.substeps = 2;
+    let mut rig = common::fe_rig();
     rig.spin = SpinProfile {
         start_rpm: rpm,
         end_rpm: rpm,

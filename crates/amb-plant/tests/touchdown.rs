@@ -2,7 +2,7 @@
 //! and the contact law's closed form.
 use amb_plant::force::MagnetAxis;
 use amb_plant::tdb::{damping_ratio_from_restitution, Contact};
-use amb_plant::{seed_rig, FlexParams, FlexPlant, PlantModel, RigParams, RigidPlant, RigidState};
+use amb_plant::{seed_rig, FlexPlant, PlantModel, RigidPlant, RigidState};
 use amb_signals::CurrentCommand;
 
 fn off() -> CurrentCommand {
@@ -20,16 +20,8 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
 
-fn fe_rig() -> RigParams {
-    let mut rig = seed_rig();
-    rig.flexible = Some(FlexParams {
-        rotor: amb_rotor::seed_like_rotor(),
-        reduction_max_freq_hz: 2000.0,
-        unbalance: vec![],
-    });
-    rig.substeps = 2;
-    rig
-}
+mod common;
+use common::fe_rig;
 
 #[test]
 fn contact_law_matches_its_closed_form() {
