@@ -94,6 +94,10 @@ fn a_rotor_sliding_on_its_races_decelerates_linearly_and_spins_them_up() {
     // The spin: linear.
     let w_closed = w0 - mu * r_r * (n_mean[0] + n_mean[1]) * t / ip;
     let w = p.spin_speed_rad_s();
+    eprintln!(
+        "spin: {w} rad/s, closed form {w_closed}: {:.2e} of the decrease",
+        (w - w_closed).abs() / (w0 - w_closed)
+    );
     assert!(
         (w - w_closed).abs() < 1e-3 * (w0 - w_closed),
         "spin {w} rad/s, closed form {w_closed} (from {w0})"
@@ -104,6 +108,11 @@ fn a_rotor_sliding_on_its_races_decelerates_linearly_and_spins_them_up() {
         let w_inf = mu * n_mean[j] * r_i / c_r;
         let closed = w_inf + (races0[j] - w_inf) * (-c_r * t / j_race).exp();
         let got = p.touchdown().race_speed_rad_s[j];
+        eprintln!(
+            "race {}: {got} rad/s, closed form {closed}: {:.2e} of the rise",
+            j + 1,
+            (got - closed).abs() / (closed - races0[j]).abs()
+        );
         assert!(
             (got - closed).abs() < 1e-3 * (closed - races0[j]).abs(),
             "race {}: {got} rad/s, closed form {closed}",
@@ -120,6 +129,11 @@ fn a_rotor_sliding_on_its_races_decelerates_linearly_and_spins_them_up() {
         let heat_j = mu * n_mean[j] * 0.5 * (slip0 + slip1) * t;
         let rise = heat_j / cp.race_heat_capacity_j_per_k;
         let got = temp[j] - temp0[j];
+        eprintln!(
+            "race {} warmed by {got} K, closed form {rise} K: {:.2e}",
+            j + 1,
+            (got - rise).abs() / rise
+        );
         assert!(
             (got - rise).abs() < 1e-2 * rise,
             "race {} warmed by {got} K, closed form {rise} K",
@@ -152,6 +166,10 @@ fn a_drop_hands_the_races_its_angular_impulse_and_the_energy_balance_closes() {
     let rotor = ip_kg_m2() * (p.spin_speed_rad_s() - w0) / cp.journal_radius_m;
     let given = -cp.race_inertia_kg_m2 * (races[0] + races[1]) / r_i;
     assert!(races[0] > 0.0 && races[1] > 0.0, "{races:?}");
+    eprintln!(
+        "angular impulse: rotor {rotor}, races {given} N s ({:.2e}); balance {worst:.2e}",
+        (rotor - given).abs() / rotor.abs()
+    );
     assert!(
         (rotor - given).abs() < 1e-6 * rotor.abs(),
         "rotor {rotor}, races {given} (N s)"
