@@ -82,7 +82,11 @@
 //! period (at its end; the start is the previous end) and is interpolated
 //! linearly to the sub-step boundaries: base motion is below a few tens of
 //! Hz, so over 100 us the interpolation error is ~(w T)^2/8 ~ 1e-8 relative.
-//! The spin `W`, `W'`, `phi` are analytic at every sub-step boundary.
+//! A prescribed spin's `W`, `W'`, `phi` are analytic at every sub-step
+//! boundary; a free spin ([`crate::spin`]) is a state of the scheme like
+//! the races' speeds (predicted, evaluated, corrected), with `W'` from the
+//! torques at each evaluation, and so are the energy ledger's integrals and
+//! the races' temperatures.
 //!
 //! `step` allocates nothing and uses a fixed operation order: the same rig,
 //! motion and commands give the same bits.

@@ -19,7 +19,8 @@
 //!
 //! Forces `Fx_j, Fy_j` at the actuator planes `z_j` (lever `l_j = z_j - z_c`),
 //! axial force `Fz`, gravity `g_b` (a field: a base-motion module may set it
-//! every step), spin speed `W` (0 unless set; gyroscopic disk terms of
+//! every step), spin speed `W` (0 unless set, or a state with a free spin,
+//! [`crate::spin`]; gyroscopic disk terms of
 //! physics.md section 3 with `w = 0`):
 //!
 //! ```text

@@ -14,7 +14,10 @@
 //! drive's integral stops while the torque is at its limit (anti-windup by
 //! clamping the integration), as a drive's speed loop does.
 //!
-//! Not wired into the plants yet: the model and its closed-form checks.
+//! Both plants integrate it when the rig's drive is not `Prescribed`
+//! ([`crate::FlexPlant`] in its sub-steps, [`crate::RigidPlant`] in its
+//! RK4), with the energy ledger ([`crate::energy`]) and the races'
+//! temperatures; `amb drop` runs drop tests on it.
 
 use std::f64::consts::PI;
 
