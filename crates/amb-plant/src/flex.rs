@@ -363,19 +363,52 @@ enum Coupling {
     Compute,
 }
 
+/// `a . b`, summed in index order from 0 (the order every product of the
+/// plant keeps: the same order gives the same bits).
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut s = 0.0;
-    for i in 0..a.len() {
-        s += a[i] * b[i];
+    for (x, y) in a.iter().zip(&b[..a.len()]) {
+        s += x * y;
     }
     s
 }
 
+/// `[row . x[0], row . x[1], ...]`: the `K` sums side by side, each in the
+/// order of [`dot`] (the same bits as `K` calls, `K` independent chains).
 #[inline]
-fn matvec(n: usize, m: &[f64], x: &[f64], out: &mut [f64]) {
+fn dots<const K: usize>(row: &[f64], x: [&[f64]; K]) -> [f64; K] {
+    let n = row.len();
+    let x = x.map(|v| &v[..n]);
+    let mut s = [0.0; K];
+    for j in 0..n {
+        let a = row[j];
+        for k in 0..K {
+            s[k] += a * x[k][j];
+        }
+    }
+    s
+}
+
+/// `out[k] = m x[k]` for `K` vectors and the row-major `n x n` matrix `m`:
+/// each row is read once and its `K` sums run side by side, each in the
+/// order of [`dot`], so the results have the bits of `K` separate products.
+#[inline]
+fn matvec_many<const K: usize>(n: usize, m: &[f64], x: [&[f64]; K], out: [&mut [f64]; K]) {
+    let x = x.map(|v| &v[..n]);
+    let out = out.map(|o| &mut o[..n]);
     for i in 0..n {
-        out[i] = dot(&m[i * n..(i + 1) * n], x);
+        let row = &m[i * n..i * n + n];
+        let mut s = [0.0; K];
+        for j in 0..n {
+            let a = row[j];
+            for k in 0..K {
+                s[k] += a * x[k][j];
+            }
+        }
+        for k in 0..K {
+            out[k][i] = s[k];
+        }
     }
 }
 
@@ -389,14 +422,7 @@ impl Model {
         let mut clamped = 0;
         if let Some([kr, cr, kz, cz]) = self.springs {
             for j in 0..2 {
-                let (xa, ya) = (
-                    dot(&self.amb_rows[j], &st.ex),
-                    dot(&self.amb_rows[j], &st.ey),
-                );
-                let (vxa, vya) = (
-                    dot(&self.amb_rows[j], &st.vx),
-                    dot(&self.amb_rows[j], &st.vy),
-                );
+                let [xa, ya, vxa, vya] = dots(&self.amb_rows[j], [&st.ex, &st.ey, &st.vx, &st.vy]);
                 for k in 0..2 {
                     let m = 2 * j + k;
                     f[m] = -kr * self.el.along(m, xa, ya) - cr * self.el.along(m, vxa, vya);
@@ -406,8 +432,7 @@ impl Model {
             return (f, fc, 0);
         }
         for j in 0..2 {
-            let xa = dot(&self.amb_rows[j], &st.ex);
-            let ya = dot(&self.amb_rows[j], &st.ey);
+            let [xa, ya] = dots(&self.amb_rows[j], [&st.ex, &st.ey]);
             for k in 0..2 {
                 let m = 2 * j + k;
                 let (fa, fx, n) = self.el.radial_force(m, xa, ya, self.geometric[j], cur);
@@ -427,9 +452,10 @@ impl Model {
     fn contact_forces(&self, st: &St, spin_abs: f64, out: &mut ContactOut) -> ([[f64; 2]; 2], f64) {
         let mut f = [[0.0; 2]; 2];
         for (j, r) in self.tdb_rows.iter().enumerate() {
-            let pos = [dot(r, &st.ex), dot(r, &st.ey)];
-            let vel = [dot(r, &st.vx), dot(r, &st.vy)];
-            let c = self.contact.radial(j, pos, vel, spin_abs, st.race[j]);
+            let [x, y, vx, vy] = dots(r, [&st.ex, &st.ey, &st.vx, &st.vy]);
+            let c = self
+                .contact
+                .radial(j, [x, y], [vx, vy], spin_abs, st.race[j]);
             f[j] = c.force_n;
             out.normal_n[j] = c.normal_n;
             out.penetration_m[j] = c.penetration_m;
@@ -472,11 +498,8 @@ impl Model {
     fn contact_near(&self, st: &St, h: f64) -> bool {
         let mut near = self.contact.axial_near(st.z, st.vz, h);
         for r in &self.tdb_rows {
-            near |= self.contact.radial_near(
-                [dot(r, &st.ex), dot(r, &st.ey)],
-                [dot(r, &st.vx), dot(r, &st.vy)],
-                h,
-            );
+            let [x, y, vx, vy] = dots(r, [&st.ex, &st.ey, &st.vx, &st.vy]);
+            near |= self.contact.radial_near([x, y], [vx, vy], h);
         }
         near
     }
@@ -526,13 +549,13 @@ impl Model {
         // adds Coriolis terms 2 (wy u_z', -wx u_z') on every slice.
         let a0z = a0 + a1 * st.z + 2.0 * w[1] * st.vz;
         let b0z = b0 + b1 * st.z - 2.0 * w[0] * st.vz;
+        // Every vector cut to `n`: the loops run without bounds checks.
+        let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
+        let (ar0, ar1) = (&self.amb_rows[0][..n], &self.amb_rows[1][..n]);
+        let (lt, lr, lp) = (&self.load_t[..n], &self.load_r[..n], &self.load_p[..n]);
         for i in 0..n {
-            fx[i] = self.amb_rows[0][i] * fxa[0] + self.amb_rows[1][i] * fxa[1]
-                - (a0z * self.load_t[i] + a1 * self.load_r[i])
-                + cpx * self.load_p[i];
-            fy[i] = self.amb_rows[0][i] * fya[0] + self.amb_rows[1][i] * fya[1]
-                - (b0z * self.load_t[i] + b1 * self.load_r[i])
-                + cpy * self.load_p[i];
+            fx[i] = ar0[i] * fxa[0] + ar1[i] * fxa[1] - (a0z * lt[i] + a1 * lr[i]) + cpx * lp[i];
+            fy[i] = ar0[i] * fya[0] + ar1[i] * fya[1] - (b0z * lt[i] + b1 * lr[i]) + cpy * lp[i];
         }
         for (r, &[cx, cy]) in self.tdb_rows.iter().zip(&ftdb) {
             if cx != 0.0 || cy != 0.0 {
@@ -559,12 +582,13 @@ impl Model {
             // With Tm = I - Rm: Kxx = -(wy^2 + wz^2) I + (wx^2 + wy^2) Rm
             // - (wx^2 - wz^2) Pm + W wz Pm, and likewise for y: six products.
             let [p_vy, p_vx, r_ex, p_ex, r_ey, p_ey, _, _] = &mut sc.v;
-            matvec(n, &self.pm, &st.vy, p_vy);
-            matvec(n, &self.pm, &st.vx, p_vx);
-            matvec(n, &self.rm, &st.ex, r_ex);
-            matvec(n, &self.pm, &st.ex, p_ex);
-            matvec(n, &self.rm, &st.ey, r_ey);
-            matvec(n, &self.pm, &st.ey, p_ey);
+            matvec_many(
+                n,
+                &self.pm,
+                [&st.vy, &st.vx, &st.ex, &st.ey],
+                [p_vy, p_vx, p_ex, p_ey],
+            );
+            matvec_many(n, &self.rm, [&st.ex, &st.ey], [r_ex, r_ey]);
             let (wx2, wy2, wz2) = (w[0] * w[0], w[1] * w[1], w[2] * w[2]);
             let wxy = w[0] * w[1];
             let sw = spin + w[2];
@@ -574,15 +598,25 @@ impl Model {
             let (kx_i, ky_i) = (-(wy2 + wz2), -(wx2 + wz2));
             let kr = wx2 + wy2;
             let (kx_p, ky_p) = (-(wx2 - wz2) + swz, -(wy2 - wz2) + swz);
+            let (ex, ey, vx, vy) = (&st.ex[..n], &st.ey[..n], &st.vx[..n], &st.vy[..n]);
+            let (p_vy, p_vx, r_ex, p_ex, r_ey, p_ey) = (
+                &p_vy[..n],
+                &p_vx[..n],
+                &r_ex[..n],
+                &p_ex[..n],
+                &r_ey[..n],
+                &p_ey[..n],
+            );
+            let (cx, cy) = (&mut sc.cx[..n], &mut sc.cy[..n]);
             for i in 0..n {
-                let dxy_vy = -2.0 * w[2] * st.vy[i] + sw * p_vy[i];
-                let dxy_vx = -2.0 * w[2] * st.vx[i] + sw * p_vx[i];
-                let kxx = kx_i * st.ex[i] + kr * r_ex[i] + kx_p * p_ex[i];
-                let kyy = ky_i * st.ey[i] + kr * r_ey[i] + ky_p * p_ey[i];
-                let kxy = wxy * (st.ey[i] - p_ey[i]) - wzd * st.ey[i] + pz * p_ey[i];
-                let kyx = wxy * (st.ex[i] - p_ex[i]) + wzd * st.ex[i] - pz * p_ex[i];
-                sc.cx[i] = -(dxy_vy + kxx + kxy);
-                sc.cy[i] = dxy_vx - kyy - kyx;
+                let dxy_vy = -2.0 * w[2] * vy[i] + sw * p_vy[i];
+                let dxy_vx = -2.0 * w[2] * vx[i] + sw * p_vx[i];
+                let kxx = kx_i * ex[i] + kr * r_ex[i] + kx_p * p_ex[i];
+                let kyy = ky_i * ey[i] + kr * r_ey[i] + ky_p * p_ey[i];
+                let kxy = wxy * (ey[i] - p_ey[i]) - wzd * ey[i] + pz * p_ey[i];
+                let kyx = wxy * (ex[i] - p_ex[i]) + wzd * ex[i] - pz * p_ex[i];
+                cx[i] = -(dxy_vy + kxx + kxy);
+                cy[i] = dxy_vx - kyy - kyx;
             }
         }
         if coupled != Coupling::Off {
@@ -597,8 +631,7 @@ impl Model {
             // Mass-weighted lateral displacement and momentum (the modal
             // loads of the rigid translation field) in the axial equation:
             // (w' x r)_z, (w x (w x r))_z and 2 (w x v)_z of every slice.
-            let (sx, sy) = (dot(&self.load_t, &st.ex), dot(&self.load_t, &st.ey));
-            let (px, py) = (dot(&self.load_t, &st.vx), dot(&self.load_t, &st.vy));
+            let [sx, sy, px, py] = dots(&self.load_t, [&st.ex, &st.ey, &st.vx, &st.vy]);
             az -= (wd[0] * sy - wd[1] * sx
                 + w[2] * (w[0] * sx + w[1] * sy)
                 + 2.0 * (w[0] * py - w[1] * px))
@@ -1052,8 +1085,7 @@ impl FlexPlant {
         let mut out = [0.0; AXES];
         let (c0, c1) = (self.model.el.sensor_dir[0], self.model.el.sensor_dir[1]);
         for j in 0..2 {
-            let xs = dot(&self.model.sensor_rows[j], &st.ex);
-            let ys = dot(&self.model.sensor_rows[j], &st.ey);
+            let [xs, ys] = dots(&self.model.sensor_rows[j], [&st.ex, &st.ey]);
             out[2 * j] = xs * c0.0 + ys * c0.1;
             out[2 * j + 1] = xs * c1.0 + ys * c1.1;
         }
@@ -1138,10 +1170,16 @@ impl FlexPlant {
         // Predict (ZOH), evaluate at the end, correct (FOH).
         let st = &self.st;
         let pred = &mut self.pred;
-        for i in 0..n {
-            let p = &c.prop[i];
-            (pred.ex[i], pred.vx[i]) = p.apply(st.ex[i], st.vx[i], f0x[i], f0x[i]);
-            (pred.ey[i], pred.vy[i]) = p.apply(st.ey[i], st.vy[i], f0y[i], f0y[i]);
+        {
+            let (prop, f0x, f0y) = (&c.prop[..n], &f0x[..n], &f0y[..n]);
+            let (ex, ey, vx, vy) = (&st.ex[..n], &st.ey[..n], &st.vx[..n], &st.vy[..n]);
+            let (pex, pey) = (&mut pred.ex[..n], &mut pred.ey[..n]);
+            let (pvx, pvy) = (&mut pred.vx[..n], &mut pred.vy[..n]);
+            for i in 0..n {
+                let p = &prop[i];
+                (pex[i], pvx[i]) = p.apply(ex[i], vx[i], f0x[i], f0x[i]);
+                (pey[i], pvy[i]) = p.apply(ey[i], vy[i], f0y[i], f0y[i]);
+            }
         }
         pred.z = st.z + h * st.vz + 0.5 * h * h * az0;
         pred.vz = st.vz + h * az0;
@@ -1179,10 +1217,16 @@ impl FlexPlant {
             &mut r1,
         );
         let st = &mut self.st;
-        for i in 0..n {
-            let p = &c.prop[i];
-            (st.ex[i], st.vx[i]) = p.apply(st.ex[i], st.vx[i], f0x[i], f1x[i]);
-            (st.ey[i], st.vy[i]) = p.apply(st.ey[i], st.vy[i], f0y[i], f1y[i]);
+        {
+            let (prop, f0x, f0y, f1x, f1y) =
+                (&c.prop[..n], &f0x[..n], &f0y[..n], &f1x[..n], &f1y[..n]);
+            let (ex, ey) = (&mut st.ex[..n], &mut st.ey[..n]);
+            let (vx, vy) = (&mut st.vx[..n], &mut st.vy[..n]);
+            for i in 0..n {
+                let p = &prop[i];
+                (ex[i], vx[i]) = p.apply(ex[i], vx[i], f0x[i], f1x[i]);
+                (ey[i], vy[i]) = p.apply(ey[i], vy[i], f0y[i], f1y[i]);
+            }
         }
         st.z += h * st.vz + h * h * (az0 / 3.0 + az1 / 6.0);
         st.vz += 0.5 * h * (az0 + az1);

@@ -1022,6 +1022,10 @@ impl RigidPlant {
     }
 
     fn rk4_substep(&mut self, h: f64) {
+        // A prescribed spin leaves the states from `I_SPIN` on (spin, angle,
+        // drive, temperatures, ledger) with zero rates: they are not
+        // stepped (the same bits for the rest, fewer operations).
+        let na = if self.free_spin { N } else { I_SPIN };
         let x0 = self.x;
         let mut k1 = [0.0; N];
         let mut k2 = [0.0; N];
@@ -1030,19 +1034,19 @@ impl RigidPlant {
         let mut xt = [0.0; N];
         let clamped = self.deriv(&x0, &mut k1);
         self.gap_clamped += clamped as u64;
-        for i in 0..N {
+        for i in 0..na {
             xt[i] = x0[i] + 0.5 * h * k1[i];
         }
         self.deriv(&xt, &mut k2);
-        for i in 0..N {
+        for i in 0..na {
             xt[i] = x0[i] + 0.5 * h * k2[i];
         }
         self.deriv(&xt, &mut k3);
-        for i in 0..N {
+        for i in 0..na {
             xt[i] = x0[i] + h * k3[i];
         }
         self.deriv(&xt, &mut k4);
-        for i in 0..N {
+        for i in 0..na {
             self.x[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
         for i in I_COIL..I_SENS {
