@@ -1,9 +1,10 @@
 //! One-process runners.
 //!
 //! - [`run_direct`]: plant and controller interleaved in one thread with the
-//!   same one-period command delay as the loops; no link. The fastest way to
-//!   produce a trace (`amb sim`) and an independent check of the loops: its
-//!   digest must equal theirs.
+//!   same one-period command delay as the loops; no link. An independent
+//!   check of the loops: its digest must equal theirs.
+//!   [`run_direct_pipelined`] is the same with the recording on a second
+//!   thread, the fastest way to produce a trace (`amb sim`).
 //! - [`run_inproc`]: the real plant loop and controller loop on two threads
 //!   over the crossbeam link (`amb hil --link inproc`).
 use amb_control::{Controller, ControllerOf, Real};
@@ -46,6 +47,99 @@ pub fn run_direct_scripted<P: PlantModel, R: Real>(
     steps: u64,
     sink: &mut TraceSink,
     mut on_row: impl FnMut(&TraceRow),
+    before: impl FnMut(u64, &mut ControllerOf<R>),
+) -> std::io::Result<()> {
+    run_direct_rows(
+        plant,
+        ctrl,
+        steps,
+        |row| {
+            on_row(row);
+            sink.push(row)
+        },
+        before,
+    )
+}
+
+/// Rows handed from the simulating thread to the recording thread at once.
+const PIPELINE_BATCH_ROWS: usize = 256;
+
+/// Batches in flight between the two threads (the simulating thread waits
+/// when they are all full: nothing is dropped).
+const PIPELINE_BATCHES: usize = 8;
+
+/// [`run_direct_scripted`] on two threads: the plant and the controller on
+/// the calling thread, the rows' consumers (`on_row`, then `sink`: the
+/// digest, the checks, the CSV) on a second one, the rows handed over in
+/// batches of [`PIPELINE_BATCH_ROWS`] through a bounded channel. The same
+/// rows in the same order, so the same trace, digest and CSV bytes; the
+/// simulation does not wait for the formatting unless the recorder falls
+/// [`PIPELINE_BATCHES`] batches behind, and then it waits (an offline run
+/// loses nothing; never use this in a real-time loop). `amb sim` runs this.
+pub fn run_direct_pipelined<P: PlantModel, R: Real>(
+    plant: &mut P,
+    ctrl: &mut ControllerOf<R>,
+    steps: u64,
+    sink: &mut TraceSink,
+    mut on_row: impl FnMut(&TraceRow) + Send,
+    before: impl FnMut(u64, &mut ControllerOf<R>),
+) -> std::io::Result<()> {
+    use crossbeam::channel::bounded;
+    let (full_tx, full_rx) = bounded::<Vec<TraceRow>>(PIPELINE_BATCHES);
+    let (empty_tx, empty_rx) = bounded::<Vec<TraceRow>>(PIPELINE_BATCHES + 2);
+    for _ in 0..PIPELINE_BATCHES + 2 {
+        let _ = empty_tx.try_send(Vec::with_capacity(PIPELINE_BATCH_ROWS));
+    }
+    std::thread::scope(|s| {
+        let recorder = s.spawn(move || -> std::io::Result<()> {
+            for mut batch in full_rx {
+                for row in &batch {
+                    on_row(row);
+                    sink.push(row)?;
+                }
+                batch.clear();
+                let _ = empty_tx.try_send(batch);
+            }
+            Ok(())
+        });
+        let mut batch = empty_rx.recv().unwrap_or_default();
+        let gone = || std::io::Error::other("the recording thread stopped");
+        let ran = run_direct_rows(
+            plant,
+            ctrl,
+            steps,
+            |row| {
+                batch.push(*row);
+                if batch.len() == PIPELINE_BATCH_ROWS {
+                    let next = empty_rx
+                        .recv()
+                        .unwrap_or_else(|_| Vec::with_capacity(PIPELINE_BATCH_ROWS));
+                    full_tx
+                        .send(std::mem::replace(&mut batch, next))
+                        .map_err(|_| gone())?;
+                }
+                Ok(())
+            },
+            before,
+        );
+        if !batch.is_empty() && ran.is_ok() {
+            let _ = full_tx.send(batch);
+        }
+        drop(full_tx);
+        // The recorder's error (a CSV that cannot be written) is the cause
+        // of a stopped hand-over: report it first.
+        let recorded = recorder.join().unwrap_or_else(|_| Err(gone()));
+        recorded.and(ran)
+    })
+}
+
+/// The loop of the direct runners: every row to `push` (its error ends
+/// the run).
+fn run_direct_rows<P: PlantModel, R: Real>(
+    plant: &mut P,
+    ctrl: &mut ControllerOf<R>,
+    steps: u64,
+    mut push: impl FnMut(&TraceRow) -> std::io::Result<()>,
     mut before: impl FnMut(u64, &mut ControllerOf<R>),
 ) -> std::io::Result<()> {
     let mut applied = CurrentCommand {
@@ -73,8 +167,7 @@ pub fn run_direct_scripted<P: PlantModel, R: Real>(
         let answer = ctrl.step(&sample);
         plant.step(&applied);
         applied = answer;
-        on_row(&row);
-        sink.push(&row)?;
+        push(&row)?;
     }
     Ok(())
 }

@@ -189,7 +189,8 @@ fn simulate<R: Real>(
     let tick_of = |t: Option<f64>| t.map(|t| (t * rig.exchange_rate_hz).round() as u64);
     let (drop_tick, lift_tick) = (tick_of(spec.drop_at_s), tick_of(spec.liftoff_at_s));
     let t0 = Instant::now();
-    sim::run_direct_scripted(
+    // The recording (digest, checks, CSV, the series) on a second thread.
+    sim::run_direct_pipelined(
         &mut plant,
         &mut ctrl,
         steps,
