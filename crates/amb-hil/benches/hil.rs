@@ -40,6 +40,46 @@ fn batches(n: usize, f: impl FnMut(usize) -> f64) -> (f64, f64, f64) {
     median((0..n).map(f).collect())
 }
 
+/// ns per `plant.step` with the controller closing the loop (one period
+/// of command delay, as in every run), continuing `lp`: only the plant's
+/// step is timed (two clock reads per step included), over `REPS` batches
+/// of `n` steps. The rotor must stay off its touchdown bearings: a plant
+/// stepped under a frozen command falls onto them within milliseconds and
+/// then times its contact sub-steps instead (what this harness did before
+/// 2026-12-25).
+fn plant_step_ns<P: PlantModel>(
+    lp: &mut OnePeriodDelay,
+    plant: &mut P,
+    ctrl: &mut Controller,
+    n: u64,
+    contacts: impl Fn(&P) -> u64,
+) -> (f64, f64, f64) {
+    let before = contacts(plant);
+    let m = batches(REPS, |_| {
+        let mut ns = 0u128;
+        for _ in 0..n {
+            let sample = SensorSample {
+                tick: lp.tick,
+                flags: 0,
+                adc_counts: plant.read_sensors(),
+            };
+            let answer = ctrl.step(&sample);
+            let t = Instant::now();
+            plant.step(black_box(&lp.pending));
+            ns += t.elapsed().as_nanos();
+            lp.pending = answer;
+            lp.tick += 1;
+        }
+        ns as f64 / n as f64
+    });
+    assert_eq!(
+        contacts(plant),
+        before,
+        "the rotor touched down while its step was timed"
+    );
+    m
+}
+
 fn report(name: &str, m: (f64, f64, f64)) -> f64 {
     println!(
         "{name:<44} median {:>10.1} ns   (batch medians {:.1} .. {:.1})",
@@ -207,13 +247,10 @@ fn main() {
     // A representative operating point: levitated, currents flowing.
     let mut lp = OnePeriodDelay::new(CurrentCommand::default());
     lp.run(&mut plant, &mut ctrl, 2000, |_, _, _| {});
-    let cmd = lp.pending;
     let plant_ns = report(
-        &format!("plant step ({} RK4 sub-steps)", rig.substeps),
-        measure(20_000, |n| {
-            for _ in 0..n {
-                plant.step(black_box(&cmd));
-            }
+        &format!("plant step ({} RK4 sub-steps, closed loop)", rig.substeps),
+        plant_step_ns(&mut lp, &mut plant, &mut ctrl, 20_000, |p| {
+            p.touchdown().total_contacts()
         }),
     );
     // The seed rig as a finite-element rotor (configs/rigs/zhang2023.toml),
@@ -228,25 +265,26 @@ fn main() {
     let mut fctrl = Controller::new(&fctrl_p).unwrap();
     let mut lp = OnePeriodDelay::new(CurrentCommand::default());
     lp.run(&mut fe, &mut fctrl, 20_000, |_, _, _| {});
-    let fcmd = lp.pending;
+    let fe_contacts = |p: &amb_plant::FlexPlant| p.touchdown().total_contacts();
     let fe_ns = report(
         &format!(
             "FE plant step, base still ({} modes/plane, {} sub-steps)",
             fe.modal_dofs(),
             frig.substeps
         ),
-        measure(20_000, |n| {
-            for _ in 0..n {
-                fe.step(black_box(&fcmd));
-            }
-        }),
+        plant_step_ns(&mut lp, &mut fe, &mut fctrl, 20_000, fe_contacts),
     );
     fe.set_motion(Some(motion.clone()));
     let fe_moving_ns = report(
         "FE plant step, case-2 base motion",
-        measure(20_000, |n| {
+        plant_step_ns(&mut lp, &mut fe, &mut fctrl, 20_000, fe_contacts),
+    );
+    let clock_ns = report(
+        "two clock reads (in each plant step above)",
+        measure(200_000, |n| {
             for _ in 0..n {
-                fe.step(black_box(&fcmd));
+                let t = Instant::now();
+                black_box(t.elapsed());
             }
         }),
     );
@@ -261,6 +299,27 @@ fn main() {
             let mut sink = TraceSink::new(check(), None).unwrap();
             let t = Instant::now();
             amb_hil::sim::run_direct(&mut p, &mut c, 20_000, &mut sink).unwrap();
+            t.elapsed().as_nanos() as f64 / 20_000.0
+        }),
+    );
+    // The same with the recording on a second thread, as `amb sim` runs it.
+    let sim_piped_ns = report(
+        "amb sim tick, recording on a 2nd thread",
+        batches(REPS, |_| {
+            let mut p = amb_plant::FlexPlant::new(&frig).unwrap();
+            p.set_motion(Some(motion.clone()));
+            let mut c = Controller::new(&fctrl_p).unwrap();
+            let mut sink = TraceSink::new(check(), None).unwrap();
+            let t = Instant::now();
+            amb_hil::sim::run_direct_pipelined(
+                &mut p,
+                &mut c,
+                20_000,
+                &mut sink,
+                |_| {},
+                |_, _| {},
+            )
+            .unwrap();
             t.elapsed().as_nanos() as f64 / 20_000.0
         }),
     );
@@ -360,13 +419,16 @@ fn main() {
         inproc_ns / plant_ns
     );
     println!(
-        "ratio FE plant step / rigid plant step: still {:.2}, moving {:.2}",
+        "ratio FE plant step / rigid plant step: still {:.2}, moving {:.2} (each step's {:.0} ns of clock reads included)",
         fe_ns / plant_ns,
-        fe_moving_ns / plant_ns
+        fe_moving_ns / plant_ns,
+        clock_ns
     );
     println!(
-        "amb sim real-time factor, FE rig in case-2 motion at 10 kHz: {:.0}",
-        1e5 / sim_ns
+        "amb sim real-time factor, FE rig in case-2 motion at 10 kHz: {:.0} (one thread), {:.0} (recording on a 2nd thread; ratio {:.2})",
+        1e5 / sim_ns,
+        1e5 / sim_piped_ns,
+        sim_piped_ns / sim_ns
     );
     println!(
         "ratio lockstep step over iceoryx2 / bare ping-pong: {:.2}",
