@@ -2,7 +2,10 @@
 # SLURM array job: one `amb sweep` shard per array task, then merge.
 #
 #   jid=$(sbatch --parsable hil/cluster/sweep.sbatch)
-#   sbatch --dependency=afterok:$jid hil/cluster/sweep.sbatch merge
+#   sbatch --dependency=afterok:$jid --array=0 hil/cluster/sweep.sbatch merge
+#
+# (--array=0: the merge is one task; without it the merge inherits the
+# array of this header and runs 8 times.)
 #
 # (AMB_CAMPAIGN=drop in the environment of both: a drop campaign.)
 #
@@ -28,6 +31,10 @@ SWEEP=(--system rig --rig configs/rigs/seed001.toml --ctrl configs/controllers/s
 DROP=(--rig configs/rigs/seed001.toml --ctrl configs/controllers/seed001.toml
       --trip sensor --race-inertia 5e-5 --speeds 800:1800:6 --frictions 0.01:0.61:4
       --max-time 0.5)
+# AMB_SWEEP_ARGS or AMB_DROP_ARGS, exported to both submissions, replace
+# SWEEP or DROP (the arguments split at white space).
+if [ -n "${AMB_SWEEP_ARGS:-}" ]; then read -ra SWEEP <<< "$AMB_SWEEP_ARGS"; fi
+if [ -n "${AMB_DROP_ARGS:-}" ]; then read -ra DROP <<< "$AMB_DROP_ARGS"; fi
 AMB=${AMB:-amb}                                    # the amb binary (PATH, or set AMB=...)
 OUT=${AMB_SWEEP_DIR:-${SLURM_SUBMIT_DIR:-$PWD}/sweep-out}   # on a shared filesystem (absolute)
 mkdir -p "$OUT"
