@@ -71,10 +71,10 @@ const PIPELINE_BATCHES: usize = 8;
 /// [`run_direct_scripted`] on two threads: the plant and the controller on
 /// the calling thread, the rows' consumers (`on_row`, then `sink`: the
 /// digest, the checks, the CSV) on a second one, the rows handed over in
-/// batches of [`PIPELINE_BATCH_ROWS`] through a bounded channel. The same
+/// batches of 256 through a bounded channel. The same
 /// rows in the same order, so the same trace, digest and CSV bytes; the
 /// simulation does not wait for the formatting unless the recorder falls
-/// [`PIPELINE_BATCHES`] batches behind, and then it waits (an offline run
+/// 8 batches behind, and then it waits (an offline run
 /// loses nothing; never use this in a real-time loop). `amb sim` runs this.
 pub fn run_direct_pipelined<P: PlantModel, R: Real>(
     plant: &mut P,
