@@ -289,40 +289,36 @@ fn main() {
         }),
     );
     // What `amb sim` does per tick (plant, controller, observation, digest,
-    // levitation check; no CSV), for the real-time factor.
-    let sim_ns = report(
-        "amb sim tick, FE rig in case-2 motion (no CSV)",
+    // levitation check; no CSV), for the real-time factor: on one thread,
+    // and with the recording on a second one, as `amb sim` runs it.
+    let sim_tick_ns = |pipelined: bool| {
         batches(REPS, |_| {
             let mut p = amb_plant::FlexPlant::new(&frig).unwrap();
             p.set_motion(Some(motion.clone()));
             let mut c = Controller::new(&fctrl_p).unwrap();
             let mut sink = TraceSink::new(check(), None).unwrap();
             let t = Instant::now();
-            amb_hil::sim::run_direct(&mut p, &mut c, 20_000, &mut sink).unwrap();
-            t.elapsed().as_nanos() as f64 / 20_000.0
-        }),
-    );
-    // The same with the recording on a second thread, as `amb sim` runs it.
-    let sim_piped_ns = report(
-        "amb sim tick, recording on a 2nd thread",
-        batches(REPS, |_| {
-            let mut p = amb_plant::FlexPlant::new(&frig).unwrap();
-            p.set_motion(Some(motion.clone()));
-            let mut c = Controller::new(&fctrl_p).unwrap();
-            let mut sink = TraceSink::new(check(), None).unwrap();
-            let t = Instant::now();
-            amb_hil::sim::run_direct_pipelined(
-                &mut p,
-                &mut c,
-                20_000,
-                &mut sink,
-                |_| {},
-                |_, _| {},
-            )
+            if pipelined {
+                amb_hil::sim::run_direct_pipelined(
+                    &mut p,
+                    &mut c,
+                    20_000,
+                    &mut sink,
+                    |_| {},
+                    |_, _| {},
+                )
+            } else {
+                amb_hil::sim::run_direct(&mut p, &mut c, 20_000, &mut sink)
+            }
             .unwrap();
             t.elapsed().as_nanos() as f64 / 20_000.0
-        }),
+        })
+    };
+    let sim_ns = report(
+        "amb sim tick, FE rig in case-2 motion (no CSV)",
+        sim_tick_ns(false),
     );
+    let sim_piped_ns = report("amb sim tick, recording on a 2nd thread", sim_tick_ns(true));
     let sample = SensorSample {
         tick: 1,
         flags: 0,
