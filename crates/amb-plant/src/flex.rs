@@ -887,10 +887,7 @@ impl FlexPlant {
                 sd.drive = drive;
                 Ok(())
             }
-            _ => Err(err(
-                "spin_dynamics.drive.kind",
-                "the drive can change only between free-spin drives (off, torque, speed) of a plant built with one".into(),
-            )),
+            _ => Err(crate::spin::drive_change_refused()),
         }
     }
 
@@ -996,10 +993,7 @@ impl FlexPlant {
     /// Start the touchdown statistics afresh (a drop test's trip), the race
     /// speeds kept.
     pub fn clear_touchdown_stats(&mut self) {
-        self.touchdown = TouchdownStats {
-            race_speed_rad_s: self.st.race,
-            ..TouchdownStats::new()
-        };
+        self.touchdown = TouchdownStats::restarted(self.st.race);
     }
 
     /// The rotor's mechanical state in the reduced model's coordinates, as

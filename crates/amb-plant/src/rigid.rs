@@ -86,6 +86,34 @@ const N: usize = I_ACC + acc::N;
 
 type State = [f64; N];
 
+/// The touchdown contacts at one state ([`RigidPlant::contacts`]).
+struct Contacts {
+    radial: [crate::tdb::RadialContact; 2],
+    /// Axial stop: force on the rotor along z, N, and penetration, m.
+    axial_force_n: f64,
+    axial_penetration_m: f64,
+}
+
+impl Contacts {
+    /// Normal forces at TDB1, TDB2 and the axial stop, N.
+    fn normal_n(&self) -> [f64; 3] {
+        [
+            self.radial[0].normal_n,
+            self.radial[1].normal_n,
+            self.axial_force_n.abs(),
+        ]
+    }
+
+    /// Penetrations past the clearances, m (<= 0 clear).
+    fn penetration_m(&self) -> [f64; 3] {
+        [
+            self.radial[0].penetration_m,
+            self.radial[1].penetration_m,
+            self.axial_penetration_m,
+        ]
+    }
+}
+
 /// Mechanical state of the rigid rotor (at its centre of mass, frame B).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RigidState {
@@ -822,29 +850,17 @@ impl RigidPlant {
         (f, fc, clamped)
     }
 
-    /// Touchdown contact at a state: forces at TDB1, TDB2 (base axes), the
-    /// axial force, normal forces, penetrations, race accelerations and the
-    /// friction torque on the spin.
+    /// Touchdown contact at a state: both radial contacts (forces in base
+    /// axes, normal forces, penetrations, race accelerations, friction
+    /// torques and powers) and the axial stop.
     #[inline]
-    #[allow(clippy::type_complexity)]
-    fn contact_forces(&self, x: &State) -> ([[f64; 2]; 2], f64, [f64; 3], [f64; 3], [f64; 2], f64) {
-        let mut f = [[0.0; 2]; 2];
-        let mut normal = [0.0; 3];
-        let mut pen = [0.0; 3];
-        let mut race = [0.0; 2];
-        let mut torque = 0.0;
-        for j in 0..2 {
-            let c = self.radial_contact(x, j);
-            f[j] = c.force_n;
-            normal[j] = c.normal_n;
-            pen[j] = c.penetration_m;
-            race[j] = c.race_accel_rad_s2;
-            torque += c.spin_torque_n_m;
+    fn contacts(&self, x: &State) -> Contacts {
+        let (axial_force_n, axial_penetration_m) = self.contact.axial(x[4], x[I_V + 4]);
+        Contacts {
+            radial: [self.radial_contact(x, 0), self.radial_contact(x, 1)],
+            axial_force_n,
+            axial_penetration_m,
         }
-        let (fz, pz) = self.contact.axial(x[4], x[I_V + 4]);
-        normal[2] = fz.abs();
-        pen[2] = pz;
-        (f, fz, normal, pen, race, torque)
     }
 
     /// The radial contact at TDB `j` in state `x`.
@@ -908,10 +924,7 @@ impl RigidPlant {
     /// [`crate::FlexPlant::set_spin_drive`]).
     pub fn set_spin_drive(&mut self, drive: crate::spin::SpinDrive) -> Result<(), PlantError> {
         if !self.free_spin || drive == crate::spin::SpinDrive::Prescribed {
-            return Err(PlantError::Inconsistent {
-                field: "spin_dynamics.drive.kind".into(),
-                reason: "the drive can change only between free-spin drives (off, torque, speed) of a plant built with one".into(),
-            });
+            return Err(crate::spin::drive_change_refused());
         }
         self.rig.spin_dynamics.drive = drive;
         Ok(())
@@ -920,10 +933,7 @@ impl RigidPlant {
     /// Start the touchdown statistics afresh (a drop test's trip), the race
     /// speeds kept.
     pub fn clear_touchdown_stats(&mut self) {
-        self.touchdown = TouchdownStats {
-            race_speed_rad_s: [self.x[I_RACE], self.x[I_RACE + 1]],
-            ..TouchdownStats::new()
-        };
+        self.touchdown = TouchdownStats::restarted([self.x[I_RACE], self.x[I_RACE + 1]]);
     }
 
     /// Whether any TDB may be touched within `h` from this state.
@@ -948,7 +958,14 @@ impl RigidPlant {
         let cur = &x[I_COIL..I_SENS];
         let (f, fc, clamped) = self.actuator_forces(q, cur);
         let (fx, fy) = self.el.plane_forces(&f, &fc);
-        let (ft, fzt, _, _, race, spin_torque) = self.contact_forces(x);
+        let contacts = self.contacts(x);
+        let [c1, c2] = &contacts.radial;
+        let (ft, fzt) = ([c1.force_n, c2.force_n], contacts.axial_force_n);
+        let race = [c1.race_accel_rad_s2, c2.race_accel_rad_s2];
+        let mut spin_torque = 0.0;
+        for c in &contacts.radial {
+            spin_torque += c.spin_torque_n_m;
+        }
         let g = &self.gravity_b_m_s2;
         let (l1, l2) = (self.amb_lever_m[0], self.amb_lever_m[1]);
         let (t1, t2) = (self.tdb_lever_m[0], self.tdb_lever_m[1]);
@@ -983,8 +1000,7 @@ impl RigidPlant {
             p[acc::SPIN_DRAG] = -r.drag_torque_n_m * spin;
             p[acc::AMB] = amb;
             p[acc::LOADS] = self.mass_kg * (g[0] * v[0] + g[1] * v[1] + g[2] * v[4]);
-            for j in 0..2 {
-                let c = self.radial_contact(x, j);
+            for (j, c) in contacts.radial.iter().enumerate() {
                 p[acc::DAMPING + j] = c.damping_power_w;
                 p[acc::FRICTION + j] = c.friction_power_w;
                 p[acc::RACE_DRAG + j] = c.race_drag_power_w;
@@ -1061,7 +1077,7 @@ impl RigidPlant {
         let parts = if self.contact_near(h) {
             // The contact period's need, and the regularised friction's
             // damping at the present normal force (at most 1000 parts).
-            let (_, _, normal, _, _, _) = self.contact_forces(&self.x);
+            let normal = self.contacts(&self.x).normal_n();
             let m = self.contact.effective_mass_kg[0].min(self.contact.effective_mass_kg[1]);
             self.contact
                 .steps_needed(h, m, normal[0].max(normal[1]), self.free_spin)
@@ -1072,9 +1088,13 @@ impl RigidPlant {
         let hf = h / parts as f64;
         for q in 0..parts {
             self.rk4_substep(hf);
-            let (_, _, normal, pen, _, _) = self.contact_forces(&self.x);
-            self.touchdown
-                .record(t0 + (q + 1) as f64 * hf, hf, normal, pen);
+            let c = self.contacts(&self.x);
+            self.touchdown.record(
+                t0 + (q + 1) as f64 * hf,
+                hf,
+                c.normal_n(),
+                c.penetration_m(),
+            );
             if parts > 1 {
                 self.touchdown.fine_steps += 1;
             }
@@ -1123,7 +1143,7 @@ impl PlantModel for RigidPlant {
         let mut coil_current_a = [0.0; COILS];
         coil_current_a.copy_from_slice(cur);
         let (amb_force_n, _, _) = self.actuator_forces(q, cur);
-        let (_, _, tdb_normal_force_n, _, _, _) = self.contact_forces(&self.x);
+        let tdb_normal_force_n = self.contacts(&self.x).normal_n();
         Observation {
             sensor_displacement_m: self.sensor_truth(q),
             coil_current_a,

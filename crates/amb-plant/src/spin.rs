@@ -119,6 +119,15 @@ impl SpinDynamics {
     }
 }
 
+/// The refusal of `set_spin_drive` by both plants: the spin is prescribed,
+/// or the drive asked for is [`SpinDrive::Prescribed`].
+pub(crate) fn drive_change_refused() -> crate::PlantError {
+    crate::PlantError::Inconsistent {
+        field: "spin_dynamics.drive.kind".into(),
+        reason: "the drive can change only between free-spin drives (off, torque, speed) of a plant built with one".into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

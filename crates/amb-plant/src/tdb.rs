@@ -417,6 +417,15 @@ impl TouchdownStats {
         }
     }
 
+    /// Fresh statistics that keep the races' speeds, rad/s (a drop test's
+    /// trip starts them afresh).
+    pub fn restarted(race_speed_rad_s: [f64; 2]) -> Self {
+        Self {
+            race_speed_rad_s,
+            ..Self::new()
+        }
+    }
+
     /// Total contact events over all TDBs.
     pub fn total_contacts(&self) -> u64 {
         self.contacts.iter().sum()
